@@ -1,0 +1,410 @@
+"""`KukaGraspEnv`: PyBullet's `KukaDiverseObjectEnv` task on the Gymnasium API, made fast.
+
+Physics is the stock env's (pybullet 3.2.7 `kuka_diverse_object_gym_env.py`): time step 1/240 s,
+150 solver iterations, gravity -10, action repeat 80, at most 8 actions, dv = 0.06, the same arm,
+tray, table and plane, objects dropped at x = 0.4 + 0.3u, y = 0.3(u - 0.5), yaw = pi/2 + 0.3 pi u and
+settled for 500 steps each, the scripted grasp (500 steps closing, 500 lifting) once the end
+effector is at z <= 0.1, reward 1 when an object is above z = 0.2. The stock quirk that the last
+allowed action runs a single simulation step (its loop breaks once `env_step >= maxSteps`) is kept.
+
+Where the time goes, and what this env does instead (docs/environment.md has the measurements):
+
+* The stock env rebuilds the world every reset and renders a 48x48 image every step. Here the
+  world is built once and the feature observation needs no camera.
+* The arm's 1 + 500 n holding steps during object settling do not depend on the objects (the arm
+  never touches them): the settled arm state is computed once per `num_objects` and restored.
+* Objects settle in a second, light physics world with only plane, table and tray (no 14-joint
+  arm to solve for), then are placed in the main world with their settled pose and velocity.
+* Grasp steps that cannot change the outcome are skipped: the closing phase when no object is
+  within reach of the gripper, and the lift when the closed gripper is not touching any object.
+  `tests/envs/test_speedups.py` shows rewards and observations are identical with and without.
+
+The observation at the terminal step is taken when the grasp triggers (before the scripted
+close and lift): it is where the policy chose to grasp, what GER and HER use as the final state,
+and it does not depend on whether the futile grasp steps were skipped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pybullet as p
+import pybullet_data
+from gymnasium import spaces
+
+from kuka_rl.envs import arm as arm_model
+from kuka_rl.envs.arm import KukaArm
+from kuka_rl.envs.features import compose_features, feature_names
+from kuka_rl.envs.objects import object_urdf_path, resolve_object_ids
+
+TIME_STEP = 1.0 / 240.0
+SOLVER_ITERATIONS = 150
+GRAVITY = -10.0
+ACTION_REPEAT = 80
+MAX_STEPS = 8
+DV = 0.06
+DA = 0.25  # wrist rotation per unit action, rad
+BLOCK_RANDOM = 0.3
+DROP_HEIGHT = 0.15
+SETTLE_STEPS = 500
+GRASP_HEIGHT = 0.1
+GRASP_CLOSE_STEPS = 500
+GRASP_LIFT_STEPS = 500
+LIFT_SUCCESS_HEIGHT = 0.2
+FINGER_OPEN = 0.3
+#: Extra clearance around the gripper when deciding that a grasp cannot touch any object.
+REACH_MARGIN = 0.03
+#: Objects further than this from the closed gripper cannot be carried by the lift.
+HOLD_DISTANCE = 0.005
+LIFT_CHECK_EVERY = 10
+IMAGE_SIZE = 48
+ACTION_TYPES = ("continuous", "discrete")
+OBSERVATION_TYPES = ("features", "image")
+
+# Discrete actions of the stock env: (dx, dy, dz, da) in units of dv and DA.
+_DISCRETE_HACK = ((0, 0, 0), (-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, -1), (0, 0, 1))
+_DISCRETE_NO_HACK = (
+    (0, 0, 0, 0), (-1, 0, 0, 0), (1, 0, 0, 0), (0, -1, 0, 0), (0, 1, 0, 0),
+    (0, 0, -1, 0), (0, 0, 1, 0), (0, 0, 0, -1), (0, 0, 0, 1),
+)
+
+
+class KukaGraspEnv(gym.Env):
+    """Grasp one of `num_objects` random objects in a tray with a Kuka iiwa arm.
+
+    Args:
+        height_hack: every action also lowers the gripper by dv (the report's setting). Off, the
+            policy controls the height: 4-D continuous / 9 discrete actions instead of 3-D / 7.
+        action_type: "continuous" ((dx, dy, [dz,] da) in [-1, 1]) or "discrete".
+        observation: "features" (see `feature_names`) or "image" (48x48 RGB as the stock env).
+        objects: "default" (10 fixed training objects), "train" (the 900-object train split),
+            "test" (the 100 held-out objects) or a list of training-split object ids.
+        num_objects: objects dropped into the tray per episode (the stock default is 5; the
+            report's per-object statistics use 1). Features describe the first one.
+        include_object_yaw: add sin/cos of the object yaw relative to the gripper.
+        skip_futile_grasp: skip grasp steps that cannot change the outcome (see module doc).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 3}
+
+    def __init__(
+        self,
+        *,
+        height_hack: bool = True,
+        action_type: str = "continuous",
+        observation: str = "features",
+        objects: str | Sequence[int] = "default",
+        num_objects: int = 1,
+        include_object_yaw: bool = False,
+        skip_futile_grasp: bool = True,
+        render_mode: str | None = None,
+    ) -> None:
+        if action_type not in ACTION_TYPES:
+            raise ValueError(f"unknown action_type {action_type!r}: expected one of {ACTION_TYPES}")
+        if observation not in OBSERVATION_TYPES:
+            raise ValueError(f"unknown observation {observation!r}: expected one of {OBSERVATION_TYPES}")
+        if isinstance(num_objects, bool) or not isinstance(num_objects, int | np.integer) or num_objects < 1:
+            raise ValueError(f"num_objects must be an integer >= 1, got {num_objects!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}: expected None or 'rgb_array'")
+        self.height_hack = bool(height_hack)
+        self.action_type = action_type
+        self.observation_type = observation
+        self.object_ids = resolve_object_ids(objects)
+        self.num_objects = int(num_objects)
+        self.include_object_yaw = bool(include_object_yaw)
+        self.skip_futile_grasp = bool(skip_futile_grasp)
+        self.render_mode = render_mode
+        self.feature_names = feature_names(self.include_object_yaw)
+
+        if action_type == "discrete":
+            self._discrete_table = _DISCRETE_HACK if self.height_hack else _DISCRETE_NO_HACK
+            self.action_space = spaces.Discrete(len(self._discrete_table))
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(3 if self.height_hack else 4,), dtype=np.float32)
+        if observation == "image":
+            self.observation_space = spaces.Box(0, 255, shape=(IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8)
+        else:
+            low, high = self._feature_bounds()
+            self.observation_space = spaces.Box(low, high, dtype=np.float32)
+
+        self._data_path = pybullet_data.getDataPath()
+        self._client = p.connect(p.DIRECT)
+        self._settle_client = p.connect(p.DIRECT)
+        self._build_world()
+        self._arm_snapshots: dict[int, int] = {}
+        self._object_uids: list[int] = []
+        self._episode_object_ids: list[int] = []
+        self._env_step = 0
+        self._attempted_grasp = False
+        self._view_matrix = p.computeViewMatrixFromYawPitchRoll([0.23, 0.2, 0.54], 1.0, 245, -56, 0, 2)
+        self._projection_matrix = p.computeProjectionMatrixFOV(20.0, 1.0, 0.01, 10.0)
+        self.stats = {"grasps": 0, "closes_skipped": 0, "lifts_skipped": 0}
+
+    # ----------------------------------------------------------------------------------- world
+    def _configure(self, client: int) -> None:
+        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS, deterministicOverlappingPairs=1,
+                                    physicsClientId=client)
+        p.setTimeStep(TIME_STEP, physicsClientId=client)
+        p.loadURDF(f"{self._data_path}/plane.urdf", [0, 0, -1], physicsClientId=client)
+        p.loadURDF(f"{self._data_path}/table/table.urdf", [0.5, 0.0, -0.82], [0, 0, 0, 1], physicsClientId=client)
+        p.setGravity(0, 0, GRAVITY, physicsClientId=client)
+
+    def _load_tray(self, client: int) -> int:
+        return p.loadURDF(f"{self._data_path}/tray/tray.urdf", arm_model.TRAY_POSITION,
+                          arm_model.TRAY_ORIENTATION, physicsClientId=client)
+
+    def _build_world(self) -> None:
+        """Same bodies, in the same order, as the stock reset."""
+        self._configure(self._client)
+        self.arm = KukaArm(self._client, self._data_path)
+        self._tray_uid = self._load_tray(self._client)
+        self._configure(self._settle_client)
+        self._load_tray(self._settle_client)
+        self._settle_base_state = p.saveState(physicsClientId=self._settle_client)
+
+    def _arm_snapshot(self) -> int:
+        """The arm after the stock reset's 1 + 500 n holding steps, computed once per n."""
+        if self.num_objects not in self._arm_snapshots:
+            self.arm.go_home()
+            for _ in range(1 + SETTLE_STEPS * self.num_objects):
+                p.stepSimulation(physicsClientId=self._client)
+            self._arm_snapshots[self.num_objects] = p.saveState(physicsClientId=self._client)
+        return self._arm_snapshots[self.num_objects]
+
+    def _sample_drops(self, rng: np.random.Generator) -> list[tuple[int, tuple, tuple]]:
+        drops = []
+        for index in rng.integers(len(self.object_ids), size=self.num_objects):
+            u = rng.random(3)
+            position = (0.4 + BLOCK_RANDOM * u[0], BLOCK_RANDOM * (u[1] - 0.5), DROP_HEIGHT)
+            orientation = p.getQuaternionFromEuler([0, 0, math.pi / 2 + BLOCK_RANDOM * math.pi * u[2]])
+            drops.append((self.object_ids[index], position, orientation))
+        return drops
+
+    def settle(self, drops: Sequence[tuple[int, tuple, tuple]], client: int | None = None) -> list[tuple]:
+        """Drop objects one by one, 500 steps each, as the stock env; return (pos, orn, lin, ang) each.
+
+        By default this runs in the light settle world; passing the main world's client settles
+        with the arm present, as the stock env does (used by the tests to show they agree).
+        """
+        client = self._settle_client if client is None else client
+        if client == self._settle_client:
+            p.restoreState(self._settle_base_state, physicsClientId=client)
+        uids = []
+        for object_id, position, orientation in drops:
+            uids.append(p.loadURDF(object_urdf_path(object_id, self._data_path), position, orientation,
+                                   physicsClientId=client))
+            for _ in range(SETTLE_STEPS):
+                p.stepSimulation(physicsClientId=client)
+        states = []
+        for uid in uids:
+            pos, orn = p.getBasePositionAndOrientation(uid, physicsClientId=client)
+            lin, ang = p.getBaseVelocity(uid, physicsClientId=client)
+            states.append((pos, orn, lin, ang))
+        for uid in uids:
+            p.removeBody(uid, physicsClientId=client)
+        return states
+
+    # ------------------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        for uid in self._object_uids:
+            p.removeBody(uid, physicsClientId=self._client)
+        drops = self._sample_drops(self.np_random)
+        settled = self.settle(drops)
+        snapshot = self._arm_snapshot()
+        self.arm.go_home()  # restoreState keeps motor settings: put them back as the snapshot had them
+        p.restoreState(snapshot, physicsClientId=self._client)
+        self._object_uids = []
+        for (object_id, _, _), (pos, orn, lin, ang) in zip(drops, settled, strict=True):
+            uid = p.loadURDF(object_urdf_path(object_id, self._data_path), pos, orn, physicsClientId=self._client)
+            p.resetBaseVelocity(uid, lin, ang, physicsClientId=self._client)
+            self._object_uids.append(uid)
+        self._episode_object_ids = [d[0] for d in drops]
+        self._env_step = 0
+        self._attempted_grasp = False
+        features = self._features()
+        return self._observation(features), self._info(features, grasp_success=False)
+
+    def step(self, action):
+        dx, dy, dz, da = self._decode_action(action)
+        self._env_step += 1
+        self.arm.apply_action(dx, dy, dz, da, FINGER_OPEN)
+        for _ in range(ACTION_REPEAT):
+            p.stepSimulation(physicsClientId=self._client)
+            if self._env_step >= MAX_STEPS:  # the stock loop breaks on termination
+                break
+        features = self._features()
+        observation = self._observation(features)  # the state where the grasp is decided
+        if self.arm.end_effector_position()[2] <= GRASP_HEIGHT:
+            self._grasp()
+            self._attempted_grasp = True
+        reward = float(self._lifted())
+        terminated = self._attempted_grasp or self._env_step >= MAX_STEPS
+        return observation, reward, terminated, False, self._info(features, grasp_success=reward > 0)
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._camera_image()
+        return None
+
+    def close(self) -> None:
+        for client in (getattr(self, "_client", None), getattr(self, "_settle_client", None)):
+            if client is not None and p.isConnected(client):
+                p.disconnect(client)
+        self._client = self._settle_client = None
+
+    # ---------------------------------------------------------------------------- internals
+    def _decode_action(self, action) -> tuple[float, float, float, float]:
+        if self.action_type == "discrete":
+            if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
+                action = action.reshape(()).item()
+            if isinstance(action, bool) or not isinstance(action, int | np.integer):
+                raise ValueError(f"discrete action must be an integer, got {action!r}")
+            if not 0 <= action < self.action_space.n:
+                raise ValueError(f"discrete action {action} out of range 0..{self.action_space.n - 1}")
+            move = self._discrete_table[int(action)]
+            if self.height_hack:
+                return DV * move[0], DV * move[1], -DV, DA * move[2]
+            return DV * move[0], DV * move[1], DV * move[2], DA * move[3]
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"continuous action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"continuous action has non-finite values: {a}")
+        a = np.clip(a, -1.0, 1.0)
+        if self.height_hack:
+            return DV * a[0], DV * a[1], -DV, DA * a[2]
+        return DV * a[0], DV * a[1], DV * a[2], DA * a[3]
+
+    def _grasp(self) -> None:
+        """The stock scripted grasp: close for 500 steps, then lift for 500 (or skip futile parts)."""
+        self.stats["grasps"] += 1
+        if self.skip_futile_grasp and not self._object_within_reach():
+            self.stats["closes_skipped"] += 1
+            return
+        finger_angle = FINGER_OPEN
+        for _ in range(GRASP_CLOSE_STEPS):
+            self.arm.apply_action(0, 0, 0, 0, finger_angle)
+            p.stepSimulation(physicsClientId=self._client)
+            finger_angle = max(finger_angle - FINGER_OPEN / 100.0, 0.0)
+        for step in range(GRASP_LIFT_STEPS):
+            if self.skip_futile_grasp and step % LIFT_CHECK_EVERY == 0 and self._lift_cannot_succeed():
+                self.stats["lifts_skipped"] += 1
+                return
+            self.arm.apply_action(0, 0, 0.001, 0, finger_angle)
+            p.stepSimulation(physicsClientId=self._client)
+            finger_angle = max(finger_angle - FINGER_OPEN / 100.0, 0.0)
+
+    def _gripper_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding box of the gripper links (wrist flange down to the finger tips)."""
+        boxes = [p.getAABB(self.arm.uid, link, physicsClientId=self._client)
+                 for link in range(arm_model.GRIPPER_LINK, self.arm.num_joints)]
+        return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+
+    def _motion_pad(self, low: np.ndarray, high: np.ndarray) -> float:
+        """How far any gripper point may still move while the arm holds its current target.
+
+        The end effector still has to travel to its target, the wrist still has to turn to its
+        angle (points at radius r sweep at most r times that angle), plus a margin for tilt.
+        """
+        ee = np.asarray(self.arm.end_effector_position())
+        lag = float(np.linalg.norm(np.asarray(self.arm.end_effector_target) - ee))
+        wrist = p.getJointState(self.arm.uid, arm_model.GRIPPER_LINK, physicsClientId=self._client)[0]
+        corners = np.meshgrid([low[0] - ee[0], high[0] - ee[0]], [low[1] - ee[1], high[1] - ee[1]])
+        radius = float(np.max(np.hypot(*corners)))
+        return lag + radius * min(abs(self.arm.end_effector_angle - wrist), math.pi) + REACH_MARGIN
+
+    def _object_within_reach(self) -> bool:
+        """Could the closing (or lifting) gripper touch any object? Conservative box test.
+
+        The fingers only close inwards, so during the close they stay inside the gripper box
+        at its start, widened by `_motion_pad`; the lift only moves that box up. An object whose
+        box meets neither can never be touched, so the grasp fails without simulating it.
+        """
+        low, high = self._gripper_box()
+        pad = self._motion_pad(low, high)
+        high = high + np.array([0.0, 0.0, 1.0])  # the lift sweeps the box upwards
+        for uid in self._object_uids:
+            o_low, o_high = p.getAABB(uid, physicsClientId=self._client)
+            if np.all(np.asarray(o_high) >= low - pad) and np.all(np.asarray(o_low) <= high + pad):
+                return True
+        return False
+
+    def _lift_cannot_succeed(self) -> bool:
+        """Is the lift's failure already certain?
+
+        True when no object touches the gripper and each is either wholly below the rising
+        gripper's lowest point or beside it, and its ballistic apex stays below the success
+        height: only gravity and the tray (no restitution) can then move it, and the gripper
+        only moves up, so nothing can carry it above 0.2 m. (Contact alone is not enough: closed
+        finger tips can hook an object they do not touch yet as they rise.)
+        """
+        c = self._client
+        low, high = self._gripper_box()
+        pad = self._motion_pad(low, high)
+        for uid in self._object_uids:
+            if p.getClosestPoints(self.arm.uid, uid, HOLD_DISTANCE, physicsClientId=c):
+                return False
+            o_low, o_high = (np.asarray(v) for v in p.getAABB(uid, physicsClientId=c))
+            below = o_high[2] + pad < low[2]
+            beside = bool(np.any(o_high[:2] + pad < low[:2]) or np.any(o_low[:2] - pad > high[:2]))
+            if not (below or beside):
+                return False
+            z = p.getBasePositionAndOrientation(uid, physicsClientId=c)[0][2]
+            vz = p.getBaseVelocity(uid, physicsClientId=c)[0][2]
+            if z + max(vz, 0.0) ** 2 / (2.0 * -GRAVITY) > LIFT_SUCCESS_HEIGHT:
+                return False
+        return True
+
+    def _lifted(self) -> bool:
+        for uid in self._object_uids:
+            if p.getBasePositionAndOrientation(uid, physicsClientId=self._client)[0][2] > LIFT_SUCCESS_HEIGHT:
+                return True
+        return False
+
+    def _features(self) -> np.ndarray:
+        c = self._client
+        _, gripper_orientation = self.arm.gripper_pose()
+        object_position, object_orientation = p.getBasePositionAndOrientation(self._object_uids[0], physicsClientId=c)
+        return compose_features(
+            self.arm.end_effector_position(), gripper_orientation, object_position, object_orientation,
+            self._env_step, MAX_STEPS, self.include_object_yaw,
+        )
+
+    def _observation(self, features: np.ndarray):
+        if self.observation_type == "image":
+            return self._camera_image()
+        return features
+
+    def _camera_image(self) -> np.ndarray:
+        _, _, rgba, _, _ = p.getCameraImage(IMAGE_SIZE, IMAGE_SIZE, self._view_matrix, self._projection_matrix,
+                                            physicsClientId=self._client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(IMAGE_SIZE, IMAGE_SIZE, 4)[:, :, :3].copy()
+
+    def _info(self, features: np.ndarray, grasp_success: bool) -> dict[str, Any]:
+        names = self.feature_names
+        return {
+            "object_id": self._episode_object_ids[0],
+            "object_ids": tuple(self._episode_object_ids),
+            "grasp_success": bool(grasp_success),
+            "grasp_attempted": self._attempted_grasp,
+            "rel_x": float(features[names.index("object_dx")]),
+            "rel_y": float(features[names.index("object_dy")]),
+            "rel_z": float(features[names.index("object_dz")]),
+            "features": features,
+            "step": self._env_step,
+        }
+
+    def _feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        bounds = {
+            "gripper_yaw": (-math.pi, math.pi), "object_yaw_sin": (-1.0, 1.0), "object_yaw_cos": (-1.0, 1.0),
+            "steps_left": (0.0, 1.0),
+        }
+        low = np.array([bounds.get(n, (-5.0, 5.0))[0] for n in self.feature_names], dtype=np.float32)
+        high = np.array([bounds.get(n, (-5.0, 5.0))[1] for n in self.feature_names], dtype=np.float32)
+        return low, high

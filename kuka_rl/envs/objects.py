@@ -1,0 +1,70 @@
+"""The object catalogue: PyBullet's 1000 `random_urdfs`, split as the stock env splits them.
+
+The stock `KukaDiverseObjectEnv` draws test objects from folders ending in 0 (`*0/`) and training
+objects from the rest (`*[1-9]/`). An object's id here is its folder number (`random_urdfs/017` -> 17),
+stable across runs and machines, so per-object statistics (report Fig. 2) can be compared.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet_data
+
+NUM_RANDOM_URDFS = 1000
+#: The report trains on a small fixed set; these are the first ten training-split ids.
+DEFAULT_OBJECT_IDS: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11)
+OBJECT_SETS = ("default", "train", "test")
+
+
+def is_test_object(object_id: int) -> bool:
+    """True for the held-out split: folders whose number ends in 0."""
+    return object_id % 10 == 0
+
+
+def train_split_ids() -> tuple[int, ...]:
+    return tuple(i for i in range(NUM_RANDOM_URDFS) if not is_test_object(i))
+
+
+def test_split_ids() -> tuple[int, ...]:
+    return tuple(i for i in range(NUM_RANDOM_URDFS) if is_test_object(i))
+
+
+def object_urdf_path(object_id: int, data_path: str | None = None) -> str:
+    root = data_path or pybullet_data.getDataPath()
+    return os.path.join(root, "random_urdfs", f"{object_id:03d}", f"{object_id:03d}.urdf")
+
+
+def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
+    """Turn an object-set name or an explicit id list into validated ids.
+
+    An explicit list is a *training* set, so held-out ids are refused: evaluation on them goes
+    through `objects="test"`, which keeps the split honest.
+    """
+    if isinstance(objects, str):
+        if objects == "default":
+            return DEFAULT_OBJECT_IDS
+        if objects == "train":
+            return train_split_ids()
+        if objects == "test":
+            return test_split_ids()
+        raise ValueError(f"unknown object set {objects!r}: expected one of {OBJECT_SETS} or a list of ids")
+    ids = tuple(objects)
+    if not ids:
+        raise ValueError("object list is empty")
+    for object_id in ids:
+        if isinstance(object_id, bool) or not isinstance(object_id, int | np.integer):
+            raise ValueError(f"object id {object_id!r} is not an integer")
+        if not 0 <= int(object_id) < NUM_RANDOM_URDFS:
+            raise ValueError(f"unknown object {object_id}: ids are 0..{NUM_RANDOM_URDFS - 1} (random_urdfs)")
+        if is_test_object(int(object_id)):
+            raise ValueError(
+                f"object {object_id} belongs to the held-out test split (ids ending in 0); "
+                "use objects='test' to evaluate on it"
+            )
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"object list has duplicates: {sorted(ids)}")
+    return tuple(int(i) for i in ids)
+

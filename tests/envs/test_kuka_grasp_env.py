@@ -1,0 +1,225 @@
+"""KukaGraspEnv: API conformance, spaces, determinism, feature semantics, splits, validation."""
+
+import numpy as np
+import pybullet as p
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from kuka_rl.envs import DEFAULT_OBJECT_IDS, KukaGraspEnv, test_split_ids, train_split_ids
+from kuka_rl.envs.scripted import scripted_action
+
+
+def run_episode(env, policy, seed):
+    obs, info = env.reset(seed=seed)
+    trajectory = [obs]
+    rewards = []
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        trajectory.append(obs)
+        rewards.append(reward)
+        done = terminated or truncated
+    return np.stack(trajectory), rewards, info
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"action_type": "discrete"},
+        {"height_hack": False},
+        {"height_hack": False, "action_type": "discrete"},
+        {"include_object_yaw": True},
+        {"observation": "image"},
+    ],
+    ids=["cont-hack", "disc-hack", "cont-nohack", "disc-nohack", "yaw", "image"],
+)
+def test_gymnasium_check_env(kwargs):
+    env = KukaGraspEnv(**kwargs)
+    try:
+        check_env(env, skip_render_check=True)
+    finally:
+        env.close()
+
+
+def test_action_spaces_follow_height_hack():
+    spaces = {}
+    for hack in (True, False):
+        for kind in ("continuous", "discrete"):
+            env = KukaGraspEnv(height_hack=hack, action_type=kind)
+            spaces[hack, kind] = env.action_space
+            env.close()
+    assert spaces[True, "continuous"].shape == (3,)
+    assert spaces[False, "continuous"].shape == (4,)
+    assert spaces[True, "discrete"].n == 7
+    assert spaces[False, "discrete"].n == 9
+
+
+def test_image_observation_shape():
+    env = KukaGraspEnv(observation="image")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (48, 48, 3) and obs.dtype == np.uint8
+    assert obs.std() > 0  # a real picture, not a blank frame
+    env.close()
+
+
+def test_same_seed_and_actions_give_same_episode(env):
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(8, 3))
+    other = KukaGraspEnv()
+
+    def actions_policy():
+        it = iter(actions)
+        return lambda obs: next(it)
+
+    a = run_episode(env, actions_policy(), seed=123)
+    run_episode(env, actions_policy(), seed=7)  # a different episode in between
+    b = run_episode(env, actions_policy(), seed=123)
+    c = run_episode(other, actions_policy(), seed=123)
+    other.close()
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[0], c[0])
+    assert a[1] == b[1] == c[1]
+
+
+def test_different_seeds_give_different_starts(env):
+    first, _ = env.reset(seed=1)
+    second, _ = env.reset(seed=2)
+    assert not np.array_equal(first, second)
+
+
+def test_feature_semantics_match_the_simulator(env):
+    obs, info = env.reset(seed=5)
+    obs, *_ = env.step(np.array([0.5, -0.3, 0.2]))
+    names = env.feature_names
+    ee = env.arm.end_effector_position()
+    obj = p.getBasePositionAndOrientation(env._object_uids[0], physicsClientId=env._client)[0]
+    f = dict(zip(names, obs, strict=True))
+    assert f["gripper_x"] == pytest.approx(ee[0], abs=1e-6)
+    assert f["gripper_z"] == pytest.approx(ee[2], abs=1e-6)
+    assert f["object_dx"] == pytest.approx(obj[0] - ee[0], abs=1e-6)
+    assert f["object_dy"] == pytest.approx(obj[1] - ee[1], abs=1e-6)
+    assert f["object_dz"] == pytest.approx(obj[2] - ee[2], abs=1e-6)
+    assert f["steps_left"] == pytest.approx(7 / 8)
+
+
+def test_feature_names_are_documented_and_required():
+    env = KukaGraspEnv(include_object_yaw=True)
+    names = env.feature_names
+    env.close()
+    for required in ("gripper_x", "gripper_y", "gripper_z", "gripper_yaw", "object_dx", "object_dy", "object_dz"):
+        assert required in names
+    assert "object_yaw_sin" in names and "object_yaw_cos" in names
+    assert len(names) == len(set(names))
+
+
+def test_info_carries_what_ger_needs(env):
+    obs, info = env.reset(seed=3)
+    assert info["object_id"] in DEFAULT_OBJECT_IDS
+    assert info["rel_x"] == pytest.approx(float(obs[env.feature_names.index("object_dx")]))
+    _, _, _, _, info = env.step(np.zeros(3))
+    assert set(info) >= {"object_id", "grasp_success", "rel_x", "rel_y", "rel_z"}
+
+
+def test_height_hack_lowers_gripper_every_step(env):
+    obs, _ = env.reset(seed=0)
+    z = [obs[2]]
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(3))
+        z.append(obs[2])
+    assert all(b < a - 0.03 for a, b in zip(z, z[1:], strict=False))
+
+
+def test_without_height_hack_the_policy_controls_height():
+    env = KukaGraspEnv(height_hack=False)
+    obs, _ = env.reset(seed=0)
+    z0 = obs[2]
+    for _ in range(3):
+        obs, *_ = env.step(np.array([0.0, 0.0, 0.0, 0.0]))
+    assert abs(obs[2] - z0) < 0.03  # dz = 0 holds the height
+    env.close()
+
+
+def test_episode_ends_within_max_steps_and_reward_is_binary(env):
+    rng = np.random.default_rng(1)
+    for seed in range(3):
+        _, rewards, _ = run_episode(env, lambda obs: rng.uniform(-1, 1, 3), seed)
+        assert len(rewards) <= 8
+        assert all(r in (0.0, 1.0) for r in rewards)
+
+
+def test_splits_are_disjoint_and_complete():
+    train, test = set(train_split_ids()), set(test_split_ids())
+    assert not train & test
+    assert len(train) == 900 and len(test) == 100
+    assert all(i % 10 == 0 for i in test)
+    assert set(DEFAULT_OBJECT_IDS) <= train
+
+
+def test_training_env_never_draws_test_objects(train_env):
+    test = set(test_split_ids())
+    seen = set()
+    for seed in range(40):
+        _, info = train_env.reset(seed=seed)
+        seen.add(info["object_id"])
+    assert seen and not seen & test
+
+
+def test_test_env_draws_only_test_objects():
+    env = KukaGraspEnv(objects="test")
+    ids = {env.reset(seed=s)[1]["object_id"] for s in range(10)}
+    env.close()
+    assert ids <= set(test_split_ids())
+
+
+def test_scripted_policy_beats_random(env):
+    episodes = 12
+    rng = np.random.default_rng(0)
+    scripted = sum(run_episode(env, scripted_action, 1000 + s)[1][-1] for s in range(episodes)) / episodes
+    random = sum(run_episode(env, lambda o: rng.uniform(-1, 1, 3), 1000 + s)[1][-1] for s in range(episodes))
+    random /= episodes
+    assert scripted >= 0.5
+    assert scripted >= random + 0.25
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"objects": [5000]}, "unknown object"),
+        ({"objects": [10]}, "held-out test split"),
+        ({"objects": "everything"}, "unknown object set"),
+        ({"objects": []}, "empty"),
+        ({"objects": [1, 1]}, "duplicates"),
+        ({"action_type": "joint"}, "unknown action_type"),
+        ({"observation": "depth"}, "unknown observation"),
+        ({"num_objects": 0}, "num_objects"),
+        ({"num_objects": 1.5}, "num_objects"),
+        ({"render_mode": "human"}, "render_mode"),
+    ],
+)
+def test_bad_constructor_arguments_raise_value_error(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        KukaGraspEnv(**kwargs)
+
+
+@pytest.mark.parametrize("action", [np.array([np.nan, 0, 0]), np.zeros(4), "left"])
+def test_bad_continuous_actions_raise_value_error(env, action):
+    env.reset(seed=0)
+    with pytest.raises(ValueError):
+        env.step(action)
+
+
+@pytest.mark.parametrize("action", [7, -1, 2.5])
+def test_bad_discrete_actions_raise_value_error(action):
+    env = KukaGraspEnv(action_type="discrete")
+    env.reset(seed=0)
+    with pytest.raises(ValueError):
+        env.step(action)
+    env.close()
+
+
+def test_num_objects_places_several_objects():
+    env = KukaGraspEnv(num_objects=3)
+    _, info = env.reset(seed=0)
+    assert len(info["object_ids"]) == 3 and len(env._object_uids) == 3
+    env.close()

@@ -1,0 +1,152 @@
+"""Neural networks shared by the agents.
+
+All networks are plain MLPs with ReLU hidden activations. The default hidden sizes, [400, 300], are the
+report's (section 4.1, taken from Lillicrap et al. 2015, "Continuous control with deep reinforcement
+learning", section 7); every agent uses them by default so that the algorithms are compared at equal size.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+DEFAULT_HIDDEN: tuple[int, ...] = (400, 300)
+
+# log(2), used by the numerically stable log|d tanh(u)/du| below.
+_LOG2 = 0.6931471805599453
+
+
+def mlp(
+    in_dim: int,
+    hidden_sizes: Sequence[int],
+    out_dim: int | None,
+    activation: type[nn.Module] = nn.ReLU,
+    final_init: float | None = None,
+) -> nn.Sequential:
+    """Linear -> activation stack. ``out_dim=None`` ends with the last hidden activation (a trunk).
+
+    ``final_init`` draws the last layer's weights and biases from U(-final_init, final_init), the
+    initialisation Lillicrap et al. (2015, section 7) use so that initial outputs are near zero.
+    """
+    layers: list[nn.Module] = []
+    last = in_dim
+    for size in hidden_sizes:
+        layers += [nn.Linear(last, size), activation()]
+        last = size
+    if out_dim is not None:
+        head = nn.Linear(last, out_dim)
+        if final_init is not None:
+            nn.init.uniform_(head.weight, -final_init, final_init)
+            nn.init.uniform_(head.bias, -final_init, final_init)
+        layers.append(head)
+    return nn.Sequential(*layers)
+
+
+class DeterministicActor(nn.Module):
+    """mu(s) = tanh(MLP(s)): a deterministic policy with actions in [-1, 1]^act_dim (DDPG, TD3)."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
+        final_init: float | None = None,
+    ) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, hidden_sizes, action_dim, final_init=final_init)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs))
+
+
+class QCritic(nn.Module):
+    """Q(s, a) = MLP([s, a]) -> shape (batch,).
+
+    The action joins the state at the input, as in Stable-Baselines3 and Fujimoto et al. (2018);
+    Lillicrap et al. fed it to the second layer. The report (section 4.1) does not say which.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
+        final_init: float | None = None,
+    ) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim + action_dim, hidden_sizes, 1, final_init=final_init)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
+
+
+class TwinQCritic(nn.Module):
+    """Two independent Q networks (clipped double-Q of TD3 and SAC)."""
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = DEFAULT_HIDDEN) -> None:
+        super().__init__()
+        self.q1 = QCritic(obs_dim, action_dim, hidden_sizes)
+        self.q2 = QCritic(obs_dim, action_dim, hidden_sizes)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.q1(obs, action), self.q2(obs, action)
+
+
+class DiscreteQNetwork(nn.Module):
+    """Q(s, .) = MLP(s) -> shape (batch, num_actions) (Double DQN)."""
+
+    def __init__(self, obs_dim: int, num_actions: int, hidden_sizes: Sequence[int] = DEFAULT_HIDDEN) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, hidden_sizes, num_actions)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+class TanhGaussianActor(nn.Module):
+    """SAC policy: a = tanh(u), u ~ N(mean(s), std(s)^2) (Haarnoja et al. 2018, appendix C).
+
+    log_std is clamped to [log_std_min, log_std_max] (-20, 2 in the authors' code) for stability.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
+        log_std_min: float = -20.0,
+        log_std_max: float = 2.0,
+    ) -> None:
+        super().__init__()
+        self.trunk = mlp(obs_dim, hidden_sizes, None)
+        last = hidden_sizes[-1] if len(hidden_sizes) else obs_dim
+        self.mean = nn.Linear(last, action_dim)
+        self.log_std = nn.Linear(last, action_dim)
+        self.log_std_min = log_std_min
+        self.log_std_max = log_std_max
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Returns (mean, log_std) of the pre-squash Gaussian."""
+        h = self.trunk(obs)
+        log_std = self.log_std(h).clamp(self.log_std_min, self.log_std_max)
+        return self.mean(h), log_std
+
+    def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
+        """tanh(mean): the action used for evaluation."""
+        return torch.tanh(self.forward(obs)[0])
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reparameterised sample a = tanh(mean + std * eps) and its log-probability, shape (batch,).
+
+        log pi(a|s) = log N(u) - sum log(1 - tanh(u)^2), with the stable form
+        log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)) (Haarnoja et al. 2018, eq. 21).
+        """
+        mean, log_std = self.forward(obs)
+        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+        u = mean + log_std.exp() * eps
+        # log N(u; mean, std) = -eps^2/2 - log_std - log(2 pi)/2, summed over action dims.
+        log_prob = (-0.5 * eps.pow(2) - log_std - 0.9189385332046727).sum(-1)
+        log_prob = log_prob - (2.0 * (_LOG2 - u - nn.functional.softplus(-2.0 * u))).sum(-1)
+        return torch.tanh(u), log_prob

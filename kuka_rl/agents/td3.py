@@ -1,0 +1,129 @@
+"""Twin Delayed DDPG (Fujimoto, van Hoof & Meger 2018, algorithm 1).
+
+Three changes to DDPG against Q overestimation:
+- clipped double Q:        y = r + gamma (1 - d) min_j Q'_j(s', a~)
+- target policy smoothing: a~ = clip(mu'(s') + clip(N(0, 0.2^2), -0.5, 0.5), -1, 1)
+- delayed updates:         the actor and the targets move once every ``policy_delay`` (2) critic updates.
+Both critics regress onto y (weights w_i from PER scale the loss). The TD error returned for PER is
+max_j |y - Q_j| (Fujimoto, Meger & Precup 2020, LAP).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from kuka_rl.agents.base import (
+    Agent,
+    BatchLike,
+    freeze,
+    make_adam,
+    polyak_update,
+    seeded_torch,
+    weighted_mean,
+)
+from kuka_rl.agents.networks import DEFAULT_HIDDEN, DeterministicActor, TwinQCritic
+from kuka_rl.agents.noise import make_noise
+
+
+@dataclass
+class TD3Config:
+    hidden_sizes: tuple[int, ...] = DEFAULT_HIDDEN  # Fujimoto et al. 2018 (and the report's 4.1)
+    actor_lr: float = 1e-3  # Fujimoto et al. 2018, appendix C
+    critic_lr: float = 1e-3  # Fujimoto et al. 2018
+    gamma: float = 0.99
+    tau: float = 0.005  # Fujimoto et al. 2018
+    policy_delay: int = 2  # Fujimoto et al. 2018
+    target_noise: float = 0.2  # target policy smoothing sigma, Fujimoto et al. 2018
+    target_noise_clip: float = 0.5  # Fujimoto et al. 2018
+    noise: str = "gaussian"  # exploration: "gaussian", "ou" or "none"
+    noise_sigma: float = 0.1  # Fujimoto et al. 2018 (the report's DDPG used 1.0)
+
+
+class TD3(Agent):
+    name = "td3"
+    discrete = False
+    Config = TD3Config
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        config: TD3Config | None = None,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        cfg = config or TD3Config()
+        if cfg.policy_delay < 1:
+            raise ValueError(f"policy_delay must be >= 1, got {cfg.policy_delay}")
+        super().__init__(obs_dim, action_dim, cfg, seed, device)
+        with seeded_torch(seed):
+            self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes)
+            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes)
+        self.actor.to(self.device)
+        self.critic.to(self.device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = make_adam(self.actor.parameters(), cfg.actor_lr)
+        self.critic_opt = make_adam(self.critic.parameters(), cfg.critic_lr)
+        self.noise = make_noise(cfg.noise, cfg.noise_sigma, self.rng)
+        self._critic_params = list(self.critic.parameters())
+        self._online = self._critic_params + list(self.actor.parameters())
+        self._target = list(self.critic_target.parameters()) + list(self.actor_target.parameters())
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        x, single = self._obs_tensor(obs)
+        action = self.actor(x).cpu().numpy()
+        if explore and self.noise is not None:
+            action = np.clip(action + self.noise(action.shape), -1.0, 1.0)
+        return action[0] if single else action
+
+    def update(self, batch: BatchLike) -> dict[str, Any]:
+        cfg = self.config
+        b = self._batch(batch)
+
+        with torch.no_grad():
+            eps = torch.randn(b.action.shape, generator=self.torch_rng, device=self.device)
+            eps = (eps * cfg.target_noise).clamp(-cfg.target_noise_clip, cfg.target_noise_clip)
+            next_action = (self.actor_target(b.next_obs) + eps).clamp(-1.0, 1.0)
+            next_q1, next_q2 = self.critic_target(b.next_obs, next_action)
+            y = b.reward + cfg.gamma * b.not_done * torch.minimum(next_q1, next_q2)
+        q1, q2 = self.critic(b.obs, b.action)
+        td1, td2 = y - q1, y - q2
+        critic_loss = weighted_mean(td1.square() + td2.square(), b.weights)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.num_updates += 1
+
+        names, values = ["critic_loss", "q_mean"], [critic_loss.detach(), q1.detach().mean()]
+        if self.num_updates % cfg.policy_delay == 0:
+            freeze(self._critic_params, True)
+            actor_loss = -self.critic.q1(b.obs, self.actor(b.obs)).mean()  # Fujimoto et al.: Q_1 only
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            freeze(self._critic_params, False)
+            polyak_update(self._target, self._online, cfg.tau)
+            names.append("actor_loss")
+            values.append(actor_loss.detach())
+        return self._results(names, values, torch.maximum(td1.detach().abs(), td2.detach().abs()))
+
+    def _saved_modules(self) -> dict[str, torch.nn.Module]:
+        return {
+            "actor": self.actor,
+            "critic": self.critic,
+            "actor_target": self.actor_target,
+            "critic_target": self.critic_target,
+        }
+
+    def _policy_modules(self) -> dict[str, torch.nn.Module]:
+        return {"actor": self.actor}
+
+    def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"actor": self.actor_opt, "critic": self.critic_opt}

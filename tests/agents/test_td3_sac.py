@@ -1,0 +1,116 @@
+"""TD3 (Fujimoto et al. 2018) and SAC (Haarnoja et al. 2018)."""
+
+import numpy as np
+import pytest
+import torch
+
+from kuka_rl.agents import AGENTS, SAC, TD3, Batch, SACConfig, TD3Config, make_agent
+
+
+def one_step_batch(rng: np.random.Generator, n: int = 128) -> Batch:
+    obs = np.ones((n, 1), np.float32)
+    action = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+    return Batch(obs, action, -((action[:, 0] - 0.5) ** 2), obs, np.ones(n, np.float32))
+
+
+def zero_linear(layer: torch.nn.Linear, action_weight: float = 0.0) -> None:
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.zero_()
+        layer.weight[:, -1] = action_weight
+
+
+def test_td3_clipped_double_q_target():
+    """Q'_1 = 2a, Q'_2 = 3a + 1, mu' = 0, no smoothing noise: y = r + gamma min(0, 1) = r."""
+    agent = TD3(1, 1, TD3Config(hidden_sizes=(), gamma=1.0, target_noise=0.0))
+    zero_linear(agent.actor_target.net[0])
+    zero_linear(agent.critic_target.q1.net[0], 2.0)
+    zero_linear(agent.critic_target.q2.net[0], 3.0)
+    with torch.no_grad():
+        agent.critic_target.q2.net[0].bias.fill_(1.0)
+    zero_linear(agent.critic.q1.net[0])
+    zero_linear(agent.critic.q2.net[0], 1.0)  # Q_2(s, a) = a
+    batch = Batch(
+        np.ones((2, 1), np.float32),
+        np.array([[0.5], [-0.25]], np.float32),
+        np.array([1.0, 2.0], np.float32),
+        np.ones((2, 1), np.float32),
+        np.zeros(2, np.float32),
+    )
+    info = agent.update(batch)
+    # y = r; |y - Q_1| = |r|, |y - Q_2| = |r - a|: the larger is reported (LAP).
+    np.testing.assert_allclose(info["td_errors"], [1.0, 2.25], rtol=1e-6)
+
+
+def test_td3_target_smoothing_noise_is_clipped():
+    """mu' = 0 and Q'(s', a) = a: y = a~ exposes the smoothing noise; sigma 100 must be clipped to 0.5."""
+    agent = TD3(1, 1, TD3Config(hidden_sizes=(), gamma=1.0, target_noise=100.0, target_noise_clip=0.5))
+    for layer in (agent.actor_target.net[0], agent.critic.q1.net[0], agent.critic.q2.net[0]):
+        zero_linear(layer)
+    zero_linear(agent.critic_target.q1.net[0], 1.0)
+    zero_linear(agent.critic_target.q2.net[0], 1.0)
+    n = 512
+    batch = Batch(
+        np.ones((n, 1), np.float32),
+        np.zeros((n, 1), np.float32),
+        np.zeros(n, np.float32),
+        np.ones((n, 1), np.float32),
+        np.zeros(n, np.float32),
+    )
+    td = agent.update(batch)["td_errors"]
+    assert td.max() <= 0.5 + 1e-6 and np.mean(td == np.float32(0.5)) > 0.95
+
+
+def test_td3_delays_the_actor_and_the_targets(rng, make_batch):
+    agent = TD3(3, 2, TD3Config(hidden_sizes=(8,), policy_delay=2))
+    actor0 = [p.clone() for p in agent.actor.parameters()]
+    target0 = [p.clone() for p in agent.critic_target.parameters()]
+    info = agent.update(make_batch(rng, 16, 3, 2))
+    assert "actor_loss" not in info
+    assert all(torch.equal(a, b) for a, b in zip(agent.actor.parameters(), actor0, strict=True))
+    assert all(torch.equal(a, b) for a, b in zip(agent.critic_target.parameters(), target0, strict=True))
+    info = agent.update(make_batch(rng, 16, 3, 2))
+    assert "actor_loss" in info
+    assert not any(torch.equal(a, b) for a, b in zip(agent.actor.parameters(), actor0, strict=True))
+    assert not any(torch.equal(a, b) for a, b in zip(agent.critic_target.parameters(), target0, strict=True))
+
+
+def test_sac_defaults_and_alpha_tuning(rng, make_batch):
+    agent = SAC(3, 2, SACConfig(hidden_sizes=(16,)))
+    assert agent.target_entropy == -2.0 and agent.alpha == pytest.approx(1.0)
+    for _ in range(5):
+        info = agent.update(make_batch(rng, 32, 3, 2))
+    # The initial policy (std ~ 1) has entropy far above -act_dim, so alpha must fall.
+    assert info["entropy"] > -2.0 and agent.alpha < 1.0
+    assert {"critic_loss", "actor_loss", "alpha", "alpha_loss", "entropy", "td_errors"} <= set(info)
+    fixed = SAC(3, 2, SACConfig(hidden_sizes=(16,), autotune=False, init_alpha=0.2))
+    fixed.update(make_batch(rng, 32, 3, 2))
+    assert fixed.alpha == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("name", [n for n, cls in AGENTS.items() if not cls.discrete])
+def test_continuous_act_shapes_bounds_and_exploration(name):
+    agent = make_agent(name, 4, 3, hidden_sizes=[16])
+    obs = np.random.default_rng(0).standard_normal((64, 4)).astype(np.float32) * 10
+    greedy = agent.act(obs, explore=False)
+    np.testing.assert_array_equal(greedy, agent.act(obs, explore=False))
+    explored = agent.act(obs, explore=True)
+    for a in (greedy, explored):
+        assert a.shape == (64, 3) and a.dtype == np.float32 and np.all(np.abs(a) <= 1.0)
+    assert not np.array_equal(explored, greedy)
+    assert agent.act(obs[0], explore=True).shape == (3,)
+    with pytest.raises(ValueError, match="obs must have shape"):
+        agent.act(np.zeros(5, np.float32))
+
+
+@pytest.mark.parametrize(
+    ("name", "hyperparams"),
+    [("td3", {"actor_lr": 3e-4}), ("sac", {"autotune": False, "init_alpha": 0.01})],
+)
+def test_learns_a_one_step_bandit(name, hyperparams):
+    """reward = -(a - 0.5)^2; SAC with a small fixed alpha so that entropy does not pull the mean."""
+    agent = make_agent(name, 1, 1, seed=0, hidden_sizes=[64, 64], **hyperparams)
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        agent.update(one_step_batch(rng))
+    assert abs(float(agent.act(np.ones(1, np.float32), explore=False)[0]) - 0.5) < 0.1

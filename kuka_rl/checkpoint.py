@@ -1,0 +1,260 @@
+"""Checkpoints: agent tensors in safetensors, everything else in a JSON sidecar; no pickle.
+
+A checkpoint is a directory::
+
+    checkpoint.json                 sidecar: format, config, counters, GER fit, RNG states, file list + SHA-256
+    agent-<tag>.safetensors         Agent.state_dict() (networks, targets, optimizers, agent RNGs)
+    replay-<tag>.safetensors        optional: ReplayBuffer.state_dict() (numpy arrays)
+
+Writes are atomic: each file goes to a temporary file in the same directory, is fsynced and moved into
+place with ``os.replace``. The data files carry a fresh tag and the sidecar is written last, so the
+sidecar is the commit point: a crash leaves either the old checkpoint or the new one, never a mix.
+Files no longer named by the sidecar are removed afterwards. ``load_checkpoint`` checks that every
+named file exists, has the recorded size and SHA-256, and parses; errors say which file is wrong.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.numpy import load_file as load_numpy
+from safetensors.numpy import save as save_numpy_bytes
+from safetensors.torch import load_file as load_torch
+from safetensors.torch import save as save_torch_bytes
+
+FORMAT = "kuka_rl.checkpoint"
+VERSION = 1
+SIDECAR = "checkpoint.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, incomplete, corrupt or inconsistent."""
+
+
+@dataclasses.dataclass
+class Checkpoint:
+    """What ``load_checkpoint`` returns. ``meta`` is the sidecar's JSON (config, counters, ger, rng, ...)."""
+
+    path: Path
+    meta: dict[str, Any]
+    agent_state: dict[str, torch.Tensor]
+    buffer_state: dict[str, np.ndarray] | None
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return self.meta["config"]
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return self.meta["counters"]
+
+
+# --------------------------------------------------------------------------------- atomic writes
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same dir, fsync, os.replace, fsync dir)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _json_safe(value: Any) -> Any:
+    """Round-trips through JSON; raises CheckpointError naming what is not JSON-safe."""
+    try:
+        return json.loads(json.dumps(value, allow_nan=True))
+    except TypeError as error:
+        raise CheckpointError(f"checkpoint metadata is not JSON-serialisable: {error}") from None
+
+
+# ------------------------------------------------------------------------------------------ save
+
+
+def save_checkpoint(
+    directory: str | Path,
+    agent_state: Mapping[str, torch.Tensor],
+    *,
+    config: Mapping[str, Any],
+    counters: Mapping[str, int],
+    agent_hparams: Mapping[str, Any] | None = None,
+    ger: Mapping[str, Any] | None = None,
+    rng: Mapping[str, Any] | None = None,
+    buffer_state: Mapping[str, np.ndarray] | None = None,
+    buffer_meta: Mapping[str, Any] | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Writes a checkpoint into ``directory`` (created if needed) and returns the sidecar path.
+
+    ``agent_state`` is ``Agent.state_dict()``; ``buffer_state`` is ``ReplayBuffer.state_dict()`` (optional,
+    stored in its own file); ``buffer_meta`` describes how to rebuild that buffer (class, capacity, ...).
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    tag = f"{int(counters.get('episode', 0)):09d}-{time.time_ns() % 10**9:09d}"
+    files: dict[str, dict[str, Any]] = {}
+
+    agent_bytes = save_torch_bytes({k: v.detach().contiguous() for k, v in agent_state.items()})
+    files["agent"] = _write_data(directory, f"agent-{tag}.safetensors", agent_bytes)
+    if buffer_state is not None:
+        arrays = {k: np.array(v, order="C") for k, v in buffer_state.items()}  # keeps 0-d arrays 0-d
+        files["replay"] = _write_data(directory, f"replay-{tag}.safetensors", save_numpy_bytes(arrays))
+
+    meta = {
+        "format": FORMAT,
+        "version": VERSION,
+        "created_unix": time.time(),
+        "files": files,
+        "config": dict(config),
+        "counters": {k: int(v) for k, v in counters.items()},
+        "agent_hparams": dict(agent_hparams or {}),
+        "ger": None if ger is None else dict(ger),
+        "rng": dict(rng or {}),
+        "buffer_meta": None if buffer_meta is None else dict(buffer_meta),
+        "extra": dict(extra or {}),
+    }
+    meta = _json_safe(meta)
+    sidecar = directory / SIDECAR
+    atomic_write_bytes(sidecar, json.dumps(meta, indent=1, sort_keys=True).encode())
+    keep = {SIDECAR, *(f["name"] for f in files.values())}
+    for old in directory.glob("*.safetensors"):
+        if old.name not in keep and old.name.startswith(("agent-", "replay-")):
+            old.unlink(missing_ok=True)
+    return sidecar
+
+
+def _write_data(directory: Path, name: str, data: bytes) -> dict[str, Any]:
+    atomic_write_bytes(directory / name, data)
+    return {"name": name, "bytes": len(data), "sha256": _sha256(data)}
+
+
+# ------------------------------------------------------------------------------------------ load
+
+
+def resolve_checkpoint_dir(path: str | Path) -> Path:
+    """Accepts a checkpoint directory, its sidecar file, or a run directory holding ``checkpoint/``."""
+    path = Path(path)
+    if path.is_file() and path.name == SIDECAR:
+        return path.parent
+    if (path / SIDECAR).is_file():
+        return path
+    if (path / "checkpoint" / SIDECAR).is_file():
+        return path / "checkpoint"
+    if not path.exists():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    raise CheckpointError(f"no checkpoint in {str(path)!r}: {SIDECAR} is missing")
+
+
+def load_checkpoint(path: str | Path, *, load_buffer: bool = True) -> Checkpoint:
+    """Reads and validates a checkpoint; raises ``CheckpointError`` naming the missing or corrupt file."""
+    directory = resolve_checkpoint_dir(path)
+    sidecar = directory / SIDECAR
+    try:
+        meta = json.loads(sidecar.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CheckpointError(f"checkpoint sidecar {str(sidecar)!r} is unreadable or corrupt: {error}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CheckpointError(f"{str(sidecar)!r} is not a kuka_rl checkpoint sidecar")
+    if meta.get("version") != VERSION:
+        raise CheckpointError(f"{str(sidecar)!r} has version {meta.get('version')!r}; this kuka_rl reads {VERSION}")
+    for key in ("files", "config", "counters"):
+        if key not in meta:
+            raise CheckpointError(f"{str(sidecar)!r} lacks {key!r}")
+    files = meta["files"]
+    if "agent" not in files:
+        raise CheckpointError(f"{str(sidecar)!r} names no agent file")
+
+    agent_state = _read_data(directory, files["agent"], load_torch)
+    buffer_state = None
+    if load_buffer and "replay" in files:
+        buffer_state = _read_data(directory, files["replay"], load_numpy)
+    return Checkpoint(path=directory, meta=meta, agent_state=agent_state, buffer_state=buffer_state)
+
+
+def _read_data(directory: Path, entry: Mapping[str, Any], loader: Any) -> dict[str, Any]:
+    file = directory / str(entry.get("name", ""))
+    if not file.is_file():
+        raise CheckpointError(f"checkpoint file {str(file)!r} is missing")
+    data = file.read_bytes()
+    if len(data) != entry.get("bytes") or _sha256(data) != entry.get("sha256"):
+        raise CheckpointError(
+            f"checkpoint file {str(file)!r} is corrupt or does not belong to this checkpoint "
+            f"(size/SHA-256 differ from {SIDECAR})"
+        )
+    try:
+        return loader(str(file))
+    except (SafetensorError, OSError, ValueError) as error:  # pragma: no cover - hash already matched
+        raise CheckpointError(f"checkpoint file {str(file)!r} cannot be parsed: {error}") from None
+
+
+def restore_agent(checkpoint: Checkpoint, device: str = "cpu") -> Any:
+    """Rebuilds the agent from the sidecar's ``agent_hparams`` and loads its saved state."""
+    from kuka_rl.agents import make_agent
+
+    hp = dict(checkpoint.meta.get("agent_hparams") or {})
+    if "name" not in hp:
+        raise CheckpointError(f"{str(checkpoint.path / SIDECAR)!r} lacks agent_hparams")
+    name, obs_dim, action_dim, seed = hp.pop("name"), hp.pop("obs_dim"), hp.pop("action_dim"), hp.pop("seed")
+    agent = make_agent(name, obs_dim, action_dim, seed=seed, device=device, **hp)
+    try:
+        agent.load_state_dict(checkpoint.agent_state)
+    except (KeyError, RuntimeError) as error:
+        raise CheckpointError(f"agent state in {str(checkpoint.path)!r} does not fit agent {name!r}: {error}") from None
+    return agent
+
+
+# ------------------------------------------------------------------------------------ RNG helpers
+
+
+def numpy_rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    """JSON-safe bit generator state (Python ints are exact in JSON via json's big-int support)."""
+    return _json_safe(rng.bit_generator.state)
+
+
+def set_numpy_rng_state(rng: np.random.Generator, state: Mapping[str, Any]) -> None:
+    rng.bit_generator.state = dict(state)
+
+
+def torch_rng_state() -> list[int]:
+    return torch.get_rng_state().tolist()
+
+
+def set_torch_rng_state(state: list[int]) -> None:
+    torch.set_rng_state(torch.tensor(state, dtype=torch.uint8))

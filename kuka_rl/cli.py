@@ -79,6 +79,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise ValueError(f"--resume: no checkpoint in {str(out)!r}")
     if not args.resume and (out / "checkpoint").exists():
         raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
+    if args.resume:
+        print(f"resuming {out}: the run's saved config is used (--config, --seed and --set are not applied); "
+              "--episodes counts episodes to add", file=sys.stderr)
     result = train(config, out, episodes=args.episodes, resume=args.resume)
     print(f"{config.learner.method}: {result.episodes} episodes, {result.env_steps} env steps, "
           f"{result.updates} updates; success {result.success_rate:.3f} this session; run in {result.out}")

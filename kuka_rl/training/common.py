@@ -1,0 +1,107 @@
+"""Pieces the trainer, the evaluator and the burn-in collector share: env, obs layout, burn-in files."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from safetensors import SafetensorError
+from safetensors.numpy import load as load_numpy_bytes
+from safetensors.numpy import save as save_numpy_bytes
+
+from kuka_rl.checkpoint import atomic_write_bytes
+from kuka_rl.config import Config
+from kuka_rl.envs import KukaGraspEnv
+from kuka_rl.replay import goal_conditioned, goal_feature_names
+
+BURN_IN_FORMAT = "kuka_rl.burn_in"
+TRANSITION_KEYS = ("obs", "action", "reward", "next_obs", "done", "object_id")
+
+
+def make_env(config: Config, objects: str | None = None) -> KukaGraspEnv:
+    """The env a config describes; ``objects`` overrides the object set (evaluation splits)."""
+    s = config.sim
+    return KukaGraspEnv(
+        height_hack=s.height_hack,
+        action_type=s.action_type,
+        objects=s.objects if objects is None else objects,
+        num_objects=s.num_objects,
+        include_object_yaw=s.include_object_yaw,
+    )
+
+
+def goal_columns(env: KukaGraspEnv) -> list[int]:
+    """Feature columns of the achieved goal / relative position: (dx, dy), or (dx, dy, dz) without the hack."""
+    return [env.feature_names.index(n) for n in goal_feature_names(env.height_hack)]
+
+
+def agent_obs(config: Config, obs: np.ndarray, goal_dim: int) -> np.ndarray:
+    """What the agent sees: the features, with the real goal (the origin) appended when HER is on."""
+    if config.learner.her:
+        return goal_conditioned(obs, np.zeros(goal_dim, dtype=np.float32))
+    return np.asarray(obs, dtype=np.float32)
+
+
+def action_spec(env: KukaGraspEnv) -> tuple[int, tuple[int, ...], type]:
+    """(action_dim or number of actions, per-transition action shape, dtype) for agent and buffer."""
+    if env.action_type == "discrete":
+        return int(env.action_space.n), (), np.int64
+    return int(env.action_space.shape[0]), tuple(env.action_space.shape), np.float32
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """A distinct, reproducible env seed per (run seed, episode): resume replays the same sequence."""
+    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95 % by default)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+# ---------------------------------------------------------------------------------- burn-in files
+
+
+def save_burn_in(path: str | Path, transitions: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    """Transitions (keys ``TRANSITION_KEYS``, features without any HER goal) + JSON metadata, atomically."""
+    arrays = {k: np.array(transitions[k], order="C") for k in TRANSITION_KEYS}
+    info = {"format": BURN_IN_FORMAT, "meta": json.dumps(meta)}
+    atomic_write_bytes(path, save_numpy_bytes(arrays, metadata=info))
+
+
+def load_burn_in(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"burn-in file {str(path)!r} does not exist")
+    data = path.read_bytes()
+    try:
+        arrays = load_numpy_bytes(data)
+        header_len = int.from_bytes(data[:8], "little")
+        header = json.loads(data[8 : 8 + header_len])
+        info = header.get("__metadata__", {})
+    except (SafetensorError, ValueError, UnicodeDecodeError) as error:
+        raise ValueError(f"burn-in file {str(path)!r} is corrupt: {error}") from None
+    if info.get("format") != BURN_IN_FORMAT or set(arrays) != set(TRANSITION_KEYS):
+        raise ValueError(f"{str(path)!r} is not a kuka_rl burn-in file")
+    return arrays, json.loads(info["meta"])
+
+
+def check_burn_in_fits(meta: dict[str, Any], config: Config, feature_names: tuple[str, ...]) -> None:
+    """Burn-in transitions must come from the same observation and action layout."""
+    want = {"feature_names": list(feature_names), "action_type": config.sim.action_type,
+            "height_hack": config.sim.height_hack}
+    for key, value in want.items():
+        if meta.get(key) != value:
+            raise ValueError(
+                f"key 'learner_node.burn_in_file': burn-in was collected with {key}={meta.get(key)!r}, "
+                f"this run has {value!r}"
+            )

@@ -1,0 +1,124 @@
+"""Evaluation (no exploration) and success burn-in collection (report §4.4) with a saved agent."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kuka_rl.checkpoint import load_checkpoint, restore_agent
+from kuka_rl.config import config_from_dict
+from kuka_rl.replay import goal_feature_names
+from kuka_rl.training.common import (
+    TRANSITION_KEYS,
+    agent_obs,
+    episode_seed,
+    goal_columns,
+    make_env,
+    save_burn_in,
+    wilson_interval,
+)
+
+EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes never reuse training episodes' seeds
+
+
+@dataclass
+class EvalResult:
+    episodes: int
+    successes: int
+    per_object: dict[int, tuple[int, int]] = field(default_factory=dict)  # id -> (successes, episodes)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.episodes if self.episodes else 0.0
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(self.successes, self.episodes)
+
+    def report(self) -> str:
+        lo, hi = self.interval
+        lines = [f"success rate {self.success_rate:.3f} ({self.successes}/{self.episodes}), "
+                 f"Wilson 95% interval [{lo:.3f}, {hi:.3f}]", "per object (id: successes/episodes):"]
+        for obj, (s, n) in sorted(self.per_object.items()):
+            lines.append(f"  {obj:4d}: {s}/{n} = {s / n:.2f}")
+        return "\n".join(lines)
+
+
+def _load(checkpoint_path: str | Path) -> tuple[Any, Any]:
+    ckpt = load_checkpoint(checkpoint_path, load_buffer=False)
+    config = config_from_dict(ckpt.config, source=str(ckpt.path))
+    return config, restore_agent(ckpt)
+
+
+def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 100, seed: int = 0) -> EvalResult:
+    """Greedy policy (``explore=False``) on the ``split`` objects ("train", "test", "default")."""
+    config, agent = _load(checkpoint_path)
+    env = make_env(config, objects=split)
+    goal_dim = len(goal_feature_names(env.height_hack))
+    counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
+    successes = 0
+    try:
+        for episode in range(episodes):
+            obs, info = env.reset(seed=episode_seed(seed + EVAL_SEED_OFFSET, episode))
+            agent.reset()
+            done = False
+            while not done:
+                action = agent.act(agent_obs(config, obs, goal_dim), explore=False)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            ok = int(bool(info["grasp_success"]))
+            successes += ok
+            counts[int(info["object_id"])][0] += ok
+            counts[int(info["object_id"])][1] += 1
+    finally:
+        env.close()
+    return EvalResult(episodes, successes, {k: (v[0], v[1]) for k, v in counts.items()})
+
+
+def collect_burn_in(
+    checkpoint_path: str | Path, transitions: int, out: str | Path, *, explore: bool = False, seed: int = 0
+) -> dict[str, Any]:
+    """Runs the saved agent until ``transitions`` transitions are collected and saves them (report §4.4).
+
+    Transitions are stored without a HER goal; the trainer gives them priority = reward under PER.
+    Returns a summary (transitions, episodes, successes).
+    """
+    config, agent = _load(checkpoint_path)
+    env = make_env(config)
+    goal_dim = len(goal_columns(env))
+    data: dict[str, list] = {k: [] for k in TRANSITION_KEYS}
+    episodes = successes = 0
+    try:
+        while len(data["reward"]) < transitions:
+            obs, info = env.reset(seed=episode_seed(seed + 2 * EVAL_SEED_OFFSET, episodes))
+            agent.reset()
+            done = False
+            while not done:
+                action = agent.act(agent_obs(config, obs, goal_dim), explore=explore)
+                next_obs, reward, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+                for key, value in (("obs", obs), ("action", action), ("reward", reward), ("next_obs", next_obs),
+                                   ("done", float(terminated)), ("object_id", info["object_id"])):
+                    data[key].append(value)
+                obs = next_obs
+            episodes += 1
+            successes += int(bool(info["grasp_success"]))
+    finally:
+        env.close()
+    arrays = {
+        "obs": np.asarray(data["obs"], np.float32)[:transitions],
+        "action": np.asarray(data["action"], np.int64 if config.discrete else np.float32)[:transitions],
+        "reward": np.asarray(data["reward"], np.float32)[:transitions],
+        "next_obs": np.asarray(data["next_obs"], np.float32)[:transitions],
+        "done": np.asarray(data["done"], np.float32)[:transitions],
+        "object_id": np.asarray(data["object_id"], np.int64)[:transitions],
+    }
+    meta = {"feature_names": list(env.feature_names), "action_type": config.sim.action_type,
+            "height_hack": config.sim.height_hack, "episodes": episodes, "successes": successes,
+            "checkpoint": str(checkpoint_path), "explore": explore}
+    save_burn_in(out, arrays, meta)
+    return {"transitions": int(len(arrays["reward"])), "episodes": episodes, "successes": successes}

@@ -1,0 +1,43 @@
+"""Plots: report figures are written as PNG files from progress.csv."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from kuka_rl.plots import moving_average, plot_runs
+from kuka_rl.training import CSV_COLUMNS
+
+
+def _fake_run(directory, n=50, seed=0):
+    directory.mkdir()
+    rng = np.random.default_rng(seed)
+    with (directory / "progress.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
+        w.writeheader()
+        for e in range(1, n + 1):
+            s = int(rng.random() < e / n)
+            w.writerow({"episode": e, "reward": s, "success": s, "object_id": e % 4, "final_rel_x": rng.normal(0, .01),
+                        "final_rel_y": rng.normal(0, .01), "final_rel_z": -0.2, "intrinsic_reward": s,
+                        "extrinsic_reward": rng.random() * 3, "critic_loss": "", "actor_loss": "", "exploration": 1.0,
+                        "steps": 7, "env_steps": 7 * e, "updates": 0})
+
+
+def test_plot_writes_pngs(tmp_path):
+    _fake_run(tmp_path / "ddpg")
+    _fake_run(tmp_path / "ddpg_per_ger", seed=1)
+    paths = plot_runs([tmp_path / "ddpg", tmp_path / "ddpg_per_ger"], tmp_path / "out", window=10)
+    names = sorted(p.name for p in paths)
+    assert names == sorted(["training_curves.png", "ddpg_objects.png", "ddpg_rewards.png",
+                            "ddpg_per_ger_objects.png", "ddpg_per_ger_rewards.png"])
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plot_errors(tmp_path):
+    with pytest.raises(ValueError, match="no progress.csv"):
+        plot_runs([tmp_path / "missing"], tmp_path / "out")
+
+
+def test_moving_average():
+    np.testing.assert_allclose(moving_average(np.array([1.0, 0.0, 1.0, 1.0]), 2), [1.0, 0.5, 0.5, 1.0])

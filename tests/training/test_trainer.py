@@ -1,0 +1,172 @@
+"""The trainer end to end on tiny settings: every method trains, resumes, and writes its logs."""
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from kuka_rl.checkpoint import load_checkpoint
+from kuka_rl.config import METHODS, load_config, method_config_path
+from kuka_rl.replay import PrioritizedReplayBuffer
+from kuka_rl.training import CSV_COLUMNS, Trainer, train
+from kuka_rl.training.common import save_burn_in, wilson_interval
+
+torch.set_num_threads(1)
+
+TINY = {
+    "learner_node.batch_size": 4,
+    "learner_node.warmup_steps": 3,
+    "learner_node.buffer_capacity": 500,
+    "learner_node.checkpoint_every": 1,
+    "learner_node.ger_min_successes": 2,
+    "learner_node.ger_refit_every": 1,
+    "learner_node.tensorboard": False,
+    "learner_node.agent_params.hidden_sizes": [8],
+}
+
+
+def tiny(method, **extra):
+    return load_config(method_config_path(method), {**TINY, **extra})
+
+
+def _rows(run):
+    with (run / "progress.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_each_method_trains_one_episode(method, tmp_path):
+    result = train(tiny(method), tmp_path, episodes=1, progress=False)
+    assert result.episodes == 1 and result.env_steps >= 1
+    rows = _rows(tmp_path)
+    assert len(rows) == 1 and tuple(rows[0]) == CSV_COLUMNS
+    assert load_checkpoint(tmp_path / "checkpoint").counters["episode"] == 1
+    assert (tmp_path / "config.yaml").is_file()
+
+
+def test_learning_updates_and_per_priorities(tmp_path):
+    config = tiny("ddpg_per", **{"learner_node.tensorboard": True, "learner_node.updates_per_step": 2.0})
+    trainer = Trainer(config, tmp_path, progress=False)
+    try:
+        result = trainer.train(2)
+        # episode 1 fills the buffer (transitions are stored at the episode's end); episode 2 learns at 2 per step
+        assert result.updates == 2 * int(_rows(tmp_path)[1]["steps"]) and trainer.updates == result.updates
+        assert isinstance(trainer.buffer, PrioritizedReplayBuffer)
+        assert np.any(trainer.buffer.priorities != 1.0)  # refreshed from TD errors
+        assert _rows(tmp_path)[-1]["critic_loss"] != ""
+        assert any((tmp_path / "tb").iterdir())
+    finally:
+        trainer.close()
+
+
+def test_resume_continues_counters_and_buffer(tmp_path):
+    first = train(tiny("ddpg_per_ger"), tmp_path, episodes=2, progress=False)
+    size_before = load_checkpoint(tmp_path).meta["buffer_meta"]["size"]
+    trainer = Trainer(tiny("ddpg_per_ger"), tmp_path, resume=True, progress=False)
+    try:
+        assert trainer.episode == 2 and trainer.env_steps == first.env_steps and trainer.updates == first.updates
+        assert len(trainer.buffer) == size_before
+        second = trainer.train(1)
+    finally:
+        trainer.close()
+    assert second.episodes == 3 and second.env_steps > first.env_steps
+    assert [int(r["episode"]) for r in _rows(tmp_path)] == [1, 2, 3]
+    assert load_checkpoint(tmp_path).counters["episode"] == 3
+    # exact: 2 + resume + 1 episodes log the same as 3 episodes straight (RNGs, buffer, agent restored)
+    train(tiny("ddpg_per_ger"), tmp_path / "straight", episodes=3, progress=False)
+    assert _rows(tmp_path / "straight") == _rows(tmp_path)
+
+
+def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="does not exist|missing"):
+        Trainer(tiny("ddpg"), tmp_path / "none", resume=True, progress=False)
+
+
+def _fake_rewarded(trainer, n=6):
+    rng = np.random.default_rng(0)
+    d = trainer.obs_dim
+    cols = trainer.goal_cols
+    next_obs = rng.normal(0, 0.02, (n, d)).astype(np.float32)
+    batch = {"obs": rng.normal(0, 0.02, (n, d)).astype(np.float32),
+             "action": rng.uniform(-1, 1, (n, 3)).astype(np.float32), "reward": np.ones(n, np.float32),
+             "next_obs": next_obs, "done": np.ones(n, np.float32), "object_id": np.full(n, 3),
+             "extrinsic": np.zeros(n, np.float32)}
+    trainer.buffer.add_batch(batch)
+    return next_obs[:, cols]
+
+
+@pytest.mark.parametrize("method", ["ddpg_per_ger", "ddpg_per_ger_potential"])
+def test_prior_ger_fits_from_first_successes_and_relabels_buffer(method, tmp_path):
+    trainer = Trainer(tiny(method), tmp_path, progress=False)
+    try:
+        trainer.train(1)
+        assert trainer.ger.pooled is None and np.all(trainer.buffer.as_dict()["extrinsic"] == 0)
+        trainer.success_log = [(3, [0.01, -0.01]), (3, [0.0, 0.02]), (4, [-0.01, 0.0])]
+        trainer._maybe_fit_ger()
+        assert trainer.ger.pooled is not None and trainer.ger.params_for(3) is not None
+        assert np.any(trainer.buffer.as_dict()["extrinsic"] != 0)
+        trainer.train(1)
+        assert _rows(tmp_path)[-1]["extrinsic_reward"] != "0.0"
+    finally:
+        trainer.close()
+
+
+def test_from_scratch_ger_refits_from_buffer(tmp_path):
+    trainer = Trainer(tiny("ddpg_per_ger_scratch"), tmp_path, progress=False)
+    try:
+        trainer.train(1)
+        assert trainer.ger.pooled is None
+        _fake_rewarded(trainer)
+        trainer.episode += 1
+        trainer._maybe_fit_ger()
+        assert trainer.ger.last_fit_episode == trainer.episode and trainer.ger.counts == {3: 6}
+        ext = trainer.buffer.as_dict()["extrinsic"]
+        assert np.all(ext[-6:] > 0) and np.all(ext <= 1.0)
+    finally:
+        trainer.close()
+
+
+def _burn_in_file(tmp_path, config):
+    from kuka_rl.envs.features import feature_names
+
+    names = feature_names(config.sim.include_object_yaw)
+    rng = np.random.default_rng(1)
+    n = 12
+    data = {"obs": rng.normal(0, 0.02, (n, len(names))).astype(np.float32),
+            "action": rng.uniform(-1, 1, (n, 3)).astype(np.float32),
+            "reward": (np.arange(n) % 3 == 0).astype(np.float32),
+            "next_obs": rng.normal(0, 0.02, (n, len(names))).astype(np.float32),
+            "done": (np.arange(n) % 3 == 0).astype(np.float32), "object_id": np.full(n, 5)}
+    path = tmp_path / "burn_in.safetensors"
+    save_burn_in(path, data, {"feature_names": list(names), "action_type": "continuous", "height_hack": True})
+    return path, data
+
+
+def test_burn_in_file_seeds_buffer_and_ger(tmp_path):
+    path, data = _burn_in_file(tmp_path, tiny("ddpg_per_ger"))
+    config = tiny("ddpg_per_ger", **{"learner_node.burn_in_file": str(path), "learner_node.burn_in_transitions": 10})
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    try:
+        assert len(trainer.buffer) == 10
+        assert trainer.ger.pooled is not None  # fitted from the burn-in successes
+        stored = trainer.buffer.as_dict()
+        expected = np.clip(stored["reward"] + stored["extrinsic"], 0.01, 2.0)  # priority = reward (+ R_g)
+        np.testing.assert_allclose(trainer.buffer.priorities, expected, rtol=1e-6)
+    finally:
+        trainer.close()
+    potential = tiny("ddpg_per_ger_potential", **{"learner_node.burn_in_file": str(path)})
+    trainer = Trainer(potential, tmp_path / "run_potential", progress=False)
+    try:
+        assert len(trainer.buffer) == 12 and np.all(trainer.buffer.priorities >= 0.01)
+    finally:
+        trainer.close()
+    bad = tiny("ddpg_per_ger_yaw", **{"learner_node.burn_in_file": str(path)})
+    with pytest.raises(ValueError, match="burn_in_file"):
+        Trainer(bad, tmp_path / "run2", progress=False)
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(7, 10)
+    assert lo == pytest.approx(0.3968, abs=1e-3) and hi == pytest.approx(0.8922, abs=1e-3)
+    assert wilson_interval(0, 0) == (0.0, 1.0)

@@ -97,6 +97,8 @@ class LearnerConfig:
     ger_dim: int = 2  # 2 with the height hack (report §4.5), 3 without (report §7)
     ger_min_successes: int = 5  # kuka_rl.rewards.DEFAULT_MIN_SUCCESSES
     ger_refit_every: int = 100  # from_scratch: the report's N (kuka_rl.rewards.DEFAULT_REFIT_EVERY)
+    # from_scratch: random burn-in until every object has a success (report §7), at most this many episodes
+    ger_burn_in_max_episodes: int = 2_000
     burn_in_file: str = ""  # replay buffer saved by `kuka_rl burn-in` (report §4.4); "" = none
     burn_in_transitions: int = 10_000  # report §4.4
     checkpoint_every: int = 1_000  # episodes
@@ -292,6 +294,8 @@ def validate(config: Config, source: str = "config") -> None:
                  f"must be {want} with sim_node.height_hack={s.height_hack} (report §4.5, §7)")
     _require(lr.ger_min_successes >= 2, source, "learner_node.ger_min_successes",
              f"must be >= 2, got {lr.ger_min_successes}")
+    _require(lr.ger_burn_in_max_episodes >= 0, source, "learner_node.ger_burn_in_max_episodes",
+             f"must be >= 0, got {lr.ger_burn_in_max_episodes}")
     _require(not (lr.her and config.ger_enabled), source, "learner_node.her",
              "cannot be combined with learner_node.ger_mode (HER changes the observation the GER reads)")
     if lr.burn_in_file:

@@ -29,8 +29,10 @@ When the GER is fitted:
   stored transitions.
 - ``from_scratch`` (report §7): at the start if the buffer holds rewarded transitions, then every
   ``ger_refit_every`` episodes, from the buffer's rewarded (R > 0) transitions; buffer extrinsic terms
-  are recomputed (``buffer.set_extrinsic``). Learning is not held back until every object has a
-  success: objects without their own fit use the pooled fit (``GaussianExtrinsicReward``).
+  are recomputed (``buffer.set_extrinsic``). Without a burn-in file, the run first burns in with random
+  actions and no learning until every training object has a success (the report's assumption), or
+  for at most ``ger_burn_in_max_episodes`` episodes (objects still without a success then use the
+  pooled fit); the first fit happens when that burn-in ends.
 - ``potential``: like ``prior``; the stored term is the potential-based shaping.
 """
 
@@ -137,6 +139,8 @@ class Trainer:
                 dim=lc.ger_dim, mode=lc.ger_mode, min_successes=lc.ger_min_successes, refit_every=lc.ger_refit_every,
             )
         self.success_log: list[tuple[int, list[float]]] = []  # (object id, final relative position)
+        # report §7: GER from scratch burns in until every object has a success
+        self.scratch_burn_in = bool(self.ger is not None and lc.ger_mode == "from_scratch" and not lc.burn_in_file)
 
         # ---- counters and RNG ----
         self.rng = np.random.default_rng(lc.seed)  # warm-up actions, HER "future"
@@ -195,7 +199,7 @@ class Trainer:
         done = False
         while not done:
             # 1. act
-            if self.env_steps < lc.warmup_steps:
+            if self.env_steps < lc.warmup_steps or self.scratch_burn_in:
                 action = self._random_action()
             else:
                 action = self.agent.act(agent_obs(self.config, obs, self.goal_dim), explore=self.config.actor.explore)
@@ -255,7 +259,19 @@ class Trainer:
         return self.rng.uniform(-1.0, 1.0, self.action_shape).astype(np.float32)
 
     def _learning_started(self) -> bool:
-        return self.env_steps >= self.config.learner.warmup_steps and len(self.buffer) >= self.config.learner.batch_size
+        lc = self.config.learner
+        return not self.scratch_burn_in and self.env_steps >= lc.warmup_steps and len(self.buffer) >= lc.batch_size
+
+    def _end_scratch_burn_in(self) -> bool:
+        """Report §7: has every training object had a success (or the burn-in cap been reached)?"""
+        succeeded = {o for o, _ in self.success_log}
+        missing = set(self.env.object_ids) - succeeded
+        if missing and self.episode < self.config.learner.ger_burn_in_max_episodes:
+            return False
+        if missing:
+            print(f"GER from scratch: burn-in stopped after {self.episode} episodes; {len(missing)} objects "
+                  "without a success use the pooled fit", file=sys.stderr)
+        return True
 
     def _update(self) -> dict[str, float]:
         """One gradient step on reward + extrinsic; PER priorities from the TD errors."""
@@ -307,7 +323,14 @@ class Trainer:
         if ger is None:
             return
         if ger.mode == "from_scratch":
-            if ger.refit_due(self.episode):
+            if self.scratch_burn_in:
+                if not self._end_scratch_burn_in():
+                    return
+                self.scratch_burn_in = False
+                force = True
+            else:
+                force = False
+            if force or ger.refit_due(self.episode):
                 stored = self.buffer.as_dict()
                 if np.any(stored["reward"] > 0) and np.count_nonzero(stored["reward"] > 0) >= 2:
                     ger.fit_from_transitions(
@@ -412,6 +435,7 @@ class Trainer:
                 "success_log": [[o, p] for o, p in self.success_log],
                 "feature_names": list(self.env.feature_names),
                 "her_goal_dim": self.goal_dim if lc.her else 0,
+                "scratch_burn_in": self.scratch_burn_in,
             },
         )
 
@@ -430,6 +454,7 @@ class Trainer:
         self.update_budget = float(extra.get("update_budget", 0.0))
         self.recent.extend(extra.get("recent", []))
         self.success_log = [(int(o), list(p)) for o, p in extra.get("success_log", [])]
+        self.scratch_burn_in = bool(extra.get("scratch_burn_in", self.scratch_burn_in))
 
     def close(self) -> None:
         if self.writer is not None:

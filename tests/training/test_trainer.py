@@ -117,12 +117,41 @@ def test_from_scratch_ger_refits_from_buffer(tmp_path):
     try:
         trainer.train(1)
         assert trainer.ger.pooled is None
+        trainer.scratch_burn_in = False  # the periodic refit, after the burn-in (tested below)
         _fake_rewarded(trainer)
         trainer.episode += 1
         trainer._maybe_fit_ger()
         assert trainer.ger.last_fit_episode == trainer.episode and trainer.ger.counts == {3: 6}
         ext = trainer.buffer.as_dict()["extrinsic"]
         assert np.all(ext[-6:] > 0) and np.all(ext <= 1.0)
+    finally:
+        trainer.close()
+
+
+def test_from_scratch_burns_in_until_every_object_has_a_success(tmp_path):
+    trainer = Trainer(tiny("ddpg_per_ger_scratch"), tmp_path, progress=False)
+    try:
+        trainer.train(2)
+        assert trainer.scratch_burn_in and trainer.updates == 0  # random actions, no learning yet
+        _fake_rewarded(trainer)
+        trainer.success_log = [(o, [0.0, 0.0]) for o in trainer.env.object_ids[:-1]]
+        trainer._maybe_fit_ger()
+        assert trainer.scratch_burn_in and trainer.ger.pooled is None  # one object still missing
+        trainer.success_log.append((trainer.env.object_ids[-1], [0.0, 0.0]))
+        trainer._maybe_fit_ger()
+        assert not trainer.scratch_burn_in and trainer.ger.pooled is not None
+        trainer.train(1)
+        assert trainer.updates > 0
+    finally:
+        trainer.close()
+
+
+def test_from_scratch_burn_in_stops_at_its_cap(tmp_path):
+    config = tiny("ddpg_per_ger_scratch", **{"learner_node.ger_burn_in_max_episodes": 1})
+    trainer = Trainer(config, tmp_path, progress=False)
+    try:
+        trainer.train(1)
+        assert not trainer.scratch_burn_in
     finally:
         trainer.close()
 

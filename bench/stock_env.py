@@ -56,6 +56,28 @@ def make_stock_env(**kwargs):
     return KukaDiverseObjectEnv(renders=False, **kwargs)
 
 
+def reset_stock_to_scene(env, drops) -> None:
+    """Reset the stock env with given (object_id, position, orientation) drops instead of random ones."""
+    from kuka_rl.envs.objects import object_urdf_path
+
+    def objects(num_objects, test):
+        return [object_urdf_path(object_id) for object_id, _, _ in drops]
+
+    def place(urdf_list):
+        uids = []
+        for urdf, (_, position, orientation) in zip(urdf_list, drops, strict=True):
+            uids.append(p.loadURDF(urdf, position, orientation))
+            for _ in range(500):  # as the stock _randomly_place_objects
+                p.stepSimulation()
+        return uids
+
+    env._get_random_object, env._randomly_place_objects = objects, place
+    try:
+        env.reset()
+    finally:
+        del env._get_random_object, env._randomly_place_objects
+
+
 def seed_stock_env(seed: int) -> None:
     """The stock env draws from the global `random` and `np.random` generators."""
     random.seed(seed)

@@ -31,11 +31,9 @@ MAX_FORCE = 200.0
 FINGER_A_FORCE = 2.0
 FINGER_B_FORCE = 2.5
 FINGER_TIP_FORCE = 2.0
-# Null-space IK parameters of the stock file.
-LOWER_LIMITS = [-0.967, -2, -2.96, 0.19, -2.96, -2.09, -3.05]
-UPPER_LIMITS = [0.967, 2, 2.96, 2.29, 2.96, 2.09, 3.05]
-JOINT_RANGES = [5.8, 4, 5.8, 4, 5.8, 4, 6]
-REST_POSES = [0, 0, 0, 0.5 * math.pi, 0, -math.pi * 0.5 * 0.66, 0]
+# The stock file sets `useNullSpace = 21`, not 1, so its null-space limits are never used: its IK is
+# the damped branch (`calculateInverseKinematics(..., pos, orn, jointDamping=jd)`), reproduced here.
+JOINT_DAMPING = [0.00001] * 14
 DOWN_ORIENTATION = p.getQuaternionFromEuler([0, -math.pi, 0])
 BASE_POSITION = (-0.1, 0.0, 0.07)
 TRAY_POSITION = (0.64, 0.075, -0.19)
@@ -80,8 +78,7 @@ class KukaArm:
         target[2] = target[2] + dz
         self.end_effector_angle += da
         joint_poses = p.calculateInverseKinematics(
-            self.uid, END_EFFECTOR_LINK, target, DOWN_ORIENTATION,
-            LOWER_LIMITS, UPPER_LIMITS, JOINT_RANGES, REST_POSES, physicsClientId=c,
+            self.uid, END_EFFECTOR_LINK, target, DOWN_ORIENTATION, jointDamping=JOINT_DAMPING, physicsClientId=c,
         )
         for j in range(END_EFFECTOR_LINK + 1):
             p.setJointMotorControl2(

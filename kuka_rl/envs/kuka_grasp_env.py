@@ -7,16 +7,18 @@ settled for 500 steps each, the scripted grasp (500 steps closing, 500 lifting) 
 effector is at z <= 0.1, reward 1 when an object is above z = 0.2. The stock quirk that the last
 allowed action runs a single simulation step (its loop breaks once `env_step >= maxSteps`) is kept.
 
-Where the time goes, and what this env does instead (docs/environment.md has the measurements):
+Equal to the stock env, not just alike: for the same scene and actions the pre-grasp trajectory
+and the reward are bitwise identical (`tests/envs/test_stock_equivalence.py`). Two details of the
+stock code matter for that: its `useNullSpace = 21` selects the damped IK branch, and it computes
+`dv * action` in the action's own dtype.
+
+What this env does instead of the stock env's work (docs/environment.md has the measurements):
 
 * The stock env rebuilds the world every reset and renders a 48x48 image every step. Here the
-  world is built once and the feature observation needs no camera.
-* The arm's 1 + 500 n holding steps during object settling do not depend on the objects (the arm
-  never touches them): the settled arm state is computed once per `num_objects` and restored.
-* Objects settle in a second, light physics world with only plane, table and tray (no 14-joint
-  arm to solve for), then are placed in the main world with their settled pose and velocity.
+  world is built once (every motor reset to its home setting each episode) and the feature
+  observation needs no camera.
 * Grasp steps that cannot change the outcome are skipped: the closing phase when no object is
-  within reach of the gripper, and the lift when the closed gripper is not touching any object.
+  within reach of the gripper, and the rest of the lift once no object can end above 0.2 m.
   `tests/envs/test_speedups.py` shows rewards and observations are identical with and without.
 
 The observation at the terminal step is taken when the grasp triggers (before the scripted
@@ -134,20 +136,20 @@ class KukaGraspEnv(gym.Env):
 
         self._data_path = pybullet_data.getDataPath()
         self._client = p.connect(p.DIRECT)
-        self._settle_client = p.connect(p.DIRECT)
         self._build_world()
-        self._arm_snapshots: dict[int, int] = {}
         self._object_uids: list[int] = []
         self._episode_object_ids: list[int] = []
         self._env_step = 0
         self._attempted_grasp = False
+        #: (end-effector position, gripper orientation, object position, object orientation) of the last observation
+        self.observed_poses: tuple | None = None
         self._view_matrix = p.computeViewMatrixFromYawPitchRoll([0.23, 0.2, 0.54], 1.0, 245, -56, 0, 2)
         self._projection_matrix = p.computeProjectionMatrixFOV(20.0, 1.0, 0.01, 10.0)
         self.stats = {"grasps": 0, "closes_skipped": 0, "lifts_skipped": 0}
 
     # ----------------------------------------------------------------------------------- world
     def _configure(self, client: int) -> None:
-        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS, deterministicOverlappingPairs=1,
+        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS,
                                     physicsClientId=client)
         p.setTimeStep(TIME_STEP, physicsClientId=client)
         p.loadURDF(f"{self._data_path}/plane.urdf", [0, 0, -1], physicsClientId=client)
@@ -163,18 +165,6 @@ class KukaGraspEnv(gym.Env):
         self._configure(self._client)
         self.arm = KukaArm(self._client, self._data_path)
         self._tray_uid = self._load_tray(self._client)
-        self._configure(self._settle_client)
-        self._load_tray(self._settle_client)
-        self._settle_base_state = p.saveState(physicsClientId=self._settle_client)
-
-    def _arm_snapshot(self) -> int:
-        """The arm after the stock reset's 1 + 500 n holding steps, computed once per n."""
-        if self.num_objects not in self._arm_snapshots:
-            self.arm.go_home()
-            for _ in range(1 + SETTLE_STEPS * self.num_objects):
-                p.stepSimulation(physicsClientId=self._client)
-            self._arm_snapshots[self.num_objects] = p.saveState(physicsClientId=self._client)
-        return self._arm_snapshots[self.num_objects]
 
     def _sample_drops(self, rng: np.random.Generator) -> list[tuple[int, tuple, tuple]]:
         drops = []
@@ -185,50 +175,51 @@ class KukaGraspEnv(gym.Env):
             drops.append((self.object_ids[index], position, orientation))
         return drops
 
-    def settle(self, drops: Sequence[tuple[int, tuple, tuple]], client: int | None = None) -> list[tuple]:
-        """Drop objects one by one, 500 steps each, as the stock env; return (pos, orn, lin, ang) each.
-
-        By default this runs in the light settle world; passing the main world's client settles
-        with the arm present, as the stock env does (used by the tests to show they agree).
-        """
-        client = self._settle_client if client is None else client
-        if client == self._settle_client:
-            p.restoreState(self._settle_base_state, physicsClientId=client)
-        uids = []
-        for object_id, position, orientation in drops:
-            uids.append(p.loadURDF(object_urdf_path(object_id, self._data_path), position, orientation,
-                                   physicsClientId=client))
-            for _ in range(SETTLE_STEPS):
-                p.stepSimulation(physicsClientId=client)
-        states = []
-        for uid in uids:
-            pos, orn = p.getBasePositionAndOrientation(uid, physicsClientId=client)
-            lin, ang = p.getBaseVelocity(uid, physicsClientId=client)
-            states.append((pos, orn, lin, ang))
-        for uid in uids:
-            p.removeBody(uid, physicsClientId=client)
-        return states
-
     # ------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        for uid in self._object_uids:
-            p.removeBody(uid, physicsClientId=self._client)
         drops = self._sample_drops(self.np_random)
-        settled = self.settle(drops)
-        snapshot = self._arm_snapshot()
-        self.arm.go_home()  # restoreState keeps motor settings: put them back as the snapshot had them
-        p.restoreState(snapshot, physicsClientId=self._client)
-        self._object_uids = []
-        for (object_id, _, _), (pos, orn, lin, ang) in zip(drops, settled, strict=True):
-            uid = p.loadURDF(object_urdf_path(object_id, self._data_path), pos, orn, physicsClientId=self._client)
-            p.resetBaseVelocity(uid, lin, ang, physicsClientId=self._client)
-            self._object_uids.append(uid)
+        if options and "drops" in options:
+            drops = self._validated_drops(options["drops"])
+        self._settle(drops)
         self._episode_object_ids = [d[0] for d in drops]
         self._env_step = 0
         self._attempted_grasp = False
         features = self._features()
         return self._observation(features), self._info(features, grasp_success=False)
+
+    def _validated_drops(self, drops) -> list[tuple[int, tuple, tuple]]:
+        """`reset(options={"drops": [(object_id, (x, y, z), (qx, qy, qz, qw)), ...]})` replays a scene."""
+        try:
+            parsed = [(int(o), tuple(float(v) for v in pos), tuple(float(v) for v in orn)) for o, pos, orn in drops]
+        except (TypeError, ValueError):
+            raise ValueError("options['drops'] must be a list of (object_id, (x, y, z), (qx, qy, qz, qw))") from None
+        if len(parsed) != self.num_objects:
+            raise ValueError(f"options['drops'] has {len(parsed)} objects, the env places {self.num_objects}")
+        for object_id, pos, orn in parsed:
+            if object_id not in self.object_ids:
+                raise ValueError(f"options['drops']: object {object_id} is not in this env's object set")
+            if len(pos) != 3 or len(orn) != 4 or not np.all(np.isfinite(pos + orn)):
+                raise ValueError(f"options['drops']: bad pose {pos} {orn} for object {object_id}")
+        return parsed
+
+    def _settle(self, drops: Sequence[tuple[int, tuple, tuple]]) -> None:
+        """The stock reset's physics in the kept world: arm home, one step, each object dropped and settled.
+
+        `go_home` also puts every motor back to its home setting: the world is kept, so settings from
+        the last episode would otherwise leak into this one.
+        """
+        c = self._client
+        for uid in self._object_uids:
+            p.removeBody(uid, physicsClientId=c)
+        self.arm.go_home()
+        p.stepSimulation(physicsClientId=c)
+        self._object_uids = []
+        for object_id, position, orientation in drops:
+            uid = p.loadURDF(object_urdf_path(object_id, self._data_path), position, orientation, physicsClientId=c)
+            self._object_uids.append(uid)
+            for _ in range(SETTLE_STEPS):
+                p.stepSimulation(physicsClientId=c)
 
     def step(self, action):
         dx, dy, dz, da = self._decode_action(action)
@@ -253,10 +244,10 @@ class KukaGraspEnv(gym.Env):
         return None
 
     def close(self) -> None:
-        for client in (getattr(self, "_client", None), getattr(self, "_settle_client", None)):
-            if client is not None and p.isConnected(client):
-                p.disconnect(client)
-        self._client = self._settle_client = None
+        client = getattr(self, "_client", None)
+        if client is not None and p.isConnected(client):
+            p.disconnect(client)
+        self._client = None
 
     # ---------------------------------------------------------------------------- internals
     def _decode_action(self, action) -> tuple[float, float, float, float]:
@@ -271,7 +262,12 @@ class KukaGraspEnv(gym.Env):
             if self.height_hack:
                 return DV * move[0], DV * move[1], -DV, DA * move[2]
             return DV * move[0], DV * move[1], DV * move[2], DA * move[3]
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        a = np.asarray(action).reshape(-1)
+        if not np.issubdtype(a.dtype, np.floating):
+            if not np.issubdtype(a.dtype, np.number):
+                raise ValueError(f"continuous action must be numeric, got {action!r}")
+            a = a.astype(np.float64)
+        # The action keeps its dtype: the stock env computes dv * action in it (float32 stays float32).
         if a.shape != self.action_space.shape:
             raise ValueError(f"continuous action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -371,8 +367,11 @@ class KukaGraspEnv(gym.Env):
         c = self._client
         _, gripper_orientation = self.arm.gripper_pose()
         object_position, object_orientation = p.getBasePositionAndOrientation(self._object_uids[0], physicsClientId=c)
+        end_effector_position = self.arm.end_effector_position()
+        # what the features were composed from: sim_node publishes exactly these poses
+        self.observed_poses = (end_effector_position, gripper_orientation, object_position, object_orientation)
         return compose_features(
-            self.arm.end_effector_position(), gripper_orientation, object_position, object_orientation,
+            end_effector_position, gripper_orientation, object_position, object_orientation,
             self._env_step, MAX_STEPS, self.include_object_yaw,
         )
 

@@ -1,7 +1,6 @@
 """The speed-ups do not change the task: same rewards and observations with and without them."""
 
 import numpy as np
-import pybullet as p
 import pytest
 
 from kuka_rl.envs import KukaGraspEnv
@@ -35,33 +34,3 @@ def test_skipping_futile_grasp_steps_changes_nothing(policy_name):
     fast.close()
     full.close()
     assert skipped > 0  # the comparison exercised the skip paths
-
-
-def test_settling_in_the_light_world_equals_settling_beside_the_arm(env):
-    env.reset(seed=0)
-    drops = env._sample_drops(np.random.default_rng(42))
-    light = env.settle(drops)
-    # Rebuild the stock situation in the main world: arm at home, objects dropped beside it.
-    for uid in env._object_uids:
-        p.removeBody(uid, physicsClientId=env._client)
-    env._object_uids = []
-    env.arm.go_home()
-    p.stepSimulation(physicsClientId=env._client)
-    main = env.settle(drops, client=env._client)
-    for a, b in zip(light, main, strict=True):
-        for x, y in zip(a, b, strict=True):
-            np.testing.assert_allclose(x, y, atol=1e-9)
-    env.reset(seed=0)  # leave the shared env clean
-
-
-def test_restored_arm_state_equals_a_fresh_settle(env):
-    env.reset(seed=0)
-    restored = env.arm.joint_positions()
-    for uid in env._object_uids:
-        p.removeBody(uid, physicsClientId=env._client)
-    env._object_uids = []
-    env.arm.go_home()
-    for _ in range(1 + 500 * env.num_objects):
-        p.stepSimulation(physicsClientId=env._client)
-    np.testing.assert_allclose(env.arm.joint_positions(), restored, atol=1e-12)
-    env.reset(seed=0)

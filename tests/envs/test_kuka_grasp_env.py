@@ -223,3 +223,26 @@ def test_num_objects_places_several_objects():
     _, info = env.reset(seed=0)
     assert len(info["object_ids"]) == 3 and len(env._object_uids) == 3
     env.close()
+
+
+def test_reset_can_replay_a_scene(env):
+    drops = [(3, (0.55, 0.05, 0.15), (0.0, 0.0, 0.7071068, 0.7071068))]
+    first, info = env.reset(seed=1, options={"drops": drops})
+    again, _ = env.reset(seed=2, options={"drops": drops})
+    assert info["object_id"] == 3
+    np.testing.assert_array_equal(first, again)
+
+
+@pytest.mark.parametrize(
+    "drops, message",
+    [
+        ([(10, (0.5, 0.0, 0.15), (0, 0, 0, 1))], "not in this env's object set"),
+        ([(3, (0.5, 0.0), (0, 0, 0, 1))], "bad pose"),
+        ([(3, (0.5, np.nan, 0.15), (0, 0, 0, 1))], "bad pose"),
+        ([], "has 0 objects"),
+        ("nonsense", "must be a list"),
+    ],
+)
+def test_bad_scene_options_raise_value_error(env, drops, message):
+    with pytest.raises(ValueError, match=message):
+        env.reset(options={"drops": drops})

@@ -39,7 +39,6 @@ When the GER is fitted:
 from __future__ import annotations
 
 import csv
-import math
 import sys
 from collections import deque
 from dataclasses import dataclass
@@ -48,7 +47,6 @@ from typing import Any
 
 import numpy as np
 
-from kuka_rl.agents import Batch as AgentBatch
 from kuka_rl.agents import make_agent
 from kuka_rl.checkpoint import (
     load_checkpoint,
@@ -60,16 +58,27 @@ from kuka_rl.checkpoint import (
     torch_rng_state,
 )
 from kuka_rl.config import Config, agent_kwargs, config_from_dict
-from kuka_rl.replay import PrioritizedReplayBuffer, ReplayBuffer, episode_achieved_goals, relabel_episode
-from kuka_rl.rewards import GaussianExtrinsicReward
+from kuka_rl.replay import ReplayBuffer
 from kuka_rl.training.common import (
     action_spec,
     agent_obs,
-    check_burn_in_fits,
     episode_seed,
     goal_columns,
-    load_burn_in,
     make_env,
+)
+from kuka_rl.training.learning import (
+    agent_gamma,
+    exploration_value,
+    extrinsic_terms,
+    gradient_step,
+    learning_started,
+    load_burn_in_buffer,
+    make_buffer,
+    make_ger,
+    maybe_fit_ger,
+    scratch_burn_in_missing,
+    store_episode,
+    write_scalars,
 )
 
 CSV_COLUMNS = (
@@ -117,27 +126,11 @@ class Trainer:
         action_dim, self.action_shape, action_dtype = action_spec(self.env)
         self.env.action_space.seed(lc.seed)
         self.agent = make_agent(lc.agent, self.obs_dim, action_dim, seed=lc.seed, **agent_kwargs(config))
-        self.gamma = float(getattr(self.agent.config, "gamma", 0.99))
+        self.gamma = agent_gamma(self.agent)
 
-        # ---- replay ----
-        if lc.replay == "per":
-            self.buffer: ReplayBuffer = PrioritizedReplayBuffer(
-                lc.buffer_capacity, self.obs_dim, self.action_shape, action_dtype, seed=lc.seed,
-                store_extrinsic=config.ger_enabled, scheme=lc.per_scheme, alpha=lc.per_alpha,
-                error_bound=config.per_error_bound, beta_steps=max(1, lc.episodes * 8),
-            )
-        else:
-            self.buffer = ReplayBuffer(
-                lc.buffer_capacity, self.obs_dim, self.action_shape, action_dtype, seed=lc.seed,
-                store_extrinsic=config.ger_enabled,
-            )
-
-        # ---- GER ----
-        self.ger = None
-        if config.ger_enabled:
-            self.ger = GaussianExtrinsicReward(
-                dim=lc.ger_dim, mode=lc.ger_mode, min_successes=lc.ger_min_successes, refit_every=lc.ger_refit_every,
-            )
+        # ---- replay, GER (kuka_rl.training.learning: shared with learner_node) ----
+        self.buffer: ReplayBuffer = make_buffer(config, self.obs_dim, self.action_shape, action_dtype)
+        self.ger = make_ger(config)
         self.success_log: list[tuple[int, list[float]]] = []  # (object id, final relative position)
         # report §7: GER from scratch burns in until every object has a success
         self.scratch_burn_in = bool(self.ger is not None and lc.ger_mode == "from_scratch" and not lc.burn_in_file)
@@ -259,14 +252,13 @@ class Trainer:
         return self.rng.uniform(-1.0, 1.0, self.action_shape).astype(np.float32)
 
     def _learning_started(self) -> bool:
-        lc = self.config.learner
-        return not self.scratch_burn_in and self.env_steps >= lc.warmup_steps and len(self.buffer) >= lc.batch_size
+        return learning_started(self.config, self.env_steps, len(self.buffer), self.scratch_burn_in)
 
     def _end_scratch_burn_in(self) -> bool:
         """Report §7: has every training object had a success (or the burn-in cap been reached)?"""
-        succeeded = {o for o, _ in self.success_log}
-        missing = set(self.env.object_ids) - succeeded
-        if missing and self.episode < self.config.learner.ger_burn_in_max_episodes:
+        missing = scratch_burn_in_missing(self.success_log, self.env.object_ids, self.episode,
+                                          self.config.learner.ger_burn_in_max_episodes)
+        if missing is None:
             return False
         if missing:
             print(f"GER from scratch: burn-in stopped after {self.episode} episodes; {len(missing)} objects "
@@ -275,120 +267,41 @@ class Trainer:
 
     def _update(self) -> dict[str, float]:
         """One gradient step on reward + extrinsic; PER priorities from the TD errors."""
-        b = self.buffer.sample(self.config.learner.batch_size)
-        reward = b.reward if b.extrinsic is None else b.reward + b.extrinsic
-        per = isinstance(self.buffer, PrioritizedReplayBuffer)
-        weights = b.weights if per and self.buffer.scheme == "schaul" else None
-        info = self.agent.update(AgentBatch(b.obs, b.action, reward, b.next_obs, b.done, weights))
-        if per:
-            self.buffer.update_priorities(b.indices, info["td_errors"])
+        out = gradient_step(self.agent, self.buffer, self.config.learner.batch_size)
         self.updates += 1
-        out = {"critic_loss": float(info.get("critic_loss", info.get("loss", math.nan)))}
-        if "actor_loss" in info:
-            out["actor_loss"] = float(info["actor_loss"])
         return out
 
     def _store(self, arrays: dict[str, np.ndarray]) -> float:
         """Adds one episode (HER-relabelled if enabled, with its GER term); returns its extrinsic sum."""
-        lc = self.config.learner
-        if lc.her:
-            ag = episode_achieved_goals(arrays["obs"], arrays["next_obs"], self.goal_cols)
-            arrays = relabel_episode(
-                arrays["obs"], arrays["action"], arrays["reward"], arrays["next_obs"], arrays["done"], ag,
-                strategy=lc.her_strategy, k=lc.her_k, only_failed=lc.her_only_failed,
-                tolerance=lc.her_tolerance, rng=self.rng, object_ids=arrays["object_id"],
-            )
-        extrinsic_sum = 0.0
-        if self.ger is not None:
-            arrays["extrinsic"] = self._extrinsic(arrays).astype(np.float32)
-            extrinsic_sum = float(arrays["extrinsic"].sum())
-        self.buffer.add_batch(arrays)  # PER "report": new transitions enter with priority 1.0
-        return extrinsic_sum
+        return store_episode(self.config, self.buffer, self.ger, arrays, self.goal_cols, self.gamma, self.rng)
 
     # ======================================================================================== GER
 
     def _extrinsic(self, t: dict[str, np.ndarray]) -> np.ndarray:
         """The GER term of transitions: shaped reward minus the grasp reward."""
-        if self.ger is None or (self.ger.pooled is None and not self.ger.params):
-            return np.zeros(len(t["reward"]), dtype=np.float64)
-        cols = self.goal_cols
-        shaped = self.ger.shaped_reward(
-            t["reward"], t["object_id"], np.asarray(t["obs"])[:, cols], np.asarray(t["next_obs"])[:, cols],
-            self.gamma, np.asarray(t["done"]) > 0,
-        )
-        return shaped - t["reward"]
+        return extrinsic_terms(self.ger, t, self.goal_cols, self.gamma)
 
     def _maybe_fit_ger(self) -> None:
-        ger = self.ger
-        if ger is None:
-            return
-        if ger.mode == "from_scratch":
-            if self.scratch_burn_in:
-                if not self._end_scratch_burn_in():
-                    return
-                self.scratch_burn_in = False
-                force = True
-            else:
-                force = False
-            if force or ger.refit_due(self.episode):
-                stored = self.buffer.as_dict()
-                if np.any(stored["reward"] > 0) and np.count_nonzero(stored["reward"] > 0) >= 2:
-                    ger.fit_from_transitions(
-                        stored["object_id"], stored["next_obs"][:, self.goal_cols], stored["reward"],
-                        episode=self.episode,
-                    )
-                    self._relabel_buffer()
-            return
-        # prior / potential without prior data: fit once from the first successes
-        if ger.pooled is None and len(self.success_log) >= self.config.learner.ger_min_successes:
-            ids = [o for o, _ in self.success_log]
-            pts = np.asarray([p for _, p in self.success_log], dtype=np.float64)
-            ger.fit(ids, pts, np.ones(len(ids)), episode=self.episode)
-            self._relabel_buffer()
-
-    def _relabel_buffer(self) -> None:
-        """After a (re)fit: recompute every stored transition's extrinsic term (report §7)."""
-        if len(self.buffer) == 0:
-            return
-        stored = self.buffer.as_dict()
-        values = self._extrinsic(stored)
-        self.buffer.set_extrinsic(np.arange(len(self.buffer)), values)
+        force = False
+        if self.ger is not None and self.ger.mode == "from_scratch" and self.scratch_burn_in:
+            if not self._end_scratch_burn_in():
+                return
+            self.scratch_burn_in = False
+            force = True
+        maybe_fit_ger(self.config, self.ger, self.buffer, self.success_log, self.episode, self.goal_cols, self.gamma,
+                      force=force)
 
     # ==================================================================================== burn-in
 
     def _load_burn_in(self, path: str) -> None:
         """Report §4.4: seed the buffer with a trained agent's transitions; PER priority = reward."""
-        lc = self.config.learner
-        arrays, meta = load_burn_in(path)
-        check_burn_in_fits(meta, self.config, self.env.feature_names)
-        n = min(len(arrays["reward"]), lc.burn_in_transitions)
-        arrays = {k: v[:n] for k, v in arrays.items()}
-        if self.ger is not None:
-            ok = arrays["reward"] > 0
-            if np.count_nonzero(ok) >= 2:
-                self.ger.fit_from_transitions(
-                    arrays["object_id"], arrays["next_obs"][:, self.goal_cols], arrays["reward"], episode=0
-                )
-            arrays["extrinsic"] = self._extrinsic(arrays).astype(np.float32)
-        if lc.her:
-            for key in ("obs", "next_obs"):
-                arrays[key] = agent_obs(self.config, arrays[key], self.goal_dim)
-        if isinstance(self.buffer, PrioritizedReplayBuffer):
-            # priority = the transition's training reward (report §4.2); potential shaping can be < 0
-            priority = arrays["reward"] + (arrays["extrinsic"] if "extrinsic" in arrays else 0.0)
-            self.buffer.add_batch(arrays, priority=np.maximum(priority, 0.0))
-        else:
-            self.buffer.add_batch(arrays)
+        load_burn_in_buffer(self.config, path, self.buffer, self.ger, self.env.feature_names, self.goal_cols,
+                            self.gamma)
 
     # ================================================================================ logging
 
     def _exploration(self) -> float:
-        agent = self.agent
-        if hasattr(agent, "epsilon"):
-            return float(agent.epsilon)
-        if hasattr(agent, "alpha"):
-            return float(agent.alpha)
-        return float(getattr(agent.config, "noise_sigma", math.nan))
+        return exploration_value(self.agent)
 
     def _prepare_csv(self) -> None:
         """Fresh run: header. Resume: drop rows logged after the checkpoint (they will be rerun)."""
@@ -405,14 +318,7 @@ class Trainer:
         with self.csv_path.open("a", newline="") as f:
             csv.DictWriter(f, fieldnames=CSV_COLUMNS).writerow(row)
         if self.writer is not None:
-            step = row["episode"]
-            self.writer.add_scalar("episode/success", row["success"], step)
-            self.writer.add_scalar("episode/success_running", float(np.mean(self.recent)), step)
-            self.writer.add_scalar("episode/extrinsic_reward", row["extrinsic_reward"], step)
-            self.writer.add_scalar("explore/exploration", row["exploration"], step)
-            for key in ("critic_loss", "actor_loss"):
-                if row[key] != "":
-                    self.writer.add_scalar(f"loss/{key}", row[key], step)
+            write_scalars(self.writer, row, float(np.mean(self.recent)))
 
     # ============================================================================ checkpointing
 

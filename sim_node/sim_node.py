@@ -1,12 +1,201 @@
-"""ROS 2 sim_node: entry point reserved for the node graph (issue 4), not built yet."""
+"""sim_node: the PyBullet grasping world (``kuka_rl.envs.KukaGraspEnv``) behind arm-level topics.
 
+Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to the node's namespace:
+
+- publishes ``joint_states`` (sensor_msgs/JointState), ``gripper_pose`` and ``object_pose``
+  (geometry_msgs/PoseStamped, frame ``world``), ``episode_status`` (diagnostic_msgs/DiagnosticArray)
+  and ``/clock`` (rosgraph_msgs/Clock, sim time), once per answered command or reset, every one
+  stamped with the stamp of what it answers;
+- subscribes ``ee_cmd`` (geometry_msgs/TwistStamped): one env step per accepted command; a command
+  whose stamp is not newer than the last accepted one (stale or duplicate), or that arrives while no
+  episode runs, is refused; a malformed one (NaN, wrong frame) is rejected; both are counted in
+  ``episode_status`` and logged (throttled);
+- serves ``reset_episode`` (std_srvs/Trigger): starts an episode; ``response.message`` is JSON
+  ``{"object_id", "episode", "stamp": {"sec", "nanosec"}}`` naming the stamp of the observation it
+  publishes right after.
+
+The env always runs with continuous actions (a discrete actor sends the equivalent continuous
+vector, ``kuka_rl.ros.contract.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
+run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``; ``action_type`` is
+accepted for the shared file but the env is continuous), plus ``seed`` (episode seeds, as the
+in-process trainer derives them), ``joint_names`` (names published in ``joint_states``) and
+``publish_clock`` (``/clock`` is global: with several sims in one graph, let one publish it).
+"""
+
+from __future__ import annotations
+
+import json
 import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from kuka_rl.envs import KukaGraspEnv
+from kuka_rl.envs.kuka_grasp_env import ACTION_REPEAT, GRASP_CLOSE_STEPS, GRASP_LIFT_STEPS, MAX_STEPS, SETTLE_STEPS
+from kuka_rl.ros import contract, qos
+from kuka_rl.ros.messages import (
+    MessageRejected,
+    joint_state_msg,
+    ns_to_stamp,
+    pose_msg,
+    stamp_to_ns,
+    status_msg,
+    twist_to_action,
+)
+from kuka_rl.ros.params import ParameterError, declare, declare_config
+from kuka_rl.training.common import episode_seed
+
+PHYSICS_STEPS_PER_S = 240  # sim time = physics steps / 240 s
+
+
+class SimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_node")
+        self.config = declare_config(self, "sim_node")
+        s = self.config.sim
+        self.seed = declare(self, "seed", 0, "run seed: episode k uses the env seed the in-process trainer uses")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"parameter 'seed' must be an integer >= 0, got {self.seed!r}")
+        # The env computes dv * action in the action's dtype (as the stock env): feed it what the in-process
+        # trainer feeds it, float32 for a continuous agent, float64 for a discrete config (the exact
+        # equivalent of the discrete table's moves).
+        self.action_dtype = np.float64 if s.action_type == "discrete" else np.float32
+        self.env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
+                                num_objects=s.num_objects, include_object_yaw=s.include_object_yaw)
+        default_names = list(self.env.arm.joint_names)
+        names = declare(self, "joint_names", default_names,
+                        f"names published in joint_states, one per joint ({len(default_names)}: iiwa + gripper)")
+        if not isinstance(names, list) or len(names) != len(default_names) or not all(
+                isinstance(n, str) and n for n in names):
+            self.env.close()
+            raise ParameterError(f"parameter 'joint_names' must list {len(default_names)} non-empty names, "
+                                 f"got {names!r}")
+        self.joint_names = names
+        self.publish_clock = declare(self, "publish_clock", True,
+                                     "publish sim time on /clock (one sim per graph should: /clock is global)")
+        if not isinstance(self.publish_clock, bool):
+            self.env.close()
+            raise ParameterError(f"parameter 'publish_clock' must be a boolean, got {self.publish_clock!r}")
+
+        self.pub_joints = self.create_publisher(JointState, contract.JOINT_STATES, qos.STATE)
+        self.pub_gripper = self.create_publisher(PoseStamped, contract.GRIPPER_POSE, qos.STATE)
+        self.pub_object = self.create_publisher(PoseStamped, contract.OBJECT_POSE, qos.STATE)
+        self.pub_status = self.create_publisher(DiagnosticArray, contract.EPISODE_STATUS, qos.STATE)
+        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, qos.CLOCK)
+        self.create_subscription(TwistStamped, contract.EE_CMD, self._on_command, qos.COMMAND)
+        self.create_service(Trigger, contract.RESET_EPISODE, self._on_reset)
+
+        self.episode = 0  # episodes started
+        self.active = False  # an episode runs and is not done
+        self.physics_steps = 0  # nominal physics steps since start (sim time)
+        self.last_cmd_ns = -1
+        self.last_answer_ns = -1
+        self.counters = {"commands_accepted": 0, "commands_refused": 0, "commands_malformed": 0, "resets": 0}
+        self.last = {"step": 0, "reward": 0.0, "done": False, "grasp_success": False, "object_id": -1}
+        self.get_logger().info(
+            f"ready: objects={s.objects} num_objects={s.num_objects} height_hack={s.height_hack} "
+            f"include_object_yaw={s.include_object_yaw} seed={self.seed}")
+
+    # ---------------------------------------------------------------------------------- handlers
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        try:
+            _, info = self.env.reset(seed=episode_seed(self.seed, self.episode))
+        except Exception as error:  # a broken world must not take the node down
+            self.get_logger().error(f"reset failed: {error}")
+            response.success, response.message = False, json.dumps({"error": str(error)})
+            return response
+        self.episode += 1
+        self.active = True
+        self.physics_steps += 1 + SETTLE_STEPS * self.env.num_objects
+        self.counters["resets"] += 1
+        self.last = {"step": 0, "reward": 0.0, "done": False, "grasp_success": False,
+                     "object_id": int(info["object_id"])}
+        stamp_ns = max(self.get_clock().now().nanoseconds, self.last_answer_ns + 1)
+        response.success = True
+        stamp = {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000}
+        response.message = json.dumps({"object_id": int(info["object_id"]), "episode": self.episode, "stamp": stamp})
+        self._publish(stamp_ns)
+        return response
+
+    def _on_command(self, msg: TwistStamped) -> None:
+        try:
+            action = twist_to_action(msg, self.env.height_hack).astype(self.action_dtype)
+        except MessageRejected as error:
+            self.counters["commands_malformed"] += 1
+            self.get_logger().warning(f"malformed ee_cmd rejected ({error}); "
+                                      f"{self.counters['commands_malformed']} so far", throttle_duration_sec=2.0)
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if stamp_ns <= self.last_cmd_ns or not self.active:
+            self.counters["commands_refused"] += 1
+            why = "stale or duplicate stamp" if self.active else "no episode running (call reset_episode)"
+            self.get_logger().warning(f"ee_cmd refused: {why}; {self.counters['commands_refused']} so far",
+                                      throttle_duration_sec=2.0)
+            return
+        self.last_cmd_ns = stamp_ns
+        step_before = self.last["step"]
+        _, reward, terminated, truncated, info = self.env.step(action)
+        self.counters["commands_accepted"] += 1
+        # nominal physics steps: the last allowed action runs one (stock quirk), a grasp 1000
+        self.physics_steps += 1 if step_before + 1 >= MAX_STEPS else ACTION_REPEAT
+        if info["grasp_attempted"] and terminated:
+            self.physics_steps += GRASP_CLOSE_STEPS + GRASP_LIFT_STEPS
+        done = bool(terminated or truncated)
+        self.active = not done
+        self.last = {"step": int(info["step"]), "reward": float(reward), "done": done,
+                     "grasp_success": bool(info["grasp_success"]), "object_id": int(info["object_id"])}
+        self._publish(stamp_ns)
+
+    # ---------------------------------------------------------------------------------- publishing
+
+    def _publish(self, stamp_ns: int) -> None:
+        self.last_answer_ns = stamp_ns
+        stamp = ns_to_stamp(stamp_ns)
+        ee_position, gripper_orientation, object_position, object_orientation = self.env.observed_poses
+        self.pub_joints.publish(joint_state_msg(self.joint_names, self.env.arm.joint_positions(), stamp))
+        self.pub_gripper.publish(pose_msg(ee_position, gripper_orientation, stamp))
+        self.pub_object.publish(pose_msg(object_position, object_orientation, stamp))
+        values = {"episode": self.episode, **self.last, **self.counters}
+        self.pub_status.publish(status_msg(contract.EPISODE_STATUS_NAME, values, stamp,
+                                           hardware_id=self.get_namespace()))
+        if self.publish_clock:
+            self.pub_clock.publish(Clock(clock=ns_to_stamp(self.physics_steps * 1_000_000_000 // PHYSICS_STEPS_PER_S)))
+
+    def destroy_node(self) -> None:
+        self.env.close()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
-    print("sim_node is not implemented yet: the ROS 2 node graph is planned (see docs/ and the open issues). "
-          "Use 'kuka_rl demo' for the in-process environment.", file=sys.stderr)
-    return 1
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ParameterError as error:
+        print(f"sim_node: invalid parameters: {error}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():  # a real error; otherwise a callback was cut short by Ctrl-C / SIGTERM
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
 
 
 if __name__ == "__main__":

@@ -26,8 +26,32 @@ def test_bad_object_set_is_a_clear_error(capsys):
     assert "unknown object set" in capsys.readouterr().err
 
 
-def test_node_entry_points_say_they_are_not_built_yet(capsys):
-    from sim_node.sim_node import main as sim_main
+def test_node_entry_points_start_and_reject_bad_parameters(monkeypatch, capsys):
+    """The console scripts of setup.py are the nodes' mains; bad parameters exit 2 naming the problem.
 
-    assert sim_main() == 1
-    assert "not implemented yet" in capsys.readouterr().err
+    In-process (no child processes): each main fails while validating its parameters, before it
+    builds a world or talks to anyone; a private domain keeps even that off the network.
+    """
+    import re
+    from pathlib import Path
+
+    from actor_node.actor_node import main as actor_main
+    from learner_node.learner_node import main as learner_main
+    from sim_node.sim_node import main as sim_main
+    from tests.ros.graph import new_domain_id
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(new_domain_id()))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    setup = (Path(__file__).resolve().parents[1] / "setup.py").read_text()
+    for node in ("sim_node", "actor_node", "learner_node"):
+        assert re.search(rf'"{node} = {node}\.{node}:main"', setup)
+    config = Path(__file__).resolve().parents[1] / "config" / "ddpg.yaml"
+    for main_fn, params, needle in (
+            (sim_main, ["objects:=everything"], "sim_node.objects"),
+            (actor_main, [f"config:={config}", "sim_timeout_s:=-1.0"], "actor_node.sim_timeout_s"),
+            (actor_main, [], "parameter 'config' is required"),
+            (learner_main, ["config:=/nonexistent.yaml"], "/nonexistent.yaml")):
+        args = [a for p in params for a in ("-p", p)]
+        assert main_fn(["node", "--ros-args", *args]) == 2
+        err = capsys.readouterr().err
+        assert "invalid parameters" in err and needle in err

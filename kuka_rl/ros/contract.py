@@ -1,0 +1,140 @@
+"""The topic and service contract of the node graph, as data (docs/interfaces.md is its table).
+
+Standard message types only. Names without a leading slash are relative: each sim/actor pair runs in
+its own namespace (``/arm0/joint_states``, ``/arm1/joint_states``, ...) and several pairs feed one
+learner on the global topics. This module imports no ROS package: the launcher, the topic tools and
+the docs can read it anywhere.
+
+Lock-step (sim_node <-> actor_node): every message sim_node publishes in answer to a command
+(``ee_cmd``) or a reset (``reset_episode``) carries ``header.stamp`` = that command's stamp (for a
+reset: the stamp the service response names). A command whose stamp is not newer than the last
+accepted one is refused (stale or duplicate) and counted in ``episode_status``.
+
+Commands (``ee_cmd``, geometry_msgs/TwistStamped, frame ``world``, MoveIt Servo's input type):
+``twist.linear`` is the end-effector velocity (m/s) and ``twist.angular.z`` the wrist yaw rate
+(rad/s), each held for one action period (``ACTION_PERIOD_S`` = 80/240 s). sim_node turns it into
+the env's continuous action ``displacement / DV`` (``yaw / DA``), clipped to [-1, 1], in the dtype the
+in-process trainer feeds the env (float32 from a continuous agent: the round trip is bit-exact;
+float64 for a discrete config). With the height hack the env lowers the gripper by DV per action
+on its own: ``linear.z`` is then ignored (actor_node sends ``-DV / ACTION_PERIOD_S``, the motion
+that really happens). A discrete policy
+(DDQN) sends the continuous vector of its action index (``discrete_to_continuous``): the env's
+discrete table is rows of -1/0/+1 in units of DV and DA, so this is exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from kuka_rl.envs.kuka_grasp_env import ACTION_REPEAT, DA, DV, MAX_STEPS, TIME_STEP
+
+WORLD_FRAME = "world"
+ACTION_PERIOD_S = ACTION_REPEAT * TIME_STEP  # 1/3 s: one action is held for 80 physics steps
+MAX_EPISODE_STEPS = MAX_STEPS
+LINEAR_SPEED_PER_UNIT = DV / ACTION_PERIOD_S  # m/s of a unit action (0.18 m/s)
+YAW_RATE_PER_UNIT = DA / ACTION_PERIOD_S  # rad/s of a unit action (0.75 rad/s)
+
+# ---- names (relative = inside the sim/actor pair's namespace) ----
+JOINT_STATES = "joint_states"
+GRIPPER_POSE = "gripper_pose"
+OBJECT_POSE = "object_pose"
+EPISODE_STATUS = "episode_status"
+EE_CMD = "ee_cmd"
+RESET_EPISODE = "reset_episode"
+ACTOR_STATUS = "actor_status"
+CLOCK = "/clock"
+EPISODES = "/episodes"
+POLICY_WEIGHTS = "/policy_weights"
+LEARNER_METRICS = "/learner/metrics"
+LEARNER_SAVE = "~/save"  # /learner_node/save for the default node name
+
+#: DiagnosticStatus.name of each status message.
+EPISODE_STATUS_NAME = "episode"
+ACTOR_STATUS_NAME = "actor"
+LEARNER_STATUS_NAME = "learner"
+
+#: Keys of the one DiagnosticStatus in ``episode_status`` (values are strings).
+EPISODE_STATUS_KEYS = (
+    "episode", "step", "reward", "done", "grasp_success", "object_id",
+    "commands_accepted", "commands_refused", "commands_malformed", "resets",
+)
+#: Keys of ``/learner/metrics``.
+LEARNER_METRICS_KEYS = (
+    "episodes_received", "episodes_rejected", "rejected_by_reason", "episodes_missing", "success_rate",
+    "buffer_size", "env_steps", "updates", "updates_per_s", "critic_loss", "actor_loss", "weights_version",
+    "actors",
+)
+#: Keys of ``actor_status``.
+ACTOR_STATUS_KEYS = (
+    "actor_id", "session", "episodes_sent", "next_seq", "episodes_dropped", "steps", "success_rate", "weights_version",
+    "weights_rejected",    "sim_timeouts", "messages_rejected", "probe_action", "initial_probe_action", "state",
+)
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    name: str
+    type: str  # package/msg/Type or package/srv/Type
+    kind: str  # "topic" or "service"
+    publishers: tuple[str, ...]  # servers for services
+    subscribers: tuple[str, ...]  # clients for services
+    qos: str  # key of kuka_rl.ros.qos.PROFILES ("" for services)
+    rate: str
+    carries: str
+
+
+CONTRACT: tuple[Endpoint, ...] = (
+    Endpoint(JOINT_STATES, "sensor_msgs/msg/JointState", "topic", ("sim_node",), ("actor_node",), "state",
+             "one per command/reset", "name (parameter joint_names), position rad (gripper fingers: rad), "
+             "stamp = the answered command's; arm state when the answer is published"),
+    Endpoint(GRIPPER_POSE, "geometry_msgs/msg/PoseStamped", "topic", ("sim_node",), ("actor_node",), "state",
+             "one per command/reset", "frame world, m: end-effector (iiwa link 7 flange) position + gripper "
+             "link orientation, at the observation (before a scripted grasp)"),
+    Endpoint(OBJECT_POSE, "geometry_msgs/msg/PoseStamped", "topic", ("sim_node",), ("actor_node",), "state",
+             "one per command/reset", "frame world, m: target object base pose (task level: perception)"),
+    Endpoint(EPISODE_STATUS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("sim_node",), ("actor_node",),
+             "state", "one per command/reset", "one DiagnosticStatus 'episode' with key/values "
+             + ", ".join(EPISODE_STATUS_KEYS) + " (task level: success detector)"),
+    Endpoint(EE_CMD, "geometry_msgs/msg/TwistStamped", "topic", ("actor_node",), ("sim_node",), "command",
+             "one per step", "frame world: linear m/s, angular.z rad/s, held for 80/240 s"),
+    Endpoint(RESET_EPISODE, "std_srvs/srv/Trigger", "service", ("sim_node",), ("actor_node",), "",
+             "one per episode", "response.message = JSON {object_id, episode, stamp: {sec, nanosec}}"),
+    Endpoint(CLOCK, "rosgraph_msgs/msg/Clock", "topic", ("sim_node",), ("any",), "clock",
+             "one per command/reset", "sim time = physics steps x 1/240 s (nominal: skipped futile grasp "
+             "steps count)"),
+    Endpoint(ACTOR_STATUS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("actor_node",), ("tools",), "status",
+             "1 Hz + per episode", "one DiagnosticStatus 'actor': " + ", ".join(ACTOR_STATUS_KEYS)),
+    Endpoint(EPISODES, "std_msgs/msg/Float32MultiArray", "topic", ("actor_node",), ("learner_node",), "episodes",
+             "one per episode", "rows = transitions: obs, action, reward, next_obs, done, object_id, "
+             "final_rel_x/y/z; dim labels carry actor id, sequence number and field sizes"),
+    Endpoint(POLICY_WEIGHTS, "std_msgs/msg/UInt8MultiArray", "topic", ("learner_node",), ("actor_node",),
+             "latched", "every weights_every updates", "safetensors bytes of Agent.policy_state_dict(); "
+             "layout.dim[0].label = 'version=N'"),
+    Endpoint(LEARNER_METRICS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("learner_node",), ("tools",),
+             "status", "metrics_period_s", "one DiagnosticStatus 'learner': " + ", ".join(LEARNER_METRICS_KEYS)),
+    Endpoint(LEARNER_SAVE, "std_srvs/srv/Trigger", "service", ("learner_node",), ("user",), "",
+             "on demand", "writes a checkpoint; response.message = its path"),
+)
+
+
+def discrete_to_continuous(index: int, height_hack: bool) -> tuple[float, ...]:
+    """The continuous action equal to discrete action ``index`` of ``KukaGraspEnv`` (exact)."""
+    from kuka_rl.envs.kuka_grasp_env import _DISCRETE_HACK, _DISCRETE_NO_HACK
+
+    table = _DISCRETE_HACK if height_hack else _DISCRETE_NO_HACK
+    if isinstance(index, bool) or not 0 <= int(index) < len(table) or int(index) != index:
+        raise ValueError(f"discrete action {index!r} out of range 0..{len(table) - 1}")
+    return tuple(float(v) for v in table[int(index)])
+
+
+def markdown_table() -> str:
+    """The contract as the docs/interfaces.md table (name, type, direction, QoS, rate, carries)."""
+    from kuka_rl.ros.qos import describe  # imports rclpy
+
+    rows = ["| name | type | publisher / server | subscriber / client | QoS | rate | carries |",
+            "|---|---|---|---|---|---|---|"]
+    for e in CONTRACT:
+        q = describe(e.qos) if e.qos else "service"
+        rows.append(f"| `{e.name}` | {e.type} | {', '.join(e.publishers)} | {', '.join(e.subscribers)} | {q} | "
+                    f"{e.rate} | {e.carries} |")
+    return "\n".join(rows)

@@ -1,0 +1,376 @@
+"""Message <-> numpy conversion for the contract, with validation.
+
+Every ``*_from_msg`` raises ``MessageRejected(reason, detail)`` on malformed input; the nodes count
+rejects by ``reason`` and keep running. Large payloads go through bytes / ``array.array``, never
+through Python lists of floats (slow to convert).
+
+Episode message (``/episodes``, std_msgs/Float32MultiArray), one row per transition::
+
+    obs (D) | action (A) | reward | next_obs (D) | done | object_id | final_rel_x | final_rel_y | final_rel_z
+
+    layout.dim[0]: label "transitions actor=<id> session=<hex> seq=<n>", size T, stride T * F
+    layout.dim[1]: label "fields obs=<D> action=<A>",       size F = 2 D + A + 6, stride F
+
+D = len(feature_names) (features without any HER goal), A = action size (1 for a discrete index).
+``final_rel`` is the terminal state's object_dx/dy/dz (what the GER fits), repeated on every row.
+``session`` is random per actor process: a respawned actor starts a new stream at seq 0, which the
+learner does not mistake for duplicates; within one (actor, session) stream seq counts 0, 1, 2, ...
+"""
+
+from __future__ import annotations
+
+import array
+import json
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt8MultiArray
+
+from kuka_rl.ros import contract
+
+EPISODE_EXTRA_FIELDS = 6  # reward, done, object_id, final_rel_x/y/z
+_ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
+_TRANSITIONS_RE = re.compile(r"^transitions actor=(\S{1,64}) session=([0-9a-f]{1,32}) seq=(\d{1,12})$")
+_FIELDS_RE = re.compile(r"^fields obs=(\d{1,4}) action=(\d{1,3})$")
+_VERSION_RE = re.compile(r"^version=(\d{1,12})$")
+
+
+class MessageRejected(ValueError):
+    """A malformed message; ``reason`` is a short counter key ("length", "non_finite", ...)."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+# ------------------------------------------------------------------------------------------- time
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def _doubles(values: Any) -> array.array:
+    out = array.array("d")
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
+# ------------------------------------------------------------------------------------ joint states
+
+
+def joint_state_msg(names: Sequence[str], positions: Sequence[float], stamp: Time) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.name = list(names)
+    msg.position = _doubles(positions)
+    return msg
+
+
+def joint_state_from_msg(msg: JointState, expected_names: Sequence[str] | None = None) -> dict[str, float]:
+    names, pos = list(msg.name), np.asarray(msg.position, dtype=np.float64)
+    if len(names) != len(pos):
+        raise MessageRejected("length", f"{len(names)} joint names but {len(pos)} positions")
+    if not np.all(np.isfinite(pos)):
+        raise MessageRejected("non_finite", "joint positions contain NaN/inf")
+    if expected_names is not None and names != list(expected_names):
+        raise MessageRejected("names", f"joint names {names[:3]}... differ from the configured ones")
+    return dict(zip(names, pos.tolist(), strict=True))
+
+
+# ------------------------------------------------------------------------------------------ poses
+
+
+def pose_msg(position: Sequence[float], orientation: Sequence[float], stamp: Time) -> PoseStamped:
+    """``orientation`` is (x, y, z, w), as PyBullet gives it."""
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = contract.WORLD_FRAME
+    p, q = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    q.x, q.y, q.z, q.w = (float(v) for v in orientation)
+    return msg
+
+
+def pose_from_msg(msg: PoseStamped) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """(position, orientation (x, y, z, w)); the frame must be ``world`` and the quaternion unit length."""
+    if msg.header.frame_id != contract.WORLD_FRAME:
+        raise MessageRejected("frame", f"frame_id {msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}")
+    p, q = msg.pose.position, msg.pose.orientation
+    position = (p.x, p.y, p.z)
+    orientation = (q.x, q.y, q.z, q.w)
+    if not all(math.isfinite(v) for v in position + orientation):
+        raise MessageRejected("non_finite", "pose contains NaN/inf")
+    norm = math.sqrt(sum(v * v for v in orientation))
+    if abs(norm - 1.0) > 1e-3:
+        raise MessageRejected("quaternion", f"orientation is not a unit quaternion (norm {norm:.4f})")
+    return position, orientation
+
+
+# --------------------------------------------------------------------------------------- commands
+
+
+def action_to_twist(action: Sequence[float], height_hack: bool, stamp: Time) -> TwistStamped:
+    """The env's continuous action (dx, dy, [dz,] da) in [-1, 1] as an end-effector velocity command."""
+    a = [float(v) for v in action]
+    want = 3 if height_hack else 4
+    if len(a) != want:
+        raise ValueError(f"action must have {want} values, got {len(a)}")
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = contract.WORLD_FRAME
+    lin, ang = msg.twist.linear, msg.twist.angular
+    lin.x = a[0] * contract.LINEAR_SPEED_PER_UNIT
+    lin.y = a[1] * contract.LINEAR_SPEED_PER_UNIT
+    lin.z = -contract.LINEAR_SPEED_PER_UNIT if height_hack else a[2] * contract.LINEAR_SPEED_PER_UNIT
+    ang.z = a[-1] * contract.YAW_RATE_PER_UNIT
+    return msg
+
+
+def twist_to_action(msg: TwistStamped, height_hack: bool) -> np.ndarray:
+    """The env's continuous action for a command: displacement / DV, yaw / DA, clipped to [-1, 1]."""
+    if msg.header.frame_id != contract.WORLD_FRAME:
+        raise MessageRejected("frame", f"frame_id {msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}")
+    lin, ang = msg.twist.linear, msg.twist.angular
+    values = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+    if not all(math.isfinite(v) for v in values):
+        raise MessageRejected("non_finite", f"twist contains NaN/inf: {values}")
+    v = contract.LINEAR_SPEED_PER_UNIT
+    parts = [lin.x / v, lin.y / v] + ([] if height_hack else [lin.z / v]) + [ang.z / contract.YAW_RATE_PER_UNIT]
+    return np.clip(np.asarray(parts, dtype=np.float64), -1.0, 1.0)
+
+
+# ------------------------------------------------------------------------------------- diagnostics
+
+
+def status_msg(name: str, values: Mapping[str, Any], stamp: Time, hardware_id: str = "",
+               message: str = "") -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    status = DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message=message, hardware_id=hardware_id)
+    status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
+    msg.status = [status]
+    return msg
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, dict | list | tuple):
+        return json.dumps(value)
+    return str(value)
+
+
+def status_from_msg(msg: DiagnosticArray, name: str, required: Sequence[str] = ()) -> dict[str, str]:
+    """Key/values of the status called ``name``; rejects a message without it or missing keys."""
+    for status in msg.status:
+        if status.name == name:
+            values = {kv.key: kv.value for kv in status.values}
+            missing = [k for k in required if k not in values]
+            if missing:
+                raise MessageRejected("layout", f"status {name!r} lacks keys {missing}")
+            return values
+    raise MessageRejected("layout", f"no DiagnosticStatus named {name!r}")
+
+
+@dataclass(frozen=True)
+class EpisodeStatus:
+    episode: int
+    step: int
+    reward: float
+    done: bool
+    grasp_success: bool
+    object_id: int
+
+
+def episode_status_from_msg(msg: DiagnosticArray) -> EpisodeStatus:
+    v = status_from_msg(msg, contract.EPISODE_STATUS_NAME, ("episode", "step", "reward", "done", "grasp_success",
+                                                             "object_id"))
+    try:
+        out = EpisodeStatus(int(v["episode"]), int(v["step"]), float(v["reward"]), _bool(v["done"]),
+                            _bool(v["grasp_success"]), int(v["object_id"]))
+    except ValueError as error:
+        raise MessageRejected("value", f"episode status: {error}") from None
+    if not math.isfinite(out.reward):
+        raise MessageRejected("non_finite", "episode status reward is NaN/inf")
+    if not 0 <= out.step <= contract.MAX_EPISODE_STEPS:
+        raise MessageRejected("value", f"episode status step {out.step} outside 0..{contract.MAX_EPISODE_STEPS}")
+    return out
+
+
+def _bool(text: str) -> bool:
+    if text in ("true", "True", "1"):
+        return True
+    if text in ("false", "False", "0"):
+        return False
+    raise ValueError(f"not a boolean: {text!r}")
+
+
+# ----------------------------------------------------------------------------------------- episodes
+
+
+@dataclass(frozen=True)
+class EpisodeLayout:
+    obs_dim: int  # features, without any HER goal
+    action_dim: int  # 1 for a discrete index
+
+    @property
+    def fields(self) -> int:
+        return 2 * self.obs_dim + self.action_dim + EPISODE_EXTRA_FIELDS
+
+
+@dataclass
+class Episode:
+    actor_id: str
+    seq: int
+    obs: np.ndarray  # (T, D) float32
+    action: np.ndarray  # (T, A) float32; a discrete index as a column
+    reward: np.ndarray  # (T,)
+    next_obs: np.ndarray  # (T, D)
+    done: np.ndarray  # (T,)
+    object_id: int
+    final_rel: np.ndarray  # (3,)
+    session: str = "0"  # random per actor process (hex)
+
+    @property
+    def stream(self) -> str:
+        """``actor_id/session``: the learner accounts for seq 0, 1, 2, ... per stream."""
+        return f"{self.actor_id}/{self.session}"
+
+    @property
+    def success(self) -> bool:
+        return bool(self.reward[-1] > 0)
+
+    def __len__(self) -> int:
+        return len(self.reward)
+
+
+def episode_msg(ep: Episode) -> Float32MultiArray:
+    t = len(ep.reward)
+    layout = EpisodeLayout(ep.obs.shape[1], ep.action.reshape(t, -1).shape[1])
+    if not _ID_RE.match(ep.actor_id):
+        raise ValueError(f"actor id {ep.actor_id!r} must match {_ID_RE.pattern}")
+    rows = np.concatenate([
+        ep.obs, ep.action.reshape(t, -1), ep.reward.reshape(t, 1), ep.next_obs, ep.done.reshape(t, 1),
+        np.full((t, 1), ep.object_id), np.broadcast_to(np.asarray(ep.final_rel, dtype=np.float64), (t, 3)),
+    ], axis=1).astype(np.float32)
+    msg = Float32MultiArray()
+    f = layout.fields
+    msg.layout.dim = [
+        MultiArrayDimension(label=f"transitions actor={ep.actor_id} session={ep.session} seq={ep.seq}", size=t,
+                            stride=t * f),
+        MultiArrayDimension(label=f"fields obs={layout.obs_dim} action={layout.action_dim}", size=f, stride=f),
+    ]
+    msg.layout.data_offset = 0
+    data = array.array("f")
+    data.frombytes(rows.tobytes())
+    msg.data = data
+    return msg
+
+
+def episode_from_msg(
+    msg: Float32MultiArray,
+    layout: EpisodeLayout,
+    known_object_ids: set[int] | frozenset[int],
+    *,
+    discrete_actions: int = 0,
+    max_steps: int = contract.MAX_EPISODE_STEPS,
+) -> Episode:
+    """Validates and decodes an episode; ``discrete_actions`` > 0: the action is an index below it."""
+    dims = list(msg.layout.dim)
+    if len(dims) != 2 or msg.layout.data_offset != 0:
+        raise MessageRejected("layout", f"expected 2 dims and data_offset 0, got {len(dims)} dims")
+    m0, m1 = _TRANSITIONS_RE.match(dims[0].label), _FIELDS_RE.match(dims[1].label)
+    if m0 is None or m1 is None:
+        raise MessageRejected("layout", f"dim labels {dims[0].label!r}, {dims[1].label!r} do not follow the contract")
+    actor_id, session, seq = m0.group(1), m0.group(2), int(m0.group(3))
+    t, f = int(dims[0].size), int(dims[1].size)
+    got = EpisodeLayout(int(m1.group(1)), int(m1.group(2)))
+    if got != layout or f != layout.fields:
+        raise MessageRejected(
+            "fields", f"episode has obs={got.obs_dim} action={got.action_dim} ({f} fields), this learner expects "
+            f"obs={layout.obs_dim} action={layout.action_dim} ({layout.fields} fields)")
+    if not 1 <= t <= max_steps:
+        raise MessageRejected("steps", f"{t} transitions, expected 1..{max_steps}")
+    data = np.frombuffer(msg.data, dtype=np.float32) if isinstance(msg.data, array.array) else np.asarray(
+        msg.data, dtype=np.float32)
+    if data.size != t * f or dims[0].stride != t * f or dims[1].stride != f:
+        raise MessageRejected(
+            "length", f"{data.size} values for {t} x {f} (strides {dims[0].stride}, {dims[1].stride})")
+    if not np.all(np.isfinite(data)):
+        raise MessageRejected("non_finite", "episode contains NaN/inf")
+    rows = data.reshape(t, f)
+    d, a = layout.obs_dim, layout.action_dim
+    obs, action = rows[:, :d], rows[:, d:d + a]
+    reward, next_obs = rows[:, d + a], rows[:, d + a + 1:2 * d + a + 1]
+    done, object_ids, final_rel = rows[:, 2 * d + a + 1], rows[:, 2 * d + a + 2], rows[:, 2 * d + a + 3:]
+    if np.any((done != 0) & (done != 1)) or np.any(done[:-1] != 0):
+        raise MessageRejected("done", "done must be 0/1 and only the last transition may be terminal")
+    if np.any(object_ids != object_ids[0]) or object_ids[0] != round(float(object_ids[0])):
+        raise MessageRejected("object_id", "object id must be one integer for the whole episode")
+    object_id = int(object_ids[0])
+    if object_id not in known_object_ids:
+        raise MessageRejected("unknown_object", f"object id {object_id} is not in this learner's object set")
+    if np.any(final_rel != final_rel[0]):
+        raise MessageRejected("final_rel", "final relative position differs between rows")
+    if discrete_actions:
+        if a != 1 or np.any(action != np.round(action)) or np.any((action < 0) | (action >= discrete_actions)):
+            raise MessageRejected("action", f"discrete actions must be integers in 0..{discrete_actions - 1}")
+    elif np.any(np.abs(action) > 1.0 + 1e-6):
+        raise MessageRejected("action", "continuous actions must lie in [-1, 1]")
+    return Episode(actor_id, seq, obs.copy(), action.copy(), reward.copy(), next_obs.copy(), done.copy(), object_id,
+                   final_rel[0].astype(np.float64), session)
+
+
+# ------------------------------------------------------------------------------------------ weights
+
+
+def weights_msg(payload: bytes, version: int) -> UInt8MultiArray:
+    msg = UInt8MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=f"version={int(version)}", size=len(payload), stride=len(payload))]
+    msg.data = payload
+    return msg
+
+
+def weights_from_msg(msg: UInt8MultiArray) -> tuple[int, bytes]:
+    dims = list(msg.layout.dim)
+    m = _VERSION_RE.match(dims[0].label) if len(dims) == 1 else None
+    if m is None:
+        raise MessageRejected("layout", "weights need one dim labelled 'version=N'")
+    data = bytes(msg.data)
+    if len(data) != dims[0].size:
+        raise MessageRejected("length", f"{len(data)} bytes, layout says {dims[0].size}")
+    return int(m.group(1)), data
+
+
+def encode_policy(state: Mapping[str, Any], version: int, agent_name: str) -> bytes:
+    from safetensors.torch import save as save_torch_bytes
+
+    return save_torch_bytes({k: v.detach().contiguous() for k, v in state.items()},
+                            metadata={"version": str(int(version)), "agent": agent_name})
+
+
+def decode_policy(payload: bytes) -> dict[str, Any]:
+    from safetensors import SafetensorError
+    from safetensors.torch import load as load_torch_bytes
+
+    try:
+        return load_torch_bytes(payload)
+    except (SafetensorError, ValueError, RuntimeError, UnicodeDecodeError) as error:
+        raise MessageRejected("safetensors", f"weights are not valid safetensors: {error}") from None

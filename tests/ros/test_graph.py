@@ -1,0 +1,127 @@
+"""The node graph as real processes on real DDS: sim + actor + learner account for every episode,
+weights reach the actor and change its actions; the actor survives a silent sim and bad input."""
+
+import json
+import re
+from pathlib import Path
+
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt8MultiArray
+
+from kuka_rl.ros import qos
+from kuka_rl.ros.messages import pose_msg, status_from_msg, status_msg, weights_msg
+from tests.ros.graph import Graph
+
+
+def write_config(directory: Path, episodes: int, hidden=(400, 300), sim_timeout_s: float = 5.0, **learner) -> Path:
+    """A tiny DDPG + PER run (the policy keeps the report's [400, 300]: a ~0.5 MB weights message)."""
+    params = {"method": "ddpg_per", "agent": "ddpg", "agent_params": {"hidden_sizes": list(hidden)},
+              "episodes": episodes, "batch_size": 16, "buffer_capacity": 2000, "warmup_steps": 16,
+              "updates_per_step": 1.0, "replay": "per", "checkpoint_every": 1000, "tensorboard": False, **learner}
+    data = {"sim_node": {"ros__parameters": {"objects": "default"}},
+            "actor_node": {"ros__parameters": {"explore": True, "sim_timeout_s": sim_timeout_s}},
+            "learner_node": {"ros__parameters": params}}
+    path = directory / "tiny.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _values(msgs: list) -> list[dict]:
+    return [status_from_msg(m, "actor") for m in msgs]
+
+
+def test_every_episode_sent_is_received_once_and_weights_change_the_actions(tmp_path):
+    per_actor, arms = 4, ("arm0", "arm1")
+    episodes = per_actor * len(arms)
+    config = write_config(tmp_path, episodes)
+    out = tmp_path / "run"
+    with Graph() as g:
+        learner = g.start("learner_node.learner_node", params_file=config,
+                          params={"config": str(config), "out": str(out), "weights_every": 5})
+        actors = {}
+        for i, arm in enumerate(arms):  # two sim/actor pairs, each in its own namespace (Ape-X shape)
+            g.start("sim_node.sim_node", namespace=f"/{arm}", params_file=config,
+                    params={"config": str(config), "seed": i, "publish_clock": i == 0})
+            actors[arm] = g.start("actor_node.actor_node", namespace=f"/{arm}", params_file=config,
+                                  params={"config": str(config), "episodes": per_actor, "status_period_s": 0.2})
+        with g.client() as c:
+            status = {arm: c.collect(DiagnosticArray, f"/{arm}/actor_status", qos.STATUS) for arm in arms}
+            assert c.spin_until(lambda: not learner.alive(), 90), learner.log()[-3000:]
+            assert c.spin_until(lambda: all(any(v["state"] == "finished" for v in _values(status[arm]))
+                                            for arm in arms), 10)
+        assert learner.wait(timeout=5) == 0
+
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["episodes_received"] == episodes and summary["episodes_rejected"] == 0
+        assert summary["updates"] > 0 and summary["weights_version"] >= 1
+        assert (out / "checkpoint" / "checkpoint.json").exists() and (out / "progress.csv").exists()
+        assert len(summary["actors"]) == len(arms)  # one episode stream per actor process
+        for arm in arms:
+            sent = [int(s) for s in re.findall(r"episode sent: seq=(\d+)", actors[arm].log())]
+            assert sent == list(range(per_actor))  # each episode sent once, in order
+            session = re.search(r"session ([0-9a-f]+)", actors[arm].log()).group(1)
+            assert summary["actors"][f"{arm}/{session}"] == {"received": per_actor, "next_seq": per_actor,
+                                                             "missing": 0, "seqs": list(range(per_actor))}
+
+            # weights arrived (a ~0.5 MB message, default Fast DDS transports) and changed the policy
+            sizes = [int(s) for s in re.findall(r"weights version \d+ received \((\d+) bytes\)", actors[arm].log())]
+            assert sizes and min(sizes) > 450_000
+            values = _values(status[arm])  # probe: the greedy action at a fixed observation
+            before = {v["initial_probe_action"] for v in values} | {
+                v["probe_action"] for v in values if v["weights_version"] == "0"}
+            after = {v["probe_action"] for v in values if int(v["weights_version"]) >= 1}
+            assert len(before) == 1 and after and not after & before
+            assert all(v["weights_rejected"] == "0" for v in values)
+
+
+def test_actor_rejects_bad_input_times_out_on_a_silent_sim_and_resumes(tmp_path):
+    config = write_config(tmp_path, episodes=100, hidden=(16, 16), sim_timeout_s=1.0)
+    ns = "/arm1"
+    with Graph() as g:
+        actor = g.start("actor_node.actor_node", namespace=ns, params_file=config,
+                        params={"config": str(config), "status_period_s": 0.2})
+        with g.client() as c:
+            status = c.collect(DiagnosticArray, f"{ns}/actor_status", qos.STATUS)
+            assert c.spin_until(lambda: status, 30), actor.log()
+            stamp = c.node.get_clock().now().to_msg()
+            pubs = {
+                "gripper": c.node.create_publisher(PoseStamped, f"{ns}/gripper_pose", qos.STATE),
+                "object": c.node.create_publisher(PoseStamped, f"{ns}/object_pose", qos.STATE),
+                "status": c.node.create_publisher(DiagnosticArray, f"{ns}/episode_status", qos.STATE),
+                "joints": c.node.create_publisher(JointState, f"{ns}/joint_states", qos.STATE),
+                "weights": c.node.create_publisher(UInt8MultiArray, "/policy_weights", qos.LATCHED),
+            }
+            assert c.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10)
+            pubs["gripper"].publish(pose_msg((float("nan"), 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), stamp))
+            pubs["object"].publish(pose_msg((0.5, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), stamp))
+            bad_frame = pose_msg((0.5, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), stamp)
+            bad_frame.header.frame_id = "camera"
+            pubs["object"].publish(bad_frame)
+            pubs["status"].publish(status_msg("episode", {"step": 1}, stamp))
+            joints = JointState(name=["a", "b"], position=[0.0])
+            pubs["joints"].publish(joints)
+            pubs["weights"].publish(weights_msg(b"not safetensors", 1))
+
+            want = {"gripper_pose:non_finite": 1, "object_pose:frame": 1, "episode_status:layout": 1,
+                    "joint_states:length": 1, "/policy_weights:safetensors": 1}
+
+            def last():
+                return _values(status)[-1]
+
+            assert c.spin_until(lambda: json.loads(last()["messages_rejected"]) == want, 10), last()
+            assert c.spin_until(lambda: int(last()["sim_timeouts"]) >= 1, 10), last()  # no sim yet
+            assert actor.alive() and last()["weights_version"] == "0"
+
+            sim = g.start("sim_node.sim_node", namespace=ns, params_file=config, params={"config": str(config)})
+            assert c.spin_until(lambda: int(last()["next_seq"]) >= 1, 40), actor.log()[-2000:]
+            timeouts = int(last()["sim_timeouts"])
+            sim.kill()  # the sim dies mid-run: the actor times out, keeps retrying
+            assert c.spin_until(lambda: int(last()["sim_timeouts"]) > timeouts, 10), last()
+            done = int(last()["next_seq"])
+            g.start("sim_node.sim_node", namespace=ns, params_file=config, params={"config": str(config)})
+            assert c.spin_until(lambda: int(last()["next_seq"]) > done, 40), actor.log()[-2000:]
+            assert actor.alive()
+        assert "retrying the reset" in actor.log()

@@ -1,0 +1,187 @@
+"""Conversions of the contract, no processes: the actor composes the in-process env's observation."""
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+
+from actor_node.actor_node import features_from_messages
+from kuka_rl.envs import KukaGraspEnv
+from kuka_rl.ros import contract
+from kuka_rl.ros.messages import (
+    Episode,
+    EpisodeLayout,
+    MessageRejected,
+    action_to_twist,
+    decode_policy,
+    encode_policy,
+    episode_from_msg,
+    episode_msg,
+    episode_status_from_msg,
+    pose_msg,
+    status_msg,
+    twist_to_action,
+    weights_from_msg,
+    weights_msg,
+)
+
+STAMP = Time(sec=12, nanosec=345)
+
+
+def _composed(env: KukaGraspEnv, step: int) -> np.ndarray:
+    ee, gripper_orn, obj, obj_orn = env.observed_poses
+    return features_from_messages(pose_msg(ee, gripper_orn, STAMP), pose_msg(obj, obj_orn, STAMP), step,
+                                  env.include_object_yaw)
+
+
+@pytest.mark.parametrize("include_object_yaw", [False, True])
+def test_actor_composes_the_in_process_observation(include_object_yaw):
+    env = KukaGraspEnv(include_object_yaw=include_object_yaw)
+    rng = np.random.default_rng(0)
+    try:
+        for episode in range(2):
+            obs, info = env.reset(seed=episode)
+            assert np.array_equal(_composed(env, 0), obs)
+            done = False
+            while not done:
+                obs, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 3))
+                done = terminated or truncated
+                assert np.array_equal(_composed(env, info["step"]), obs)  # exact, also at the grasp step
+    finally:
+        env.close()
+
+
+def test_twist_round_trip_and_validation():
+    for hack, action in ((True, [0.5, -1.0, 0.25]), (False, [0.1, 0.2, -0.3, 1.0])):
+        msg = action_to_twist(action, hack, STAMP)
+        assert msg.header.frame_id == contract.WORLD_FRAME and msg.header.stamp == STAMP
+        np.testing.assert_allclose(twist_to_action(msg, hack), action, atol=1e-12)
+    msg = action_to_twist([1.0, 0.0, 0.0], True, STAMP)
+    assert math.isclose(msg.twist.linear.x, 0.18) and math.isclose(msg.twist.linear.z, -0.18)
+    msg.twist.linear.x = 10.0  # too fast: clipped to one unit action
+    assert twist_to_action(msg, True)[0] == 1.0
+    msg.twist.angular.z = float("nan")
+    with pytest.raises(MessageRejected) as error:
+        twist_to_action(msg, True)
+    assert error.value.reason == "non_finite"
+    msg = action_to_twist([0, 0, 0], True, STAMP)
+    msg.header.frame_id = "base_link"
+    with pytest.raises(MessageRejected, match="frame"):
+        twist_to_action(msg, True)
+
+
+def test_float32_actions_survive_the_twist_round_trip_bit_for_bit():
+    """sim_node casts the command back to float32, the agent's dtype: the env sees the same action."""
+    actions = np.random.default_rng(3).uniform(-1, 1, (2000, 3)).astype(np.float32)
+    back = np.stack([twist_to_action(action_to_twist(a, True, STAMP), True) for a in actions]).astype(np.float32)
+    assert np.array_equal(back, actions)
+
+
+def test_discrete_actions_map_exactly_to_continuous_ones():
+    discrete = KukaGraspEnv(action_type="discrete")
+    continuous = KukaGraspEnv(action_type="continuous")
+    try:
+        a, _ = discrete.reset(seed=5)
+        b, _ = continuous.reset(seed=5)
+        for index in (2, 4, 6, 0, 1):
+            a, ra, *_ = discrete.step(index)
+            b, rb, *_ = continuous.step(np.asarray(contract.discrete_to_continuous(index, True)))
+            assert np.array_equal(a, b) and ra == rb
+    finally:
+        discrete.close()
+        continuous.close()
+    with pytest.raises(ValueError):
+        contract.discrete_to_continuous(7, True)
+
+
+def _episode(t=3, obs_dim=8, object_id=3) -> Episode:
+    rng = np.random.default_rng(1)
+    done = np.zeros(t, dtype=np.float32)
+    done[-1] = 1
+    return Episode("arm0", 7, rng.normal(size=(t, obs_dim)).astype(np.float32),
+                   rng.uniform(-1, 1, (t, 3)).astype(np.float32), np.array([0, 0, 1][-t:], dtype=np.float32),
+                   rng.normal(size=(t, obs_dim)).astype(np.float32), done, object_id, np.array([0.01, -0.02, 0.03]))
+
+
+def test_episode_message_round_trip_and_rejects():
+    layout, known = EpisodeLayout(8, 3), {3, 4}
+    ep = _episode()
+    ep.session = "beef01"
+    back = episode_from_msg(episode_msg(ep), layout, known)
+    assert (back.stream, back.seq, back.object_id, back.success) == ("arm0/beef01", 7, 3, True)
+    for key in ("obs", "action", "reward", "next_obs", "done"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(ep, key))
+    np.testing.assert_allclose(back.final_rel, ep.final_rel, atol=1e-7)
+
+    def reason(msg, **kw):
+        with pytest.raises(MessageRejected) as error:
+            episode_from_msg(msg, layout, known, **kw)
+        return error.value.reason
+
+    short = episode_msg(ep)
+    short.data = short.data[:-1]
+    assert reason(short) == "length"
+    nan = episode_msg(ep)
+    nan.data[5] = float("nan")
+    assert reason(nan) == "non_finite"
+    assert reason(episode_msg(_episode(object_id=99))) == "unknown_object"
+    assert reason(episode_msg(_episode(obs_dim=9))) == "fields"
+    bad_label = episode_msg(ep)
+    bad_label.layout.dim[0].label = "rows"
+    assert reason(bad_label) == "layout"
+    assert reason(episode_msg(ep), discrete_actions=7) == "action"
+
+
+def test_status_and_weights_messages():
+    values = {"episode": 2, "step": 3, "reward": 0.0, "done": False, "grasp_success": False, "object_id": 4}
+    status = episode_status_from_msg(status_msg(contract.EPISODE_STATUS_NAME, values, STAMP))
+    assert (status.step, status.done, status.object_id) == (3, False, 4)
+    with pytest.raises(MessageRejected):
+        episode_status_from_msg(status_msg(contract.EPISODE_STATUS_NAME, {"step": 1}, STAMP))
+    import torch
+
+    payload = encode_policy({"actor.w": torch.ones(2, 3)}, 5, "ddpg")
+    version, data = weights_from_msg(weights_msg(payload, 5))
+    assert version == 5 and torch.equal(decode_policy(data)["actor.w"], torch.ones(2, 3))
+    with pytest.raises(MessageRejected):
+        decode_policy(b"not safetensors")
+
+
+def test_contract_table_names_every_endpoint():
+    table = contract.markdown_table()
+    for endpoint in contract.CONTRACT:
+        assert f"`{endpoint.name}`" in table
+    assert "transient_local" in table  # the latched weights
+
+
+def test_parameters_come_from_params_files_for_namespaced_nodes_and_nested_agent_params(tmp_path, monkeypatch):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    from kuka_rl.ros.params import ParameterError, declare_config
+    from tests.ros.graph import new_domain_id
+
+    params = tmp_path / "p.yaml"  # the launcher's rewrite: /**/<node> keys reach namespaced nodes
+    params.write_text("/**/learner_node:\n  ros__parameters:\n    episodes: 7\n"
+                      "    agent_params: {hidden_sizes: [24, 12], noise_sigma: 0.3}\n")
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=new_domain_id(), signal_handler_options=SignalHandlerOptions.NO,
+               args=["x", "--ros-args", "--params-file", str(params), "-p", f"config:={params}", "-p",
+                     "batch_size:=8"])
+    try:
+        node = rclpy.create_node("learner_node", namespace="/a", context=ctx)
+        config = declare_config(node, "learner_node")
+        assert (config.learner.episodes, config.learner.batch_size) == (7, 8)
+        assert config.learner.agent_params == {"hidden_sizes": [24, 12], "noise_sigma": 0.3}
+        descriptor = node.describe_parameter("batch_size")
+        assert "learner_node.batch_size" in descriptor.description and descriptor.read_only
+        node.destroy_node()
+        bare = rclpy.create_node("actor_node", context=ctx, use_global_arguments=False)  # no -p config:=
+        with pytest.raises(ParameterError, match="'config' is required"):
+            declare_config(bare, "actor_node", require_file=True)
+        bare.destroy_node()
+    finally:
+        ctx.try_shutdown()

@@ -116,6 +116,126 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text}")
+    return value
+
+
+def _ros_tool(args: argparse.Namespace, run) -> int:
+    """Runs a topic/node tool; its user-facing failures (unknown topic, no message in time) exit 1."""
+    from kuka_rl.ros.tools import ToolError
+
+    try:
+        return run()
+    except ToolError as error:
+        name = " ".join(p for p in (args.command, getattr(args, "subcommand", None)) if p)
+        print(f"kuka_rl {name}: error: {error}", file=sys.stderr)
+        return 1
+    except BrokenPipeError:  # `kuka_rl topic echo ... | head`: the reader left, which is fine
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+def cmd_topic(args: argparse.Namespace) -> int:
+    """`kuka_rl topic list|echo|hz|info`: ros2 topic on rclpy's graph API."""
+    from kuka_rl.ros import tools
+
+    if args.subcommand == "list":
+        return _ros_tool(args, lambda: tools.topic_list(args.show_types, args.include_hidden, args.wait))
+    if args.subcommand == "echo":
+        truncate = None if args.full_length else args.truncate_length
+        return _ros_tool(args, lambda: tools.topic_echo(args.topic, args.type, args.once, args.timeout, truncate,
+                                                        args.no_arr, args.wait))
+    if args.subcommand == "hz":
+        return _ros_tool(args, lambda: tools.topic_hz(args.topic, args.window, args.duration, args.wait))
+    return _ros_tool(args, lambda: tools.topic_info(args.topic, args.verbose, args.wait))
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    """`kuka_rl node list`."""
+    from kuka_rl.ros import tools
+
+    return _ros_tool(args, lambda: tools.node_list(args.include_hidden, args.wait))
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """`kuka_rl run <node> [--ros-args ...]`, as `ros2 run kuka_rl <node>` would."""
+    from kuka_rl.ros.launch import run_node
+
+    return run_node(args.node, args.args)
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    """`kuka_rl launch config/<method>.yaml`: the learner and N sim/actor pairs as supervised processes."""
+    from kuka_rl.ros.launch import launch_graph
+
+    return launch_graph(args.config, actors=args.actors, episodes=args.episodes, dry_run=args.dry_run,
+                        sigint_timeout=args.sigint_timeout)
+
+
+def _add_ros_parsers(sub) -> None:
+    from kuka_rl.ros.launch import NODES  # no rclpy: the launcher only manages processes
+    from kuka_rl.ros.tools import DEFAULT_TRUNCATE, DEFAULT_WAIT_S, LIST_WAIT_S
+
+    wait_help = "seconds to wait for discovery (default %(default)s)"
+    topic = sub.add_parser("topic", help="inspect topics on the ROS 2 graph (like ros2 topic)")
+    tsub = topic.add_subparsers(dest="subcommand", required=True)
+    tl = tsub.add_parser("list", help="topic names on the graph")
+    tl.add_argument("-t", "--show-types", action="store_true", help="also print each topic's type")
+    tl.add_argument("-a", "--include-hidden", action="store_true", help="also list hidden topics")
+    tl.add_argument("--wait", type=_positive_float, default=LIST_WAIT_S, help=wait_help)
+    te = tsub.add_parser("echo", help="print the messages on a topic, field by field")
+    te.add_argument("topic", help="topic name, e.g. /arm0/joint_states")
+    te.add_argument("type", nargs="?", default=None, help="message type (default: from the graph)")
+    te.add_argument("--once", action="store_true", help="print one message and exit")
+    te.add_argument("--timeout", type=_positive_float, default=None,
+                    help="exit (code 1 if none came) after this many seconds without a message")
+    te.add_argument("--truncate-length", type=_positive_int, default=DEFAULT_TRUNCATE,
+                    help="cut strings and sequences longer than this (default %(default)s)")
+    te.add_argument("--full-length", action="store_true", help="print sequences and strings in full")
+    te.add_argument("--no-arr", action="store_true", help="print sequences as their type and length only")
+    te.add_argument("--wait", type=_positive_float, default=DEFAULT_WAIT_S, help=wait_help)
+    th = tsub.add_parser("hz", help="the rate a topic is published at")
+    th.add_argument("topic")
+    th.add_argument("--window", type=_positive_int, default=10_000, help="periods averaged (default %(default)s)")
+    th.add_argument("--duration", type=_positive_float, default=None,
+                    help="measure this many seconds from the first message, print the final figures, exit")
+    th.add_argument("--wait", type=_positive_float, default=DEFAULT_WAIT_S, help=wait_help)
+    ti = tsub.add_parser("info", help="a topic's type, publishers and subscriptions")
+    ti.add_argument("topic")
+    ti.add_argument("-v", "--verbose", action="store_true", help="each endpoint's node and QoS")
+    ti.add_argument("--wait", type=_positive_float, default=DEFAULT_WAIT_S, help=wait_help)
+    topic.set_defaults(func=cmd_topic)
+
+    node = sub.add_parser("node", help="inspect nodes on the ROS 2 graph (like ros2 node)")
+    nsub = node.add_subparsers(dest="subcommand", required=True)
+    nl = nsub.add_parser("list", help="fully qualified node names")
+    nl.add_argument("-a", "--include-hidden", action="store_true", help="also list hidden nodes")
+    nl.add_argument("--wait", type=_positive_float, default=LIST_WAIT_S, help=wait_help)
+    node.set_defaults(func=cmd_node)
+
+    run = sub.add_parser("run", help="run one node, like `ros2 run kuka_rl <node> [--ros-args ...]`")
+    run.add_argument("node", choices=list(NODES), help=" | ".join(NODES))
+    run.add_argument("args", nargs=argparse.REMAINDER, help="passed to the node, e.g. --ros-args -p key:=value")
+    run.set_defaults(func=cmd_run)
+
+    la = sub.add_parser("launch", help="the training graph: learner_node + N sim_node/actor_node pairs")
+    la.add_argument("config", help="YAML params file, e.g. config/ddpg_per_ger.yaml")
+    la.add_argument("--actors", type=_positive_int, default=1, help="sim/actor pairs, in /arm0, /arm1, ...")
+    la.add_argument("--episodes", type=_positive_int, default=None, help="overrides learner_node.episodes")
+    la.add_argument("--sigint-timeout", type=_positive_float, default=10.0,
+                    help="on Ctrl-C, seconds the nodes get to exit before SIGTERM (default %(default)s)")
+    la.add_argument("--dry-run", action="store_true", help="print the processes it would start, start none")
+    la.set_defaults(func=cmd_launch)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kuka_rl", description="Kuka grasping: train, evaluate, run nodes.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -157,6 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", default="plots", help="output directory for PNG files")
     pl.add_argument("--window", type=_positive_int, default=100, help="moving-average window in episodes")
     pl.set_defaults(func=cmd_plot)
+
+    _add_ros_parsers(sub)
     return parser
 
 

@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench install clean
+.PHONY: run demo test lint bench install clean
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -15,7 +15,18 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 
 install: $(STAMP)
 
+# The main job: DDPG + PER + GER trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs),
+# about 10 minutes here, then plots and a noise-free evaluation of the final policy.
+RUN_EPISODES ?= 600
+RUN_STAMP := $(shell date +%Y%m%d-%H%M%S)
+RUN_DIR ?= runs/make_run-$(RUN_STAMP)
 run: $(STAMP)
+	$(VENV)/bin/kuka_rl launch config/ddpg_per_ger.yaml --actors 2 --episodes $(RUN_EPISODES) --out $(RUN_DIR)
+	$(VENV)/bin/kuka_rl plot $(RUN_DIR) --out $(RUN_DIR)/plots
+	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/checkpoint --split default --episodes 20
+	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, plots/, tb/)"
+
+demo: $(STAMP)
 	$(VENV)/bin/kuka_rl demo
 
 test: $(STAMP)

@@ -177,7 +177,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from kuka_rl.ros.launch import launch_graph
 
     return launch_graph(args.config, actors=args.actors, episodes=args.episodes, dry_run=args.dry_run,
-                        sigint_timeout=args.sigint_timeout)
+                        sigint_timeout=args.sigint_timeout, run_dir=args.out)
 
 
 def _add_ros_parsers(sub) -> None:
@@ -232,6 +232,8 @@ def _add_ros_parsers(sub) -> None:
     la.add_argument("--episodes", type=_positive_int, default=None, help="overrides learner_node.episodes")
     la.add_argument("--sigint-timeout", type=_positive_float, default=10.0,
                     help="on Ctrl-C, seconds the nodes get to exit before SIGTERM (default %(default)s)")
+    la.add_argument("--out", default=None,
+                    help="the learner's run directory (checkpoint, progress.csv, summary.json; default runs/learner)")
     la.add_argument("--dry-run", action="store_true", help="print the processes it would start, start none")
     la.set_defaults(func=cmd_launch)
 

@@ -79,6 +79,8 @@ from kuka_rl.training.learning import (
 )
 from kuka_rl.training.trainer import CSV_COLUMNS, RUNNING_WINDOW
 
+PROGRESS_PERIOD_S = 10.0  # seconds between progress lines in the log
+
 
 class LearnerNode(Node):
     def __init__(self) -> None:
@@ -149,6 +151,7 @@ class LearnerNode(Node):
         self.create_timer(float(metrics_period), self._publish_metrics)
         self._rate_mark = (time.monotonic(), self.updates)
         self.updates_per_s = 0.0
+        self._progress_mark, self._progress_episodes = time.monotonic(), -1
         if self.weights_version > 0:  # resumed: actors get the policy at once
             self._publish_weights(self._weights_payload())
         self.thread = threading.Thread(target=self._train_loop, name="learner-train", daemon=True)
@@ -297,8 +300,20 @@ class LearnerNode(Node):
             self.updates_per_s = (self.updates - u0) / (now - t0)
         self._rate_mark = (now, self.updates)
         stamp = self.get_clock().now().to_msg()
-        self.pub_metrics.publish(status_msg(contract.LEARNER_STATUS_NAME, self.metrics(), stamp,
+        metrics = self.metrics()
+        self.pub_metrics.publish(status_msg(contract.LEARNER_STATUS_NAME, metrics, stamp,
                                             hardware_id=self.get_fully_qualified_name()))
+        self._log_progress(metrics, now)
+
+    def _log_progress(self, metrics: dict, now: float) -> None:
+        """A progress line every PROGRESS_PERIOD_S while episodes come in: what `make run` shows."""
+        if now - self._progress_mark < PROGRESS_PERIOD_S or metrics["episodes_received"] == self._progress_episodes:
+            return
+        self._progress_mark, self._progress_episodes = now, metrics["episodes_received"]
+        self.get_logger().info(
+            f"progress: {metrics['episodes_received']}/{self.config.learner.episodes} episodes, success rate "
+            f"{metrics['success_rate']:.2f}, {metrics['updates']} updates ({metrics['updates_per_s']:.1f}/s), "
+            f"buffer {metrics['buffer_size']}, rejected {metrics['episodes_rejected']}")
 
     def _on_save(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         try:

@@ -91,11 +91,13 @@ def namespaced_params_file(config_path: str | Path, out_dir: str | Path) -> Path
 
 
 def graph_specs(params_file: str | Path, actors: int, episodes: int | None = None,
-                python: str = sys.executable, config: str | Path | None = None) -> list[ProcessSpec]:
+                python: str = sys.executable, config: str | Path | None = None,
+                run_dir: str | Path | None = None) -> list[ProcessSpec]:
     """One learner_node (required: its exit ends the launch) and ``actors`` sim_node/actor_node pairs,
     pair k in namespace ``/arm<k>``, each started as ``python -m kuka_rl.cli run <node> --ros-args ...``
     with ``--params-file params_file`` and, given ``config`` (the run's YAML, which the nodes read whole:
-    kuka_rl.ros.params), ``-p config:=<config>``."""
+    kuka_rl.ros.params), ``-p config:=<config>``. ``/clock`` is global, so only arm0's sim publishes it;
+    ``run_dir`` becomes the learner's ``out`` (checkpoint, progress.csv, summary.json)."""
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
     if episodes is not None and episodes < 1:
@@ -110,16 +112,19 @@ def graph_specs(params_file: str | Path, actors: int, episodes: int | None = Non
     learner_args = list(params)
     if episodes is not None:  # after the file: a later -p wins
         learner_args += ["-p", f"episodes:={episodes}"]
+    if run_dir is not None:
+        learner_args += ["-p", f"out:={run_dir}"]
     specs = [ProcessSpec("learner_node", node("learner_node", learner_args), required=True)]
     for k in range(actors):
         ns = ["-r", f"__ns:=/arm{k}", *params]
-        specs.append(ProcessSpec(f"arm{k}/sim_node", node("sim_node", ns), respawn=True))
+        clock = [] if k == 0 else ["-p", "publish_clock:=false"]
+        specs.append(ProcessSpec(f"arm{k}/sim_node", node("sim_node", ns + clock), respawn=True))
         specs.append(ProcessSpec(f"arm{k}/actor_node", node("actor_node", ns), respawn=True))
     return specs
 
 
 def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None = None, dry_run: bool = False,
-                 out: TextIO | None = None, **launcher_kwargs: Any) -> int:
+                 out: TextIO | None = None, run_dir: str | Path | None = None, **launcher_kwargs: Any) -> int:
     """``kuka_rl launch``: validates the flags and the config, then runs the graph until the learner exits."""
     from kuka_rl.config import load_config
 
@@ -132,7 +137,8 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
     tmp = tempfile.mkdtemp(prefix="kuka_rl_launch_")
     try:
         specs = graph_specs(namespaced_params_file(config_path, tmp), actors, episodes,
-                            config=Path(config_path).resolve())
+                            config=Path(config_path).resolve(),
+                            run_dir=None if run_dir is None else Path(run_dir).resolve())
         if dry_run:
             for spec in specs:
                 flags = " (required)" if spec.required else " (respawn)" if spec.respawn else ""

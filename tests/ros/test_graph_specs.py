@@ -1,0 +1,13 @@
+"""What `kuka_rl launch` starts: one /clock publisher, the run directory handed to the learner."""
+
+from kuka_rl.ros.launch import graph_specs
+
+
+def test_only_the_first_sim_publishes_the_clock_and_the_learner_gets_the_run_dir(tmp_path):
+    specs = graph_specs(tmp_path / "params.yaml", actors=3, episodes=5, run_dir=tmp_path / "run")
+    sims = {s.name: s.argv for s in specs if s.name.endswith("sim_node")}
+    assert "publish_clock:=false" not in sims["arm0/sim_node"]
+    assert all("publish_clock:=false" in sims[f"arm{k}/sim_node"] for k in (1, 2))
+    learner = next(s for s in specs if s.name == "learner_node")
+    assert f"out:={tmp_path / 'run'}" in learner.argv and "episodes:=5" in learner.argv
+    assert learner.required and all(s.respawn for s in specs if s is not learner)

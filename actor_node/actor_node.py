@@ -30,18 +30,15 @@ from __future__ import annotations
 import json
 import re
 import secrets
-import sys
 import time
 import zlib
 from collections import deque
 from typing import Any
 
 import numpy as np
-import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, UInt8MultiArray
@@ -65,6 +62,7 @@ from kuka_rl.ros.messages import (
     status_msg,
     weights_from_msg,
 )
+from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare, declare_config
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.learning import layout_from_config
@@ -365,27 +363,7 @@ class ActorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ActorNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as error:
-        print(f"actor_node: invalid parameters: {error}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():  # a real error; otherwise a callback was cut short by Ctrl-C / SIGTERM
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(ActorNode, "actor_node", args)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 import threading
 import time
 from collections import deque
@@ -36,7 +35,6 @@ import numpy as np
 import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 from std_srvs.srv import Trigger
@@ -62,6 +60,7 @@ from kuka_rl.ros.messages import (
     status_msg,
     weights_msg,
 )
+from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare, declare_config
 from kuka_rl.training.learning import (
     agent_gamma,
@@ -402,28 +401,7 @@ def _int(value: Any) -> bool:
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = LearnerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.finished:
-            executor.spin_once(timeout_sec=0.1)
-    except ParameterError as error:
-        print(f"learner_node: invalid parameters: {error}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():  # a real error; otherwise a callback was cut short by Ctrl-C / SIGTERM
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(LearnerNode, "learner_node", args, done=lambda node: node.finished)
 
 
 if __name__ == "__main__":

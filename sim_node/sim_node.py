@@ -25,13 +25,10 @@ in-process trainer derives them), ``joint_names`` (names published in ``joint_st
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -49,6 +46,7 @@ from kuka_rl.ros.messages import (
     status_msg,
     twist_to_action,
 )
+from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare, declare_config
 from kuka_rl.training.common import episode_seed
 
@@ -175,27 +173,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = SimNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as error:
-        print(f"sim_node: invalid parameters: {error}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():  # a real error; otherwise a callback was cut short by Ctrl-C / SIGTERM
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(SimNode, "sim_node", args)
 
 
 if __name__ == "__main__":

@@ -102,6 +102,7 @@ class LearnerConfig:
     burn_in_file: str = ""  # replay buffer saved by `kuka_rl burn-in` (report §4.4); "" = none
     burn_in_transitions: int = 10_000  # report §4.4
     checkpoint_every: int = 1_000  # episodes
+    torch_threads: int = 1  # torch intra-op threads for learning (the SB3 comparisons use 1 as well)
     tensorboard: bool = True
 
 
@@ -294,6 +295,7 @@ def validate(config: Config, source: str = "config") -> None:
                  f"must be {want} with sim_node.height_hack={s.height_hack} (report §4.5, §7)")
     _require(lr.ger_min_successes >= 2, source, "learner_node.ger_min_successes",
              f"must be >= 2, got {lr.ger_min_successes}")
+    _require(lr.torch_threads >= 1, source, "learner_node.torch_threads", f"must be >= 1, got {lr.torch_threads}")
     _require(lr.ger_burn_in_max_episodes >= 0, source, "learner_node.ger_burn_in_max_episodes",
              f"must be >= 0, got {lr.ger_burn_in_max_episodes}")
     _require(not (lr.her and config.ger_enabled), source, "learner_node.her",

@@ -17,7 +17,7 @@
 
 Parameters: ``config`` (the run's params YAML), the learner_node section (every key of
 kuka_rl.config.LearnerConfig except agent_params, which comes from the file), ``out``, ``resume``,
-``weights_every``, ``metrics_period_s``, ``torch_threads``.
+``weights_every``, ``metrics_period_s`` (``torch_threads`` is a learner_node key of the config).
 """
 
 from __future__ import annotations
@@ -90,16 +90,14 @@ class LearnerNode(Node):
         resume = declare(self, "resume", False, "continue from <out>/checkpoint")
         self.weights_every = declare(self, "weights_every", 50, "publish policy weights every K gradient updates")
         metrics_period = declare(self, "metrics_period_s", 1.0, "period of /learner/metrics (s)")
-        torch_threads = declare(self, "torch_threads", 1, "torch intra-op threads of the training thread")
         checks = (("resume", isinstance(resume, bool)),
                   ("weights_every", _int(self.weights_every) and self.weights_every >= 1),
                   ("metrics_period_s", isinstance(metrics_period, int | float) and not isinstance(metrics_period, bool)
-                   and metrics_period > 0),
-                  ("torch_threads", _int(torch_threads) and torch_threads >= 1))
+                   and metrics_period > 0))
         for name, ok in checks:
             if not ok:
                 raise ParameterError(f"parameter {name!r} has an invalid value {self.get_parameter(name).value!r}")
-        torch.set_num_threads(int(torch_threads))
+        torch.set_num_threads(lc.torch_threads)
 
         # ---- the same pieces as kuka_rl.training.trainer.Trainer ----
         self.layout = layout = layout_from_config(config)

@@ -39,6 +39,7 @@ When the GER is fitted:
 from __future__ import annotations
 
 import csv
+import json
 import sys
 from collections import deque
 from dataclasses import dataclass
@@ -46,9 +47,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from kuka_rl.agents import make_agent
 from kuka_rl.checkpoint import (
+    atomic_write_bytes,
     load_checkpoint,
     numpy_rng_state,
     restore_agent,
@@ -115,6 +118,7 @@ class Trainer:
             config = config_from_dict(checkpoint.config, source=str(self.out / "checkpoint"))
         self.config = config
         lc = config.learner
+        torch.set_num_threads(lc.torch_threads)
         self.out.mkdir(parents=True, exist_ok=True)
         config.save(self.out / "config.yaml")
 
@@ -180,6 +184,8 @@ class Trainer:
         self.save()
         if self.writer is not None:
             self.writer.flush()
+        if self.ger is not None and self.ger.pooled is not None:
+            print("GER fit (also in ger.json and the checkpoint):\n" + self.ger.summary(), file=sys.stderr)
         return TrainResult(self.episode, self.env_steps, self.updates, successes / n if n else 0.0, self.out)
 
     def _run_episode(self) -> dict[str, Any]:
@@ -323,7 +329,10 @@ class Trainer:
     # ============================================================================ checkpointing
 
     def save(self) -> Path:
+        """Checkpoint (atomic), and the GER parameters as ger.json for reading without loading it."""
         lc = self.config.learner
+        if self.ger is not None:
+            atomic_write_bytes(self.out / "ger.json", json.dumps(self.ger.state_dict(), indent=1).encode())
         buffer_meta = {"kind": lc.replay, "size": len(self.buffer)}
         return save_checkpoint(
             self.out / "checkpoint",

@@ -199,3 +199,26 @@ def test_wilson_interval():
     lo, hi = wilson_interval(7, 10)
     assert lo == pytest.approx(0.3968, abs=1e-3) and hi == pytest.approx(0.8922, abs=1e-3)
     assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_ger_parameters_are_written_beside_the_checkpoint(tmp_path):
+    import json
+
+    trainer = Trainer(tiny("ddpg_per_ger"), tmp_path, progress=False)
+    try:
+        trainer.success_log = [(3, [0.01, -0.01]), (3, [0.0, 0.02]), (4, [-0.01, 0.0])]
+        trainer._maybe_fit_ger()
+        trainer.save()
+        saved = json.loads((tmp_path / "ger.json").read_text())
+        assert saved == json.loads(json.dumps(trainer.ger.state_dict()))
+    finally:
+        trainer.close()
+
+
+def test_torch_threads_come_from_the_config(tmp_path):
+    trainer = Trainer(tiny("ddpg", **{"learner_node.torch_threads": 2}), tmp_path, progress=False)
+    try:
+        assert torch.get_num_threads() == 2
+    finally:
+        trainer.close()
+        torch.set_num_threads(1)

@@ -68,7 +68,31 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<8} {len(samples) / args.episodes:>14.0f} {statistics.median(samples) * 1e6:>15.0f} "
               f"{per_episode:>11.1f}")
     print(f"{'reset':<8} {'(all of it)':>14} {'':>15} {statistics.median(costs['reset']) * 1e3:>11.1f}")
+    env.close()
+    stock_overheads(args.episodes)
     return 0
+
+
+def stock_overheads(episodes: int) -> None:
+    """What the stock env does besides our physics: the world rebuild in reset, and the camera."""
+    import os
+    import sys
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from stock_env import make_stock_env, seed_stock_env
+
+    stock = make_stock_env()
+    resets, cameras = [], []
+    for seed in range(episodes):
+        seed_stock_env(seed)
+        start = time.perf_counter()
+        stock.reset()
+        resets.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        stock._get_observation()
+        cameras.append(time.perf_counter() - start)
+    print(f"stock env: reset (rebuild + settle) median {statistics.median(resets) * 1e3:.1f} ms, "
+          f"one 48x48 camera image median {statistics.median(cameras) * 1e3:.1f} ms (8 per episode at most)")
 
 
 if __name__ == "__main__":

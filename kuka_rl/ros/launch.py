@@ -92,12 +92,13 @@ def namespaced_params_file(config_path: str | Path, out_dir: str | Path) -> Path
 
 def graph_specs(params_file: str | Path, actors: int, episodes: int | None = None,
                 python: str = sys.executable, config: str | Path | None = None,
-                run_dir: str | Path | None = None) -> list[ProcessSpec]:
+                run_dir: str | Path | None = None, seed: int = 0) -> list[ProcessSpec]:
     """One learner_node (required: its exit ends the launch) and ``actors`` sim_node/actor_node pairs,
     pair k in namespace ``/arm<k>``, each started as ``python -m kuka_rl.cli run <node> --ros-args ...``
     with ``--params-file params_file`` and, given ``config`` (the run's YAML, which the nodes read whole:
     kuka_rl.ros.params), ``-p config:=<config>``. ``/clock`` is global, so only arm0's sim publishes it;
-    ``run_dir`` becomes the learner's ``out`` (checkpoint, progress.csv, summary.json)."""
+    ``run_dir`` becomes the learner's ``out`` (checkpoint, progress.csv, summary.json). Sim k gets the
+    episode seed ``100 * seed + k``: with one seed for all, every pair would replay the same episodes."""
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
     if episodes is not None and episodes < 1:
@@ -117,8 +118,8 @@ def graph_specs(params_file: str | Path, actors: int, episodes: int | None = Non
     specs = [ProcessSpec("learner_node", node("learner_node", learner_args), required=True)]
     for k in range(actors):
         ns = ["-r", f"__ns:=/arm{k}", *params]
-        clock = [] if k == 0 else ["-p", "publish_clock:=false"]
-        specs.append(ProcessSpec(f"arm{k}/sim_node", node("sim_node", ns + clock), respawn=True))
+        sim_args = ["-p", f"seed:={100 * seed + k}"] + ([] if k == 0 else ["-p", "publish_clock:=false"])
+        specs.append(ProcessSpec(f"arm{k}/sim_node", node("sim_node", ns + sim_args), respawn=True))
         specs.append(ProcessSpec(f"arm{k}/actor_node", node("actor_node", ns), respawn=True))
     return specs
 
@@ -133,12 +134,13 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
     if episodes is not None and episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     overrides = {"learner_node.episodes": episodes} if episodes is not None else None
-    load_config(config_path, overrides)  # a bad file fails here, naming the key, before anything starts
+    config = load_config(config_path, overrides)  # a bad file fails here, naming the key, before anything starts
     tmp = tempfile.mkdtemp(prefix="kuka_rl_launch_")
     try:
         specs = graph_specs(namespaced_params_file(config_path, tmp), actors, episodes,
                             config=Path(config_path).resolve(),
-                            run_dir=None if run_dir is None else Path(run_dir).resolve())
+                            run_dir=None if run_dir is None else Path(run_dir).resolve(),
+                            seed=config.learner.seed)
         if dry_run:
             for spec in specs:
                 flags = " (required)" if spec.required else " (respawn)" if spec.respawn else ""

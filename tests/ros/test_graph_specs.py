@@ -4,8 +4,10 @@ from kuka_rl.ros.launch import graph_specs
 
 
 def test_only_the_first_sim_publishes_the_clock_and_the_learner_gets_the_run_dir(tmp_path):
-    specs = graph_specs(tmp_path / "params.yaml", actors=3, episodes=5, run_dir=tmp_path / "run")
+    specs = graph_specs(tmp_path / "params.yaml", actors=3, episodes=5, run_dir=tmp_path / "run", seed=2)
     sims = {s.name: s.argv for s in specs if s.name.endswith("sim_node")}
+    assert [next(a for a in argv if a.startswith("seed:=")) for argv in sims.values()] == [
+        "seed:=200", "seed:=201", "seed:=202"]  # each pair its own episodes
     assert "publish_clock:=false" not in sims["arm0/sim_node"]
     assert all("publish_clock:=false" in sims[f"arm{k}/sim_node"] for k in (1, 2))
     learner = next(s for s in specs if s.name == "learner_node")

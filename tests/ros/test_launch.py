@@ -240,8 +240,8 @@ def test_graph_specs_namespaces_params_and_episodes():
     assert learner.required and not learner.respawn
     assert learner.argv == ["py", "-m", "kuka_rl.cli", "run", "learner_node", "--ros-args", "--params-file",
                             "/tmp/p.yaml", "-p", "config:=/c/m.yaml", "-p", "episodes:=7"]
-    assert specs[3].argv[-8:] == ["-r", "__ns:=/arm1", "--params-file", "/tmp/p.yaml", "-p", "config:=/c/m.yaml",
-                                  "-p", "publish_clock:=false"]  # one /clock publisher: arm0
+    assert specs[3].argv[-10:] == ["-r", "__ns:=/arm1", "--params-file", "/tmp/p.yaml", "-p", "config:=/c/m.yaml",
+                                   "-p", "seed:=1", "-p", "publish_clock:=false"]  # own episodes; one /clock
     assert all(s.respawn and not s.required for s in specs[1:])
     assert "-p" not in launch.graph_specs("/tmp/p.yaml", actors=1)[0].argv
     for bad in [{"actors": 0}, {"actors": 1, "episodes": 0}]:

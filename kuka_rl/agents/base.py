@@ -356,3 +356,18 @@ class Agent(ABC):
 def _strip(state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
     n = len(prefix) + 1
     return {k[n:]: v for k, v in state.items() if k.startswith(prefix + ".")}
+
+
+class NoisyDeterministicAgent(Agent):
+    """Agents whose policy is a deterministic actor plus additive exploration noise (DDPG, TD3)."""
+
+    actor: nn.Module
+    noise: Any
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        x, single = self._obs_tensor(obs)
+        action = self.actor(x).cpu().numpy()
+        if explore and self.noise is not None:
+            action = np.clip(action + self.noise(action.shape), -1.0, 1.0)
+        return action[0] if single else action

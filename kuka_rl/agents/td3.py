@@ -14,12 +14,11 @@ import copy
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import torch
 
 from kuka_rl.agents.base import (
-    Agent,
     BatchLike,
+    NoisyDeterministicAgent,
     freeze,
     make_adam,
     polyak_update,
@@ -44,7 +43,7 @@ class TD3Config:
     noise_sigma: float = 0.1  # Fujimoto et al. 2018 (the report's DDPG used 1.0)
 
 
-class TD3(Agent):
+class TD3(NoisyDeterministicAgent):
     name = "td3"
     discrete = False
     Config = TD3Config
@@ -74,14 +73,6 @@ class TD3(Agent):
         self._critic_params = list(self.critic.parameters())
         self._online = self._critic_params + list(self.actor.parameters())
         self._target = list(self.critic_target.parameters()) + list(self.actor_target.parameters())
-
-    @torch.no_grad()
-    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
-        x, single = self._obs_tensor(obs)
-        action = self.actor(x).cpu().numpy()
-        if explore and self.noise is not None:
-            action = np.clip(action + self.noise(action.shape), -1.0, 1.0)
-        return action[0] if single else action
 
     def update(self, batch: BatchLike) -> dict[str, Any]:
         cfg = self.config

@@ -88,6 +88,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment(args: argparse.Namespace) -> int:
+    """Run every (method, seed) pair of an experiment file (parallel, resumable), then aggregate; 1 if any failed."""
+    from kuka_rl.experiment import run_experiment
+
+    _, failed = run_experiment(args.file, out=args.out, parallel=args.parallel)
+    if failed:
+        print(f"kuka_rl experiment: {failed} run(s) failed; see the logs above", file=sys.stderr)
+    return 1 if failed else 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Greedy evaluation of a checkpoint: success rate, Wilson 95 % interval, per-object success."""
     from kuka_rl.training import evaluate
@@ -258,6 +268,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a config key, e.g. learner_node.batch_size=32 (repeatable)")
     tr.set_defaults(func=cmd_train)
+
+    ex = sub.add_parser("experiment", help="train (method, seed) pairs from an experiment file, then aggregate")
+    ex.add_argument("file", help="experiment YAML, e.g. config/experiments/report_smoke.yaml")
+    ex.add_argument("--out", default=None, help="output folder (default runs/experiments/<name>)")
+    ex.add_argument("--parallel", type=_positive_int, default=None,
+                    help="runs at once (default: the file's parallel, else the core count)")
+    ex.set_defaults(func=cmd_experiment)
 
     ev = sub.add_parser("evaluate", help="evaluate a checkpoint without exploration")
     ev.add_argument("--checkpoint", required=True, help="checkpoint directory or run directory")

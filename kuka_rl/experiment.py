@@ -1,0 +1,437 @@
+"""Experiment runner: a set of (method, seed) training runs with a shared episode budget, then a results table.
+
+Experiment file (``config/experiments/<name>.yaml``)::
+
+    name: report_smoke            # label; default output folder runs/experiments/<name>
+    methods: [ddqn, ddpg, ...]    # each one config/<method>.yaml (kuka_rl.config.METHODS)
+    seeds: [0, 1, 2]              # every method runs once per seed
+    episodes: 200                 # shared budget: episodes per run
+    overrides: {learner_node.batch_size: 32}   # optional: dotted config keys applied to every run
+    parallel: 2                   # optional: runs at once (default os.cpu_count())
+
+Each pair runs as its own ``python -m kuka_rl.cli train`` process into ``<out>/<method>/seed<S>/``, its
+stdout/stderr going to ``<out>/<method>/seed<S>.log``. Resumable: a run whose checkpoint holds the budget is
+skipped, one with fewer episodes is continued with ``--resume``, any other starts fresh. Wall-clock seconds
+spent in a run's training processes (summed over its sessions, interrupted ones included) are kept in
+``<run dir>/wallclock.json``.
+
+Aggregates, per method over seeds: final training success (the last 100 episodes' success rate; mean and
+sample sd over seeds), cumulative reward (sum of ``reward`` over the budget; mean over seeds), episodes to
+reach 50 % and 90 % running success (first episode whose trailing full 100-episode window reaches the
+threshold; mean over the seeds that reached it, 'never' if none did), wall-clock per run (mean).
+Written to ``<out>/results.json`` and ``<out>/results.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from kuka_rl.config import METHODS, load_config, method_config_path
+
+WINDOW = 100  # episodes: the running-success window and the "final success" span
+THRESHOLDS = (0.5, 0.9)
+KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel")
+WALLCLOCK = "wallclock.json"
+
+
+@dataclass
+class Experiment:
+    name: str
+    methods: list[str]
+    seeds: list[int]
+    episodes: int
+    overrides: dict[str, Any] = field(default_factory=dict)
+    parallel: int | None = None  # None: os.cpu_count()
+
+    def workers(self) -> int:
+        return self.parallel or os.cpu_count() or 1
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides: bool = True) -> Experiment:
+    """Validates an experiment mapping; ``ValueError`` naming the offending key."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: an experiment file must be a mapping with keys {', '.join(KEYS)}")
+    unknown = sorted(str(k) for k in data if k not in KEYS)
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {', '.join(map(repr, unknown))}; valid: {', '.join(KEYS)}")
+    for key in ("name", "methods", "seeds", "episodes"):
+        if key not in data:
+            raise ValueError(f"{source}: missing required key {key!r}")
+    name = data["name"]
+    if not isinstance(name, str) or not name.strip() or "/" in name:
+        raise ValueError(f"{source}: 'name' must be a non-empty string without '/', got {name!r}")
+    methods = data["methods"]
+    if not isinstance(methods, list) or not methods:
+        raise ValueError(f"{source}: 'methods' must be a non-empty list of method names, got {methods!r}")
+    for method in methods:
+        if method not in METHODS:
+            raise ValueError(f"{source}: 'methods': unknown method {method!r}; valid: {', '.join(METHODS)}")
+    if len(set(methods)) != len(methods):
+        raise ValueError(f"{source}: 'methods' lists a method twice: {methods!r}")
+    seeds = data["seeds"]
+    if not isinstance(seeds, list) or not seeds:
+        raise ValueError(f"{source}: 'seeds' must be a non-empty list of integers, got {seeds!r}")
+    if not all(_is_int(s) for s in seeds):
+        raise ValueError(f"{source}: 'seeds' must hold integers only, got {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{source}: 'seeds' lists a seed twice: {seeds!r}")
+    episodes = data["episodes"]
+    if not _is_int(episodes) or episodes < 1:
+        raise ValueError(f"{source}: 'episodes' must be an integer >= 1, got {episodes!r}")
+    overrides = data.get("overrides") or {}
+    if not isinstance(overrides, dict) or not all(isinstance(k, str) for k in overrides):
+        raise ValueError(f"{source}: 'overrides' must map dotted config keys to values, got {overrides!r}")
+    parallel = data.get("parallel")
+    if parallel is not None and (not _is_int(parallel) or parallel < 1):
+        raise ValueError(f"{source}: 'parallel' must be an integer >= 1, got {parallel!r}")
+    experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel)
+    if check_overrides:  # fail now, not in every child process
+        for method in experiment.methods:
+            try:
+                load_config(method_config_path(method), _child_overrides(experiment, experiment.seeds[0]))
+            except ValueError as error:
+                raise ValueError(f"{source}: 'overrides' with method {method!r}: {error}") from None
+    return experiment
+
+
+def _child_overrides(experiment: Experiment, seed: int) -> dict[str, Any]:
+    return {**experiment.overrides, "learner_node.seed": seed}
+
+
+def load_experiment(path: str | Path, *, check_overrides: bool = True) -> Experiment:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise ValueError(f"cannot read experiment file {str(path)!r}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        raise ValueError(f"experiment file {str(path)!r} is not valid YAML: {error}") from None
+    return parse_experiment(data, str(path), check_overrides=check_overrides)
+
+
+# ======================================================================================= planning
+
+
+@dataclass
+class Run:
+    method: str
+    seed: int
+    dir: Path
+    action: str = "fresh"  # fresh | resume | skip | error
+    done: int = 0  # episodes already in the checkpoint
+    note: str = ""
+
+    @property
+    def log(self) -> Path:
+        return self.dir.with_name(self.dir.name + ".log")
+
+    @property
+    def label(self) -> str:
+        return f"{self.method} seed {self.seed}"
+
+
+def checkpoint_episodes(run_dir: Path) -> int | None:
+    """Episodes in the run's checkpoint; None without one; ValueError if it is unreadable."""
+    sidecar = run_dir / "checkpoint" / "checkpoint.json"
+    if not (run_dir / "checkpoint").exists():
+        return None
+    try:
+        return int(json.loads(sidecar.read_text())["counters"]["episode"])
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"checkpoint in {str(run_dir)!r} is unreadable ({error}); move it away to rerun") from None
+
+
+def plan(experiment: Experiment, out: Path) -> list[Run]:
+    runs = []
+    for method in experiment.methods:
+        for seed in experiment.seeds:
+            run = Run(method, seed, out / method / f"seed{seed}")
+            try:
+                done = checkpoint_episodes(run.dir)
+            except ValueError as error:
+                run.action, run.note = "error", str(error)
+                runs.append(run)
+                continue
+            if done is None or done == 0:
+                run.action = "fresh"
+            elif done >= experiment.episodes:
+                run.action, run.done = "skip", done
+                if done > experiment.episodes:
+                    run.note = f"holds {done} episodes, more than the budget; the first {experiment.episodes} count"
+            else:
+                run.action, run.done = "resume", done
+            runs.append(run)
+    return runs
+
+
+def command(experiment: Experiment, run: Run) -> list[str]:
+    base = [sys.executable, "-m", "kuka_rl.cli", "train", "--out", str(run.dir),
+            "--config", str(method_config_path(run.method))]
+    if run.action == "resume":
+        # `train --resume` uses the run's saved config (--config is required but not applied): pass the episodes to add
+        return base + ["--resume", "--episodes", str(experiment.episodes - run.done)]
+    cmd = base + ["--episodes", str(experiment.episodes), "--seed", str(run.seed)]
+    for key, value in experiment.overrides.items():
+        cmd += ["--set", f"{key}={json.dumps(value)}"]  # JSON is YAML: the CLI's yaml.safe_load reads it back
+    return cmd
+
+
+# ======================================================================================== running
+
+
+def _read_wallclock(run_dir: Path) -> float:
+    try:
+        return float(json.loads((run_dir / WALLCLOCK).read_text())["seconds"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0.0
+
+
+def _add_wallclock(run_dir: Path, seconds: float) -> None:
+    if run_dir.is_dir():
+        (run_dir / WALLCLOCK).write_text(json.dumps({"seconds": _read_wallclock(run_dir) + seconds}) + "\n")
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # N runs share the cores: one thread each
+        env.setdefault(var, "1")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def _stop(processes: list[subprocess.Popen], timeout: float = 10.0) -> None:
+    for proc in processes:
+        if proc.poll() is None:
+            proc.terminate()
+    deadline = time.monotonic() + timeout
+    for proc in processes:
+        try:
+            proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _raise_interrupt(signum, frame):  # SIGTERM: stop the children as Ctrl-C does
+    raise KeyboardInterrupt
+
+
+def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print) -> dict[str, dict[str, Any]]:
+    """Runs the non-skipped runs, at most ``parallel`` at once; returns {label: status} for every run."""
+    status: dict[str, dict[str, Any]] = {}
+    todo = []
+    for run in runs:
+        if run.action == "skip":
+            status[run.label] = {"status": "skipped", "episodes": run.done}
+            log(f"skip {run.label}: {run.done} episodes already in {run.dir}" + (f" ({run.note})" if run.note else ""))
+        elif run.action == "error":
+            status[run.label] = {"status": "failed", "error": run.note}
+            log(f"FAILED {run.label}: {run.note}")
+        else:
+            todo.append(run)
+    total, finished = len(todo), 0
+    running: list[tuple[Run, subprocess.Popen, Any, float]] = []
+    env = _child_env()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+    try:
+        while todo or running:
+            while todo and len(running) < parallel:
+                run = todo.pop(0)
+                run.dir.parent.mkdir(parents=True, exist_ok=True)
+                if run.action == "fresh":
+                    (run.dir / WALLCLOCK).unlink(missing_ok=True)
+                logf = run.log.open("a")
+                cmd = command(experiment, run)
+                logf.write(f"\n$ {' '.join(cmd)}\n")
+                logf.flush()
+                proc = subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
+                running.append((run, proc, logf, time.monotonic()))
+            time.sleep(0.05)
+            for item in list(running):
+                run, proc, logf, start = item
+                code = proc.poll()
+                if code is None:
+                    continue
+                running.remove(item)
+                logf.close()
+                seconds = time.monotonic() - start
+                finished += 1
+                _add_wallclock(run.dir, seconds)
+                if code == 0:
+                    verb = "resumed" if run.action == "resume" else "ran"
+                    status[run.label] = {"status": "ok", "seconds": seconds}
+                    log(f"[{finished}/{total}] {run.label}: {verb} {experiment.episodes - run.done} episodes "
+                        f"in {seconds:.1f} s")
+                else:
+                    status[run.label] = {"status": "failed", "exit_code": code, "log": str(run.log)}
+                    log(f"[{finished}/{total}] FAILED {run.label}: exit code {code}; log {run.log}")
+    except KeyboardInterrupt:
+        log(f"interrupted: stopping {len(running)} run(s); rerun the same command to resume")
+        _stop([proc for _, proc, _, _ in running])
+        for run, _, logf, start in running:
+            logf.close()
+            _add_wallclock(run.dir, time.monotonic() - start)
+            log(f"stopped {run.label}; its last checkpoint is kept")
+        raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    return status
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+# ==================================================================================== aggregation
+
+
+def read_progress(run_dir: Path, budget: int | None = None) -> list[dict[str, str]]:
+    with (run_dir / "progress.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return rows if budget is None else [r for r in rows if int(r["episode"]) <= budget]
+
+
+def episodes_to_reach(successes: list[float], threshold: float, window: int = WINDOW) -> int | None:
+    """First episode (1-based) whose trailing ``window`` episodes have success rate >= threshold; None if never."""
+    if len(successes) < window:
+        return None
+    total = sum(successes[:window])
+    if total / window >= threshold - 1e-12:
+        return window
+    for i in range(window, len(successes)):
+        total += successes[i] - successes[i - window]
+        if total / window >= threshold - 1e-12:
+            return i + 1
+    return None
+
+
+def run_metrics(rows: list[dict[str, str]], window: int = WINDOW) -> dict[str, Any]:
+    successes = [float(r["success"]) for r in rows]
+    tail = successes[-window:]
+    metrics: dict[str, Any] = {
+        "episodes": len(rows),
+        "final_success": sum(tail) / len(tail) if tail else None,
+        "cumulative_reward": sum(float(r["reward"]) for r in rows),
+    }
+    for threshold in THRESHOLDS:
+        metrics[f"episodes_to_{round(threshold * 100)}"] = episodes_to_reach(successes, threshold, window)
+    return metrics
+
+
+def _mean_sd(values: list[float]) -> tuple[float | None, float | None]:
+    if not values:
+        return None, None
+    mean = sum(values) / len(values)
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1)) if len(values) > 1 else 0.0
+    return mean, sd
+
+
+def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    status = status or {}
+    methods: dict[str, Any] = {}
+    for method in experiment.methods:
+        per_seed: dict[str, Any] = {}
+        for seed in experiment.seeds:
+            run_dir = out / method / f"seed{seed}"
+            entry: dict[str, Any] = {"run_dir": str(run_dir), **status.get(f"{method} seed {seed}", {})}
+            if (run_dir / "progress.csv").is_file():
+                entry.update(run_metrics(read_progress(run_dir, experiment.episodes)))
+                entry["wallclock_s"] = _read_wallclock(run_dir) or None
+                entry["complete"] = entry["episodes"] >= experiment.episodes and entry.get("status") != "failed"
+            else:
+                entry["complete"] = False
+            per_seed[str(seed)] = entry
+        done = [e for e in per_seed.values() if e["complete"]]
+        final_mean, final_sd = _mean_sd([e["final_success"] for e in done])
+        summary: dict[str, Any] = {
+            "seeds_complete": len(done),
+            "seeds": len(experiment.seeds),
+            "final_success_mean": final_mean,
+            "final_success_sd": final_sd,
+            "cumulative_reward_mean": _mean_sd([e["cumulative_reward"] for e in done])[0],
+            "wallclock_s_mean": _mean_sd([e["wallclock_s"] for e in done if e.get("wallclock_s")])[0],
+        }
+        for threshold in THRESHOLDS:
+            key = f"episodes_to_{round(threshold * 100)}"
+            reached = [e[key] for e in done if e[key] is not None]
+            summary[f"{key}_mean"] = _mean_sd(reached)[0]
+            summary[f"{key}_reached"] = len(reached)
+        methods[method] = {"summary": summary, "runs": per_seed}
+    return {"name": experiment.name, "episodes": experiment.episodes, "seeds": experiment.seeds,
+            "overrides": experiment.overrides, "window": WINDOW, "methods": methods}
+
+
+def _fmt_episodes(mean: float | None, reached: int, n: int) -> str:
+    if mean is None:
+        return "never"
+    text = f"{mean:.0f}"
+    return text if reached == n else f"{text} ({reached}/{n} seeds)"
+
+
+def markdown_table(results: dict[str, Any]) -> str:
+    lines = [
+        f"Experiment `{results['name']}`: {results['episodes']} episodes per run, seeds {results['seeds']}; "
+        f"success over the last {results['window']} training episodes, episodes to reach a running "
+        f"{results['window']}-episode success rate.",
+        "",
+        "| method | seeds | final success (mean ± sd) | cumulative reward | episodes to 50 % | episodes to 90 % "
+        "| wall-clock per run (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method, entry in results["methods"].items():
+        s = entry["summary"]
+        n = s["seeds_complete"]
+        final = "n/a"
+        if s["final_success_mean"] is not None:
+            final = f"{s['final_success_mean']:.3f} ± {s['final_success_sd']:.3f}"
+        reward = "n/a" if s["cumulative_reward_mean"] is None else f"{s['cumulative_reward_mean']:.1f}"
+        wall = "n/a" if s["wallclock_s_mean"] is None else f"{s['wallclock_s_mean']:.1f}"
+        to50 = _fmt_episodes(s["episodes_to_50_mean"], s["episodes_to_50_reached"], n) if n else "n/a"
+        to90 = _fmt_episodes(s["episodes_to_90_mean"], s["episodes_to_90_reached"], n) if n else "n/a"
+        lines.append(f"| {method} | {n}/{s['seeds']} | {final} | {reward} | {to50} | {to90} | {wall} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_results(results: dict[str, Any], out: Path) -> str:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    table = markdown_table(results)
+    (out / "results.md").write_text(table)
+    return table
+
+
+def run_experiment(path: str | Path, out: str | Path | None = None, parallel: int | None = None,
+                   log=print) -> tuple[dict[str, Any], int]:
+    """Runs (or resumes) an experiment file and aggregates it; returns (results, number of failed runs)."""
+    experiment = load_experiment(path)
+    out = Path(out) if out else Path("runs") / "experiments" / experiment.name
+    workers = parallel or experiment.workers()
+    runs = plan(experiment, out)
+    pending = sum(r.action in ("fresh", "resume") for r in runs)
+    log(f"experiment {experiment.name}: {len(runs)} runs ({pending} to run, {len(runs) - pending} skipped or "
+        f"unusable), {experiment.episodes} episodes each, {workers} at once, into {out}")
+    status = run_all(experiment, runs, parallel=workers, log=log)
+    results = aggregate(experiment, out, status)
+    log(write_results(results, out))
+    log(f"results: {out / 'results.md'}, {out / 'results.json'}")
+    failed = sum(s["status"] == "failed" for s in status.values())
+    return results, failed

@@ -1,0 +1,174 @@
+"""The experiment runner: validation, a tiny parallel run, resume/skip, and the aggregation math."""
+
+import csv
+import json
+
+import pytest
+import yaml
+
+from kuka_rl.cli import main
+from kuka_rl.experiment import (
+    Experiment,
+    aggregate,
+    command,
+    episodes_to_reach,
+    load_experiment,
+    markdown_table,
+    parse_experiment,
+    plan,
+    run_metrics,
+)
+from kuka_rl.training.trainer import CSV_COLUMNS
+
+TINY = {
+    "learner_node.batch_size": 4,
+    "learner_node.warmup_steps": 3,
+    "learner_node.buffer_capacity": 500,
+    "learner_node.checkpoint_every": 1,
+    "learner_node.tensorboard": False,
+    "learner_node.agent_params.hidden_sizes": [8],
+}
+VALID = {"name": "t", "methods": ["ddpg", "ddqn"], "seeds": [0, 1], "episodes": 2, "overrides": TINY}
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"colour": "red"}, "unknown key.*'colour'"),
+    ({"methods": ["ddpg", "warp_drive"]}, "'methods': unknown method 'warp_drive'"),
+    ({"methods": []}, "'methods' must be a non-empty list"),
+    ({"seeds": []}, "'seeds' must be a non-empty list"),
+    ({"seeds": [0, "one"]}, "'seeds' must hold integers"),
+    ({"episodes": 0}, "'episodes' must be an integer >= 1"),
+    ({"episodes": 1.5}, "'episodes' must be an integer >= 1"),
+    ({"parallel": 0}, "'parallel' must be an integer >= 1"),
+    ({"overrides": ["x"]}, "'overrides' must map"),
+    ({"overrides": {"learner_node.no_such_key": 1}}, "'overrides' with method 'ddpg'.*no_such_key"),
+    ({"name": ""}, "'name' must be a non-empty string"),
+])
+def test_validation_errors_name_the_key(change, match):
+    with pytest.raises(ValueError, match=match):
+        parse_experiment({**VALID, **change})
+
+
+def test_missing_key_and_bad_file(tmp_path):
+    with pytest.raises(ValueError, match="missing required key 'seeds'"):
+        parse_experiment({k: v for k, v in VALID.items() if k != "seeds"})
+    with pytest.raises(ValueError, match="cannot read experiment file"):
+        load_experiment(tmp_path / "nope.yaml")
+
+
+def test_example_file_is_valid():
+    experiment = load_experiment("config/experiments/report_smoke.yaml")
+    assert len(experiment.methods) == 6 and len(experiment.seeds) >= 3
+
+
+def _csv_rows(path):
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_tiny_experiment_runs_aggregates_and_skips_on_rerun(tmp_path, capsys):
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text(yaml.safe_dump({**VALID, "parallel": 2}))
+    out = tmp_path / "out"
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "[4/4]" in printed
+    for method in VALID["methods"]:
+        for seed in VALID["seeds"]:
+            run = out / method / f"seed{seed}"
+            assert len(_csv_rows(run / "progress.csv")) == 2
+            assert (run / "checkpoint").is_dir() and (out / method / f"seed{seed}.log").is_file()
+    table = (out / "results.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| ") and not line.startswith("| method")]
+    assert [r.split("|")[1].strip() for r in rows] == ["ddpg", "ddqn"]
+    assert "| ddpg | 2/2 |" in table and "never" in table and table in printed
+    results = json.loads((out / "results.json").read_text())
+    assert results["methods"]["ddqn"]["summary"]["seeds_complete"] == 2
+    assert results["methods"]["ddpg"]["runs"]["0"]["wallclock_s"] > 0
+
+    mtimes = {p: p.stat().st_mtime_ns for p in out.glob("*/seed*/progress.csv")}
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("skip ") == 4
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/seed*/progress.csv")} == mtimes
+    assert all(len(_csv_rows(p)) == 2 for p in mtimes)
+
+
+def test_plan_resumes_short_runs_and_starts_others_fresh(tmp_path):
+    experiment = Experiment("t", ["ddpg"], [0, 1, 2, 3], 5, dict(TINY))
+    for seed, episodes in ((1, 3), (2, 5)):
+        ckpt = tmp_path / "ddpg" / f"seed{seed}" / "checkpoint"
+        ckpt.mkdir(parents=True)
+        (ckpt / "checkpoint.json").write_text(json.dumps({"counters": {"episode": episodes}}))
+    (tmp_path / "ddpg" / "seed3" / "checkpoint").mkdir(parents=True)  # no sidecar: unusable, reported
+    runs = plan(experiment, tmp_path)
+    assert [r.action for r in runs] == ["fresh", "resume", "skip", "error"]
+    fresh, resume = command(experiment, runs[0]), command(experiment, runs[1])
+    assert "--resume" not in fresh and fresh[fresh.index("--seed") + 1] == "0"
+    assert "learner_node.agent_params.hidden_sizes=[8]" in fresh
+    assert "--resume" in resume and resume[resume.index("--episodes") + 1] == "2"
+
+
+def _write_progress(run_dir, successes, rewards=None):
+    run_dir.mkdir(parents=True)
+    with (run_dir / "progress.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, restval="")
+        writer.writeheader()
+        for i, s in enumerate(successes):
+            writer.writerow({"episode": i + 1, "success": s, "reward": s if rewards is None else rewards[i]})
+
+
+def test_episodes_to_reach_uses_a_full_window():
+    assert episodes_to_reach([1] * 99, 0.5) is None  # never a full window
+    assert episodes_to_reach([1] * 100, 0.9) == 100
+    # 100 failures then successes: the trailing window reaches 50 % at episode 150, 90 % at 190
+    curve = [0] * 100 + [1] * 100
+    assert episodes_to_reach(curve, 0.5) == 150 and episodes_to_reach(curve, 0.9) == 190
+    assert episodes_to_reach(curve, 1.0) == 200 and episodes_to_reach([0] * 300, 0.5) is None
+
+
+def test_aggregation_math_on_synthetic_progress(tmp_path):
+    experiment = Experiment("synthetic", ["ddpg", "td3"], [0, 1], 200)
+    _write_progress(tmp_path / "ddpg" / "seed0", [0] * 100 + [1] * 100)  # final 1.0, to50 150, to90 190
+    _write_progress(tmp_path / "ddpg" / "seed1", [0] * 150 + [1] * 50)  # final 0.5, to50 200, never 90
+    _write_progress(tmp_path / "td3" / "seed0", [0] * 250)  # longer than the budget: first 200 count
+    (tmp_path / "ddpg" / "seed0" / "wallclock.json").write_text('{"seconds": 10}')
+    (tmp_path / "ddpg" / "seed1" / "wallclock.json").write_text('{"seconds": 20}')
+    assert run_metrics(_csv_rows(tmp_path / "ddpg" / "seed1" / "progress.csv"))["episodes_to_50"] == 200
+
+    results = aggregate(experiment, tmp_path)
+    ddpg = results["methods"]["ddpg"]["summary"]
+    assert ddpg["seeds_complete"] == 2
+    assert ddpg["final_success_mean"] == pytest.approx(0.75)
+    assert ddpg["final_success_sd"] == pytest.approx(0.3535533906)  # sample sd of (1.0, 0.5)
+    assert ddpg["cumulative_reward_mean"] == pytest.approx(75.0)
+    assert ddpg["episodes_to_50_mean"] == pytest.approx(175.0) and ddpg["episodes_to_50_reached"] == 2
+    assert ddpg["episodes_to_90_mean"] == pytest.approx(190.0) and ddpg["episodes_to_90_reached"] == 1
+    assert ddpg["wallclock_s_mean"] == pytest.approx(15.0)
+    td3 = results["methods"]["td3"]
+    assert td3["runs"]["0"]["episodes"] == 200 and not td3["runs"]["1"]["complete"]
+    assert td3["summary"]["seeds_complete"] == 1 and td3["summary"]["final_success_mean"] == 0.0
+
+    table = markdown_table(results)
+    assert "| ddpg | 2/2 | 0.750 ± 0.354 | 75.0 | 175 | 190 (1/2 seeds) | 15.0 |" in table
+    assert "| td3 | 1/2 | 0.000 ± 0.000 | 0.0 | never | never | n/a |" in table
+
+
+def test_short_runs_resume_and_a_failed_run_does_not_stop_the_others(tmp_path, capsys):
+    spec = tmp_path / "resume.yaml"
+    spec.write_text(yaml.safe_dump({**VALID, "methods": ["ddpg"], "episodes": 1, "parallel": 2}))
+    out = tmp_path / "out"
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    broken = out / "ddpg" / "seed0" / "checkpoint"  # keep the sidecar, lose the weights: the resume fails in the child
+    for path in broken.iterdir():
+        if path.name != "checkpoint.json":
+            path.unlink()
+    spec.write_text(yaml.safe_dump({**VALID, "methods": ["ddpg"], "episodes": 2, "parallel": 2}))
+    capsys.readouterr()
+    assert main(["experiment", str(spec), "--out", str(out)]) == 1
+    printed = capsys.readouterr().out
+    assert "FAILED ddpg seed 0: exit code" in printed and str(out / "ddpg" / "seed0.log") in printed
+    assert "ddpg seed 1: resumed 1 episodes" in printed
+    assert [r["episode"] for r in _csv_rows(out / "ddpg" / "seed1" / "progress.csv")] == ["1", "2"]
+    assert "--resume --episodes 1" in (out / "ddpg" / "seed1.log").read_text()
+    assert "| ddpg | 1/2 |" in (out / "results.md").read_text()

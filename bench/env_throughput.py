@@ -37,7 +37,7 @@ from kuka_rl.training.common import wilson_interval  # noqa: E402
 
 
 def scene(env: KukaGraspEnv, seed: int) -> list:
-    return env._sample_drops(np.random.default_rng(seed))
+    return env.sample_drops(np.random.default_rng(seed))
 
 
 def run_stock(env, scenes, seeds, policy: str) -> tuple[float, list[float]]:

@@ -122,6 +122,7 @@ class KukaGraspEnv(gym.Env):
         self.skip_futile_grasp = bool(skip_futile_grasp)
         self.render_mode = render_mode
         self.feature_names = feature_names(self.include_object_yaw)
+        self._relative_columns = [self.feature_names.index(n) for n in ("object_dx", "object_dy", "object_dz")]
 
         if action_type == "discrete":
             self._discrete_table = _DISCRETE_HACK if self.height_hack else _DISCRETE_NO_HACK
@@ -166,7 +167,8 @@ class KukaGraspEnv(gym.Env):
         self.arm = KukaArm(self._client, self._data_path)
         self._tray_uid = self._load_tray(self._client)
 
-    def _sample_drops(self, rng: np.random.Generator) -> list[tuple[int, tuple, tuple]]:
+    def sample_drops(self, rng: np.random.Generator) -> list[tuple[int, tuple, tuple]]:
+        """A random scene, as the stock env draws it: pass it to `reset(options={"drops": ...})` to replay it."""
         drops = []
         for index in rng.integers(len(self.object_ids), size=self.num_objects):
             u = rng.random(3)
@@ -178,7 +180,7 @@ class KukaGraspEnv(gym.Env):
     # ------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        drops = self._sample_drops(self.np_random)
+        drops = self.sample_drops(self.np_random)
         if options and "drops" in options:
             drops = self._validated_drops(options["drops"])
         self._settle(drops)
@@ -386,15 +388,14 @@ class KukaGraspEnv(gym.Env):
         return np.asarray(rgba, dtype=np.uint8).reshape(IMAGE_SIZE, IMAGE_SIZE, 4)[:, :, :3].copy()
 
     def _info(self, features: np.ndarray, grasp_success: bool) -> dict[str, Any]:
-        names = self.feature_names
         return {
             "object_id": self._episode_object_ids[0],
             "object_ids": tuple(self._episode_object_ids),
             "grasp_success": bool(grasp_success),
             "grasp_attempted": self._attempted_grasp,
-            "rel_x": float(features[names.index("object_dx")]),
-            "rel_y": float(features[names.index("object_dy")]),
-            "rel_z": float(features[names.index("object_dz")]),
+            "rel_x": float(features[self._relative_columns[0]]),
+            "rel_y": float(features[self._relative_columns[1]]),
+            "rel_z": float(features[self._relative_columns[2]]),
             "features": features,
             "step": self._env_step,
         }

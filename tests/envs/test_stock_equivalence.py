@@ -51,7 +51,7 @@ def test_same_scene_and_actions_give_the_stock_trajectory_and_reward(stock, poli
     ours = KukaGraspEnv(objects="train")
     rewards = []
     for scene in range(4):
-        drops = ours._sample_drops(np.random.default_rng(100 + scene))
+        drops = ours.sample_drops(np.random.default_rng(100 + scene))
         actions = np.random.default_rng(scene).uniform(-1, 1, (8, 3)).astype(np.float32)
         theirs, their_reward = stock_episode(stock, drops, make_policy(policy_name, actions))
         mine, my_reward = our_episode(ours, drops, make_policy(policy_name, actions))

@@ -70,18 +70,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     """Train a method from its config file; `--resume` continues the run in --out from its checkpoint."""
     from pathlib import Path
 
-    from kuka_rl.config import load_config
+    from kuka_rl.checkpoint import load_checkpoint
+    from kuka_rl.config import config_from_dict, load_config
     from kuka_rl.training import train
 
-    config = load_config(args.config, _config_overrides(args))  # fails here, before any training
-    out = Path(args.out) if args.out else Path("runs") / config.learner.method
-    if args.resume and not (out / "checkpoint").exists():
-        raise ValueError(f"--resume: no checkpoint in {str(out)!r}")
-    if not args.resume and (out / "checkpoint").exists():
-        raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
     if args.resume:
+        if not args.out and not args.config:
+            raise ValueError("--resume needs --out, the run directory to continue (or --config for runs/<method>)")
+        out = Path(args.out) if args.out else Path("runs") / load_config(args.config).learner.method
+        if not (out / "checkpoint").exists():
+            raise ValueError(f"--resume: no checkpoint in {str(out)!r}")
+        config = config_from_dict(load_checkpoint(out / "checkpoint").config, source=str(out / "checkpoint"))
         print(f"resuming {out}: the run's saved config is used (--config, --seed and --set are not applied); "
               "--episodes counts episodes to add", file=sys.stderr)
+    else:
+        if not args.config:
+            raise ValueError("--config is required (or --resume --out DIR to continue a run)")
+        config = load_config(args.config, _config_overrides(args))  # fails here, before any training
+        out = Path(args.out) if args.out else Path("runs") / config.learner.method
+        if (out / "checkpoint").exists():
+            raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
     result = train(config, out, episodes=args.episodes, resume=args.resume)
     print(f"{config.learner.method}: {result.episodes} episodes, {result.env_steps} env steps, "
           f"{result.updates} updates; success {result.success_rate:.3f} this session; run in {result.out}")
@@ -259,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=cmd_demo)
 
     tr = sub.add_parser("train", help="train a method from config/<method>.yaml")
-    tr.add_argument("--config", required=True, help="YAML params file, e.g. config/ddpg_per_ger.yaml")
+    tr.add_argument("--config", help="YAML params file, e.g. config/ddpg_per_ger.yaml (not needed with --resume)")
     tr.add_argument("--episodes", type=_positive_int, default=None,
                     help="episodes to run now (default: up to learner_node.episodes in total)")
     tr.add_argument("--seed", type=int, default=None, help="overrides learner_node.seed")

@@ -22,6 +22,8 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
     assert exc.value.code == 2 and "--resume" in capsys.readouterr().err
     assert main([*argv, "--resume"]) == 0
     assert "2 episodes" in capsys.readouterr().out
+    assert main(["train", "--resume", "--out", str(run), "--episodes", "1"]) == 0  # the run's own config
+    assert "3 episodes" in capsys.readouterr().out
 
     assert main(["evaluate", "--checkpoint", str(run), "--split", "test", "--episodes", "2"]) == 0
     out = capsys.readouterr().out
@@ -43,6 +45,8 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
         (["train", "--config", "nope.yaml"], "does not exist"),
         (["evaluate", "--checkpoint", "/nonexistent/run"], "does not exist"),
         (["train", "--config", "config/ddpg.yaml", "--resume", "--out", "/nonexistent/run"], "no checkpoint"),
+        (["train", "--episodes", "1"], "--config is required"),
+        (["train", "--resume"], "--resume needs --out"),
     ],
 )
 def test_bad_training_commands_are_clear_errors(argv, message, capsys):

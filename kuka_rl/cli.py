@@ -6,6 +6,7 @@ Commands grow with the project; each validates its flags and fails with a clear 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
@@ -108,10 +109,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Greedy evaluation of a checkpoint: success rate, Wilson 95 % interval, per-object success."""
+    from kuka_rl.checkpoint import atomic_write_bytes
     from kuka_rl.training import evaluate
 
     result = evaluate(args.checkpoint, split=args.split, episodes=args.episodes, seed=args.seed)
     print(result.report())
+    if args.json:
+        record = {"checkpoint": str(args.checkpoint), "split": args.split, "seed": args.seed, **result.to_dict()}
+        atomic_write_bytes(args.json, (json.dumps(record, indent=1) + "\n").encode())
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -129,7 +135,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     """Report figures from run directories' progress.csv."""
     from kuka_rl.plots import plot_runs
 
-    for path in plot_runs(args.runs, args.out, window=args.window):
+    figures = [f.strip() for f in args.figures.split(",") if f.strip()]
+    for path in plot_runs(args.runs, args.out, window=args.window, group=args.group, figures=figures,
+                          prefix=args.prefix):
         print(path)
     return 0
 
@@ -289,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--split", default="test", choices=["train", "test", "default"])
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON to FILE")
     ev.set_defaults(func=cmd_evaluate)
 
     bi = sub.add_parser("burn-in", help="collect a trained agent's transitions into a burn-in file")
@@ -303,6 +312,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("runs", nargs="+", help="run directories holding progress.csv")
     pl.add_argument("--out", default="plots", help="output directory for PNG files")
     pl.add_argument("--window", type=_positive_int, default=100, help="moving-average window in episodes")
+    pl.add_argument("--group", action="store_true",
+                    help="one line per parent folder (an experiment's <method>/seed<S>): seed mean, min-max band")
+    pl.add_argument("--figures", default="curves,objects,rewards",
+                    help="comma-separated subset of curves, objects, rewards (default: all)")
+    pl.add_argument("--prefix", default="", help="prepended to every PNG file name")
     pl.set_defaults(func=cmd_plot)
 
     _add_ros_parsers(sub)

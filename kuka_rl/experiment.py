@@ -8,17 +8,23 @@ Experiment file (``config/experiments/<name>.yaml``)::
     episodes: 200                 # shared budget: episodes per run
     overrides: {learner_node.batch_size: 32}   # optional: dotted config keys applied to every run
     parallel: 2                   # optional: runs at once (default os.cpu_count())
+    eval_episodes: 50             # optional: noise-free evaluation episodes per split after training (default 0)
+    eval_splits: [default, test]  # optional: object sets to evaluate on (default: training objects, held-out)
+    reference: {ddpg: "65-70 %"}  # optional: the report's figure per method, a column of the table
 
 Each pair runs as its own ``python -m kuka_rl.cli train`` process into ``<out>/<method>/seed<S>/``, its
 stdout/stderr going to ``<out>/<method>/seed<S>.log``. Resumable: a run whose checkpoint holds the budget is
 skipped, one with fewer episodes is continued with ``--resume``, any other starts fresh. Wall-clock seconds
 spent in a run's training processes (summed over its sessions, interrupted ones included) are kept in
-``<run dir>/wallclock.json``.
+``<run dir>/wallclock.json``. With ``eval_episodes``, each finished run's checkpoint is then evaluated without
+exploration (``kuka_rl evaluate --json``, evaluation seed 0: every run sees the same scenes) into
+``<run dir>/eval_<split>.json``; an evaluation is redone only when it is missing or its checkpoint changed.
 
 Aggregates, per method over seeds: final training success (the last 100 episodes' success rate; mean and
 sample sd over seeds), cumulative reward (sum of ``reward`` over the budget; mean over seeds), episodes to
 reach 50 % and 90 % running success (first episode whose trailing full 100-episode window reaches the
-threshold; mean over the seeds that reached it, 'never' if none did), wall-clock per run (mean).
+threshold; mean over the seeds that reached it, 'never' if none did), wall-clock per run (mean), and per
+evaluation split the success rate (mean +/- sd over seeds) with the Wilson 95 % interval of the pooled episodes.
 Written to ``<out>/results.json`` and ``<out>/results.md``.
 """
 
@@ -39,10 +45,13 @@ from typing import Any
 import yaml
 
 from kuka_rl.config import METHODS, load_config, method_config_path
+from kuka_rl.envs.objects import OBJECT_SETS
+from kuka_rl.training.common import wilson_interval
 
 WINDOW = 100  # episodes: the running-success window and the "final success" span
 THRESHOLDS = (0.5, 0.9)
-KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel")
+KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference")
+DEFAULT_EVAL_SPLITS = ("default", "test")
 WALLCLOCK = "wallclock.json"
 
 
@@ -54,6 +63,9 @@ class Experiment:
     episodes: int
     overrides: dict[str, Any] = field(default_factory=dict)
     parallel: int | None = None  # None: os.cpu_count()
+    eval_episodes: int = 0
+    eval_splits: list[str] = field(default_factory=lambda: list(DEFAULT_EVAL_SPLITS))
+    reference: dict[str, str] = field(default_factory=dict)
 
     def workers(self) -> int:
         return self.parallel or os.cpu_count() or 1
@@ -100,7 +112,22 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
     parallel = data.get("parallel")
     if parallel is not None and (not _is_int(parallel) or parallel < 1):
         raise ValueError(f"{source}: 'parallel' must be an integer >= 1, got {parallel!r}")
-    experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel)
+    eval_episodes = data.get("eval_episodes", 0)
+    if not _is_int(eval_episodes) or eval_episodes < 0:
+        raise ValueError(f"{source}: 'eval_episodes' must be an integer >= 0, got {eval_episodes!r}")
+    splits = data.get("eval_splits", list(DEFAULT_EVAL_SPLITS))
+    if (not isinstance(splits, list) or not splits or any(s not in OBJECT_SETS for s in splits)
+            or len(set(splits)) != len(splits)):
+        raise ValueError(f"{source}: 'eval_splits' must be a non-empty list of distinct object sets from "
+                         f"{', '.join(OBJECT_SETS)}, got {splits!r}")
+    reference = data.get("reference") or {}
+    if not isinstance(reference, dict) or not all(isinstance(v, (str, int, float)) for v in reference.values()):
+        raise ValueError(f"{source}: 'reference' must map method names to text, got {reference!r}")
+    extra = sorted(str(k) for k in reference if k not in methods)
+    if extra:
+        raise ValueError(f"{source}: 'reference' names methods not in 'methods': {', '.join(extra)}")
+    experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel,
+                            eval_episodes, list(splits), {k: str(v) for k, v in reference.items()})
     if check_overrides:  # fail now, not in every child process
         for method in experiment.methods:
             try:
@@ -136,6 +163,7 @@ class Run:
     action: str = "fresh"  # fresh | resume | skip | error
     done: int = 0  # episodes already in the checkpoint
     note: str = ""
+    evals: list[str] = field(default_factory=list)  # splits to evaluate once training is done
 
     @property
     def log(self) -> Path:
@@ -176,8 +204,32 @@ def plan(experiment: Experiment, out: Path) -> list[Run]:
                     run.note = f"holds {done} episodes, more than the budget; the first {experiment.episodes} count"
             else:
                 run.action, run.done = "resume", done
+            if experiment.eval_episodes and run.action != "error":
+                n = experiment.eval_episodes
+                stale = [s for s in experiment.eval_splits if read_eval(run.dir, s, done, n) is None]
+                run.evals = stale if run.action == "skip" else list(experiment.eval_splits)
             runs.append(run)
     return runs
+
+
+def eval_path(run_dir: Path, split: str) -> Path:
+    return run_dir / f"eval_{split}.json"
+
+
+def read_eval(run_dir: Path, split: str, trained: int | None, episodes: int) -> dict[str, Any] | None:
+    """The run's evaluation on ``split`` if it is of the current checkpoint with ``episodes`` episodes, else None."""
+    try:
+        record = json.loads(eval_path(run_dir, split).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or record.get("trained_episodes") != trained or record.get("episodes") != episodes:
+        return None
+    return record
+
+
+def eval_command(experiment: Experiment, run: Run, split: str) -> list[str]:
+    return [sys.executable, "-m", "kuka_rl.cli", "evaluate", "--checkpoint", str(run.dir), "--split", split,
+            "--episodes", str(experiment.eval_episodes), "--seed", "0", "--json", str(eval_path(run.dir, split))]
 
 
 def command(experiment: Experiment, run: Run) -> list[str]:
@@ -232,62 +284,89 @@ def _raise_interrupt(signum, frame):  # SIGTERM: stop the children as Ctrl-C doe
     raise KeyboardInterrupt
 
 
+def _stages(experiment: Experiment, run: Run) -> list[tuple[str, list[str]]]:
+    """(stage, command) pairs for a run: its training (unless skipped), then its evaluations."""
+    stages = [] if run.action == "skip" else [("train", command(experiment, run))]
+    return stages + [(f"eval {split}", eval_command(experiment, run, split)) for split in run.evals]
+
+
 def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print) -> dict[str, dict[str, Any]]:
-    """Runs the non-skipped runs, at most ``parallel`` at once; returns {label: status} for every run."""
+    """Runs the runs' pending stages (training, then evaluations), at most ``parallel`` runs at once.
+
+    Returns {label: status} for every run. A failed stage ends its run (later stages are not started).
+    """
     status: dict[str, dict[str, Any]] = {}
-    todo = []
+    todo: list[tuple[Run, list[tuple[str, list[str]]]]] = []
     for run in runs:
+        if run.action == "error":
+            status[run.label] = {"status": "failed", "error": run.note}
+            log(f"FAILED {run.label}: {run.note}")
+            continue
         if run.action == "skip":
             status[run.label] = {"status": "skipped", "episodes": run.done}
             log(f"skip {run.label}: {run.done} episodes already in {run.dir}" + (f" ({run.note})" if run.note else ""))
-        elif run.action == "error":
-            status[run.label] = {"status": "failed", "error": run.note}
-            log(f"FAILED {run.label}: {run.note}")
-        else:
-            todo.append(run)
+        stages = _stages(experiment, run)
+        if stages:
+            todo.append((run, stages))
     total, finished = len(todo), 0
-    running: list[tuple[Run, subprocess.Popen, Any, float]] = []
+    running: list[list[Any]] = []  # [run, stages left, process, log file, stage start, stage name]
     env = _child_env()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+
+    def start(item: list[Any]) -> None:
+        run, stages = item[0], item[1]
+        name, cmd = stages.pop(0)
+        run.dir.parent.mkdir(parents=True, exist_ok=True)
+        if name == "train" and run.action == "fresh":
+            (run.dir / WALLCLOCK).unlink(missing_ok=True)
+        logf = run.log.open("a")
+        logf.write(f"\n$ {' '.join(cmd)}\n")
+        logf.flush()
+        proc = subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
+        item[2:] = [proc, logf, time.monotonic(), name]
+
     try:
         while todo or running:
             while todo and len(running) < parallel:
-                run = todo.pop(0)
-                run.dir.parent.mkdir(parents=True, exist_ok=True)
-                if run.action == "fresh":
-                    (run.dir / WALLCLOCK).unlink(missing_ok=True)
-                logf = run.log.open("a")
-                cmd = command(experiment, run)
-                logf.write(f"\n$ {' '.join(cmd)}\n")
-                logf.flush()
-                proc = subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
-                running.append((run, proc, logf, time.monotonic()))
+                run, stages = todo.pop(0)
+                item = [run, stages, None, None, 0.0, ""]
+                start(item)
+                running.append(item)
             time.sleep(0.05)
             for item in list(running):
-                run, proc, logf, start = item
+                run, stages, proc, logf, began, name = item
                 code = proc.poll()
                 if code is None:
                     continue
-                running.remove(item)
                 logf.close()
-                seconds = time.monotonic() - start
-                finished += 1
-                _add_wallclock(run.dir, seconds)
-                if code == 0:
+                seconds = time.monotonic() - began
+                if name == "train":
+                    _add_wallclock(run.dir, seconds)
+                if code == 0 and name == "train":
                     verb = "resumed" if run.action == "resume" else "ran"
                     status[run.label] = {"status": "ok", "seconds": seconds}
-                    log(f"[{finished}/{total}] {run.label}: {verb} {experiment.episodes - run.done} episodes "
-                        f"in {seconds:.1f} s")
+                    log(f"{run.label}: {verb} {experiment.episodes - run.done} episodes in {seconds:.1f} s")
+                elif code == 0:
+                    log(f"{run.label}: {name} in {seconds:.1f} s")
+                if code == 0 and stages:
+                    start(item)
+                    continue
+                running.remove(item)
+                finished += 1
+                if code == 0:
+                    status.setdefault(run.label, {"status": "ok"})
+                    log(f"[{finished}/{total}] {run.label}: done")
                 else:
-                    status[run.label] = {"status": "failed", "exit_code": code, "log": str(run.log)}
-                    log(f"[{finished}/{total}] FAILED {run.label}: exit code {code}; log {run.log}")
+                    status[run.label] = {"status": "failed", "stage": name, "exit_code": code, "log": str(run.log)}
+                    log(f"[{finished}/{total}] FAILED {run.label}: {name} exit code {code}; log {run.log}")
     except KeyboardInterrupt:
         log(f"interrupted: stopping {len(running)} run(s); rerun the same command to resume")
-        _stop([proc for _, proc, _, _ in running])
-        for run, _, logf, start in running:
+        _stop([item[2] for item in running])
+        for run, _, _, logf, began, name in running:
             logf.close()
-            _add_wallclock(run.dir, time.monotonic() - start)
-            log(f"stopped {run.label}; its last checkpoint is kept")
+            if name == "train":
+                _add_wallclock(run.dir, time.monotonic() - began)
+            log(f"stopped {run.label} ({name}); its last checkpoint is kept")
         raise
     finally:
         if previous is not None:
@@ -359,6 +438,10 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
                 entry["complete"] = entry["episodes"] >= experiment.episodes and entry.get("status") != "failed"
             else:
                 entry["complete"] = False
+            if experiment.eval_episodes and entry["complete"]:
+                trained = _checkpoint_episodes_or_none(run_dir)
+                entry["eval"] = {split: record for split in experiment.eval_splits
+                                 if (record := read_eval(run_dir, split, trained, experiment.eval_episodes))}
             per_seed[str(seed)] = entry
         done = [e for e in per_seed.values() if e["complete"]]
         final_mean, final_sd = _mean_sd([e["final_success"] for e in done])
@@ -375,9 +458,30 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
             reached = [e[key] for e in done if e[key] is not None]
             summary[f"{key}_mean"] = _mean_sd(reached)[0]
             summary[f"{key}_reached"] = len(reached)
+        if experiment.eval_episodes:
+            summary["eval"] = {split: _eval_summary([e["eval"][split] for e in done if split in e.get("eval", {})])
+                               for split in experiment.eval_splits}
+        if method in experiment.reference:
+            summary["reference"] = experiment.reference[method]
         methods[method] = {"summary": summary, "runs": per_seed}
     return {"name": experiment.name, "episodes": experiment.episodes, "seeds": experiment.seeds,
-            "overrides": experiment.overrides, "window": WINDOW, "methods": methods}
+            "overrides": experiment.overrides, "window": WINDOW, "eval_episodes": experiment.eval_episodes,
+            "eval_splits": experiment.eval_splits if experiment.eval_episodes else [], "methods": methods}
+
+
+def _checkpoint_episodes_or_none(run_dir: Path) -> int | None:
+    try:
+        return checkpoint_episodes(run_dir)
+    except ValueError:
+        return None
+
+
+def _eval_summary(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success rate over seeds (mean, sd) and the Wilson 95 % interval of all their episodes pooled."""
+    mean, sd = _mean_sd([float(r["success_rate"]) for r in records])
+    successes, episodes = sum(int(r["successes"]) for r in records), sum(int(r["episodes"]) for r in records)
+    return {"seeds": len(records), "success_mean": mean, "success_sd": sd, "successes": successes,
+            "episodes": episodes, "interval_95": list(wilson_interval(successes, episodes)) if episodes else None}
 
 
 def _fmt_episodes(mean: float | None, reached: int, n: int) -> str:
@@ -387,27 +491,43 @@ def _fmt_episodes(mean: float | None, reached: int, n: int) -> str:
     return text if reached == n else f"{text} ({reached}/{n} seeds)"
 
 
+SPLIT_TITLES = {"default": "training objects", "train": "training split", "test": "held-out objects"}
+
+
+def _fmt_eval(e: dict[str, Any] | None, n: int) -> str:
+    if not e or e["success_mean"] is None:
+        return "n/a"
+    lo, hi = e["interval_95"]
+    seeds = "" if e["seeds"] == n else f", {e['seeds']}/{n} seeds"
+    return f"{e['success_mean']:.3f} ± {e['success_sd']:.3f} [{lo:.2f}, {hi:.2f}{seeds}]"
+
+
 def markdown_table(results: dict[str, Any]) -> str:
-    lines = [
-        f"Experiment `{results['name']}`: {results['episodes']} episodes per run, seeds {results['seeds']}; "
-        f"success over the last {results['window']} training episodes, episodes to reach a running "
-        f"{results['window']}-episode success rate.",
-        "",
-        "| method | seeds | final success (mean ± sd) | cumulative reward | episodes to 50 % | episodes to 90 % "
-        "| wall-clock per run (s) |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    splits = results.get("eval_splits") or []
+    with_reference = any("reference" in m["summary"] for m in results["methods"].values())
+    header = ["method"] + (["report"] if with_reference else []) + ["seeds", "final training success (mean ± sd)"]
+    header += [f"eval, {SPLIT_TITLES.get(split, split)}" for split in splits]
+    header += ["cumulative reward", "episodes to 50 %", "episodes to 90 %", "wall-clock per run (s)"]
+    intro = (f"Experiment `{results['name']}`: {results['episodes']} episodes per run, seeds {results['seeds']}; "
+             f"final training success over the last {results['window']} training episodes (with exploration), "
+             f"episodes to reach a running {results['window']}-episode success rate.")
+    if splits:
+        intro += (f" Evaluation: {results['eval_episodes']} episodes per run and split without exploration noise, "
+                  "success mean ± sd over seeds [Wilson 95 % interval of the pooled episodes].")
+    lines = [intro, "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for method, entry in results["methods"].items():
         s = entry["summary"]
         n = s["seeds_complete"]
         final = "n/a"
         if s["final_success_mean"] is not None:
             final = f"{s['final_success_mean']:.3f} ± {s['final_success_sd']:.3f}"
-        reward = "n/a" if s["cumulative_reward_mean"] is None else f"{s['cumulative_reward_mean']:.1f}"
-        wall = "n/a" if s["wallclock_s_mean"] is None else f"{s['wallclock_s_mean']:.1f}"
-        to50 = _fmt_episodes(s["episodes_to_50_mean"], s["episodes_to_50_reached"], n) if n else "n/a"
-        to90 = _fmt_episodes(s["episodes_to_90_mean"], s["episodes_to_90_reached"], n) if n else "n/a"
-        lines.append(f"| {method} | {n}/{s['seeds']} | {final} | {reward} | {to50} | {to90} | {wall} |")
+        row = [method] + ([s.get("reference", "")] if with_reference else []) + [f"{n}/{s['seeds']}", final]
+        row += [_fmt_eval(s.get("eval", {}).get(split), n) for split in splits]
+        row.append("n/a" if s["cumulative_reward_mean"] is None else f"{s['cumulative_reward_mean']:.1f}")
+        for key in ("episodes_to_50", "episodes_to_90"):
+            row.append(_fmt_episodes(s[f"{key}_mean"], s[f"{key}_reached"], n) if n else "n/a")
+        row.append("n/a" if s["wallclock_s_mean"] is None else f"{s['wallclock_s_mean']:.1f}")
+        lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 

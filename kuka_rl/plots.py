@@ -5,6 +5,10 @@
 - ``<run>_objects.png`` (report Fig. 2): success rate per object, and mean final relative x, y per object
   over successful episodes.
 - ``<run>_rewards.png`` (report Fig. 5): intrinsic vs extrinsic reward per episode (moving averages).
+
+With ``group=True`` the runs are grouped by their parent folder (an experiment's ``<method>/seed<S>``
+layout): one line per method, the mean over its seeds with a min-max band, per-object statistics pooled.
+``prefix`` is prepended to every file name, so several figure sets can share one folder (docs/figures/).
 """
 
 from __future__ import annotations
@@ -47,20 +51,46 @@ def moving_average(x: np.ndarray, window: int) -> np.ndarray:
     return (c[n] - c[lo]) / (n - lo)
 
 
-def _label(run: str | Path) -> str:
-    p = Path(run)
-    return p.name if p.is_dir() else p.parent.name
+FIGURES = ("curves", "objects", "rewards")
 
 
-def plot_training_curves(runs: dict[str, dict[str, np.ndarray]], out: Path, window: int) -> Path:
+def run_labels(runs: Sequence[str | Path]) -> list[str]:
+    """Each run's folder name, or ``parent/name`` for all if names repeat (``ddpg/seed0``, ``td3/seed0``)."""
+    paths = [Path(r) if Path(r).is_dir() or not str(r).endswith(".csv") else Path(r).parent for r in runs]
+    names = [p.name for p in paths]
+    repeated = len(set(names)) != len(names)
+    labels = [f"{p.parent.name}/{p.name}" if repeated else p.name for p in paths]
+    if len(set(labels)) != len(labels):
+        raise ValueError("two runs have the same name and parent folder; give run directories distinct names")
+    return labels
+
+
+def _stack(seeds: list[np.ndarray]) -> np.ndarray:
+    """Seeds' per-episode series, cut to the shortest run, as rows."""
+    n = min(len(x) for x in seeds)
+    return np.stack([x[:n] for x in seeds])
+
+
+def _band(ax, ep: np.ndarray, rows: np.ndarray, label: str, floor: float | None = None) -> None:
+    mean, lo, hi = rows.mean(0), rows.min(0), rows.max(0)
+    if floor is not None:
+        mean, lo, hi = (np.maximum(a, floor) for a in (mean, lo, hi))
+    (line,) = ax.plot(ep, mean, label=label)
+    if len(rows) > 1:
+        ax.fill_between(ep, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+
+
+def plot_training_curves(groups: dict[str, list[dict[str, np.ndarray]]], out: Path, window: int,
+                         name: str = "training_curves.png") -> Path:
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
-    for label, d in runs.items():
-        ep, r = d["episode"], d["reward"]
-        avg, cum = moving_average(r, window), np.cumsum(r)
-        axes[0, 0].plot(ep, avg, label=label)
-        axes[0, 1].plot(ep, np.maximum(avg, 1e-4), label=label)
-        axes[1, 0].plot(ep, cum, label=label)
-        axes[1, 1].plot(ep, np.maximum(cum, 1e-1), label=label)
+    for label, seeds in groups.items():
+        avg = _stack([moving_average(d["reward"], window) for d in seeds])
+        cum = _stack([np.cumsum(d["reward"]) for d in seeds])
+        ep = seeds[0]["episode"][: avg.shape[1]]
+        _band(axes[0, 0], ep, avg, label)
+        _band(axes[0, 1], ep, avg, label, floor=1e-4)
+        _band(axes[1, 0], ep, cum, label)
+        _band(axes[1, 1], ep, cum, label, floor=1e-1)
     titles = [f"(a) average reward ({window}-episode mean)", "(b) average reward, log scale",
               "(c) cumulative reward", "(d) cumulative reward, log scale"]
     for ax, title in zip(axes.flat, titles, strict=True):
@@ -71,13 +101,13 @@ def plot_training_curves(runs: dict[str, dict[str, np.ndarray]], out: Path, wind
     axes[1, 1].set_yscale("log")
     axes[0, 0].legend()
     fig.tight_layout()
-    path = out / "training_curves.png"
+    path = out / name
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
 
-def plot_objects(label: str, d: dict[str, np.ndarray], out: Path) -> Path:
+def plot_objects(label: str, d: dict[str, np.ndarray], out: Path, prefix: str = "") -> Path:
     ids = np.unique(d["object_id"]).astype(int)
     rate = [d["success"][d["object_id"] == i].mean() for i in ids]
     mean_x, mean_y = [], []
@@ -99,40 +129,51 @@ def plot_objects(label: str, d: dict[str, np.ndarray], out: Path) -> Path:
         ax.set_xticks(pos, [str(i) for i in ids])
         ax.set_xlabel("object id")
     fig.tight_layout()
-    path = out / f"{label}_objects.png"
+    path = out / f"{prefix}{label.replace('/', '_')}_objects.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
 
-def plot_rewards(label: str, d: dict[str, np.ndarray], out: Path, window: int) -> Path:
+def plot_rewards(label: str, seeds: list[dict[str, np.ndarray]], out: Path, window: int, prefix: str = "") -> Path:
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(d["episode"], moving_average(d["intrinsic_reward"], window), label="intrinsic (grasp) reward")
-    ax.plot(d["episode"], moving_average(np.nan_to_num(d["extrinsic_reward"]), window),
-            label="extrinsic (GER) reward")
+    intrinsic = _stack([moving_average(d["intrinsic_reward"], window) for d in seeds])
+    extrinsic = _stack([moving_average(np.nan_to_num(d["extrinsic_reward"]), window) for d in seeds])
+    ep = seeds[0]["episode"][: intrinsic.shape[1]]
+    _band(ax, ep, intrinsic, "intrinsic (grasp) reward")
+    _band(ax, ep, extrinsic, "extrinsic (GER) reward")
     ax.set_title(f"intrinsic vs extrinsic reward per episode: {label}")
     ax.set_xlabel("episode")
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    path = out / f"{label}_rewards.png"
+    path = out / f"{prefix}{label.replace('/', '_')}_rewards.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
 
-def plot_runs(runs: Sequence[str | Path], out: str | Path = "plots", window: int = 100) -> list[Path]:
-    """Writes all figures for ``runs`` into ``out``; returns the PNG paths."""
+def plot_runs(runs: Sequence[str | Path], out: str | Path = "plots", window: int = 100, *, group: bool = False,
+              figures: Sequence[str] = FIGURES, prefix: str = "") -> list[Path]:
+    """Writes the chosen figures for ``runs`` into ``out``; returns the PNG paths."""
+    unknown = [f for f in figures if f not in FIGURES]
+    if unknown or not figures:
+        raise ValueError(f"unknown figure(s) {unknown}; choose from {', '.join(FIGURES)}")
+    if "/" in prefix or "\\" in prefix:
+        raise ValueError(f"prefix {prefix!r} must be a file-name prefix, without folders")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    data: dict[str, dict[str, np.ndarray]] = {}
-    for run in runs:
-        label = _label(run)
-        if label in data:
-            raise ValueError(f"two runs are both named {label!r}; give run directories distinct names")
-        data[label] = read_progress(run)
-    paths = [plot_training_curves(data, out, window)]
-    for label, d in data.items():
-        paths.append(plot_objects(label, d, out))
-        paths.append(plot_rewards(label, d, out, window))
+    groups: dict[str, list[dict[str, np.ndarray]]] = {}
+    labels = [Path(r).parent.name if group else label for r, label in zip(runs, run_labels(runs), strict=True)]
+    for run, label in zip(runs, labels, strict=True):
+        groups.setdefault(label, []).append(read_progress(run))
+    paths = []
+    if "curves" in figures:
+        paths.append(plot_training_curves(groups, out, window, f"{prefix}training_curves.png"))
+    for label, seeds in groups.items():
+        if "objects" in figures:
+            pooled = {c: np.concatenate([d[c] for d in seeds]) for c in NUMERIC}
+            paths.append(plot_objects(label, pooled, out, prefix))
+        if "rewards" in figures:
+            paths.append(plot_rewards(label, seeds, out, window, prefix))
     return paths

@@ -43,6 +43,11 @@ VALID = {"name": "t", "methods": ["ddpg", "ddqn"], "seeds": [0, 1], "episodes": 
     ({"overrides": ["x"]}, "'overrides' must map"),
     ({"overrides": {"learner_node.no_such_key": 1}}, "'overrides' with method 'ddpg'.*no_such_key"),
     ({"name": ""}, "'name' must be a non-empty string"),
+    ({"eval_episodes": -1}, "'eval_episodes' must be an integer >= 0"),
+    ({"eval_splits": ["moon"]}, "'eval_splits' must be a non-empty list of distinct object sets"),
+    ({"eval_splits": ["test", "test"]}, "'eval_splits' must be a non-empty list of distinct"),
+    ({"reference": {"sac": "0.9"}}, "'reference' names methods not in 'methods': sac"),
+    ({"reference": ["ddpg"]}, "'reference' must map method names to text"),
 ])
 def test_validation_errors_name_the_key(change, match):
     with pytest.raises(ValueError, match=match):
@@ -167,8 +172,55 @@ def test_short_runs_resume_and_a_failed_run_does_not_stop_the_others(tmp_path, c
     capsys.readouterr()
     assert main(["experiment", str(spec), "--out", str(out)]) == 1
     printed = capsys.readouterr().out
-    assert "FAILED ddpg seed 0: exit code" in printed and str(out / "ddpg" / "seed0.log") in printed
+    assert "FAILED ddpg seed 0: train exit code" in printed and str(out / "ddpg" / "seed0.log") in printed
     assert "ddpg seed 1: resumed 1 episodes" in printed
     assert [r["episode"] for r in _csv_rows(out / "ddpg" / "seed1" / "progress.csv")] == ["1", "2"]
     assert "--resume --episodes 1" in (out / "ddpg" / "seed1.log").read_text()
     assert "| ddpg | 1/2 |" in (out / "results.md").read_text()
+
+
+def test_evaluations_run_after_training_and_only_rerun_when_stale(tmp_path, capsys):
+    spec = tmp_path / "eval.yaml"
+    spec.write_text(yaml.safe_dump({**VALID, "methods": ["ddpg"], "seeds": [0], "eval_episodes": 2,
+                                    "reference": {"ddpg": "65-70 %"}}))
+    out = tmp_path / "out"
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    run = out / "ddpg" / "seed0"
+    records = {split: json.loads((run / f"eval_{split}.json").read_text()) for split in ("default", "test")}
+    for split, record in records.items():
+        assert record["split"] == split and record["episodes"] == 2 and record["trained_episodes"] == 2
+        assert 0.0 <= record["success_rate"] <= 1.0 and sum(n for _, n in record["per_object"].values()) == 2
+    assert all(int(i) % 10 == 0 for i in records["test"]["per_object"])  # held-out ids end in 0
+    assert all(int(i) % 10 != 0 for i in records["default"]["per_object"])
+    table = (out / "results.md").read_text()
+    assert "| method | report | seeds |" in table and "eval, held-out objects" in table
+    assert table.count("| ddpg | 65-70 % | 1/1 |") == 1
+    summary = json.loads((out / "results.json").read_text())["methods"]["ddpg"]["summary"]
+    assert summary["eval"]["test"]["episodes"] == 2 and summary["eval"]["test"]["seeds"] == 1
+
+    (run / "eval_test.json").unlink()
+    kept = (run / "eval_default.json").stat().st_mtime_ns
+    capsys.readouterr()
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "eval test in" in printed and "eval default" not in printed and "resumed" not in printed
+    assert (run / "eval_test.json").is_file() and (run / "eval_default.json").stat().st_mtime_ns == kept
+
+
+def test_eval_aggregation_pools_episodes_and_ignores_stale_records(tmp_path):
+    experiment = Experiment("synthetic", ["ddpg"], [0, 1, 2], 100, eval_episodes=10, eval_splits=["test"])
+    for seed, successes in ((0, 10), (1, 5), (2, 7)):
+        run = tmp_path / "ddpg" / f"seed{seed}"
+        _write_progress(run, [0] * 100)
+        (run / "checkpoint").mkdir()
+        (run / "checkpoint" / "checkpoint.json").write_text(json.dumps({"counters": {"episode": 100}}))
+        trained = 99 if seed == 2 else 100  # seed 2's evaluation is of an older checkpoint: not counted
+        (run / "eval_test.json").write_text(json.dumps(
+            {"trained_episodes": trained, "episodes": 10, "successes": successes, "success_rate": successes / 10}))
+    test = aggregate(experiment, tmp_path)["methods"]["ddpg"]["summary"]["eval"]["test"]
+    assert test["seeds"] == 2 and test["successes"] == 15 and test["episodes"] == 20
+    assert test["success_mean"] == pytest.approx(0.75) and test["success_sd"] == pytest.approx(0.3535533906)
+    lo, hi = test["interval_95"]
+    assert lo < 0.75 < hi and hi - lo < 0.5
+    assert "0.750 ± 0.354 [" in markdown_table(aggregate(experiment, tmp_path)) and "2/3 seeds]" in \
+        markdown_table(aggregate(experiment, tmp_path))

@@ -41,3 +41,40 @@ def test_plot_errors(tmp_path):
 
 def test_moving_average():
     np.testing.assert_allclose(moving_average(np.array([1.0, 0.0, 1.0, 1.0]), 2), [1.0, 0.5, 0.5, 1.0])
+
+
+def test_group_plots_one_line_per_method_and_pools_objects(tmp_path):
+    for method, seeds in (("ddpg", (0, 1)), ("td3", (0,))):
+        (tmp_path / method).mkdir()
+        for seed in seeds:
+            _fake_run(tmp_path / method / f"seed{seed}", n=40 + 10 * seed, seed=seed)
+    runs = [tmp_path / "ddpg" / "seed0", tmp_path / "ddpg" / "seed1", tmp_path / "td3" / "seed0"]
+    paths = plot_runs(runs, tmp_path / "out", window=5, group=True, figures=["curves", "objects"], prefix="fig3_")
+    assert sorted(p.name for p in paths) == ["fig3_ddpg_objects.png", "fig3_td3_objects.png",
+                                             "fig3_training_curves.png"]
+    # without grouping, repeated folder names get their parent: one file per run, no overwrites
+    paths = plot_runs(runs, tmp_path / "ungrouped", window=5, figures=["rewards"])
+    assert sorted(p.name for p in paths) == ["ddpg_seed0_rewards.png", "ddpg_seed1_rewards.png",
+                                             "td3_seed0_rewards.png"]
+
+
+def test_group_band_spans_the_seeds(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from kuka_rl.plots import _band
+
+    fig, ax = plt.subplots()
+    rows = np.array([[0.0, 1.0, 2.0], [2.0, 3.0, 4.0]])
+    _band(ax, np.arange(1, 4), rows, "m")
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), [1.0, 2.0, 3.0])  # the seed mean
+    band = ax.collections[0].get_paths()[0].vertices
+    assert band[:, 1].min() == 0.0 and band[:, 1].max() == 4.0  # min-max over seeds
+    plt.close(fig)
+
+
+def test_plot_option_errors(tmp_path):
+    _fake_run(tmp_path / "ddpg")
+    with pytest.raises(ValueError, match="unknown figure"):
+        plot_runs([tmp_path / "ddpg"], tmp_path / "out", figures=["pie"])
+    with pytest.raises(ValueError, match="prefix"):
+        plot_runs([tmp_path / "ddpg"], tmp_path / "out", prefix="a/b")

@@ -30,6 +30,7 @@ class EvalResult:
     episodes: int
     successes: int
     per_object: dict[int, tuple[int, int]] = field(default_factory=dict)  # id -> (successes, episodes)
+    trained_episodes: int | None = None  # the checkpoint's training episodes: which policy was evaluated
 
     @property
     def success_rate(self) -> float:
@@ -38,6 +39,14 @@ class EvalResult:
     @property
     def interval(self) -> tuple[float, float]:
         return wilson_interval(self.successes, self.episodes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (what ``kuka_rl evaluate --json`` writes and the experiment runner reads)."""
+        lo, hi = self.interval
+        return {"trained_episodes": self.trained_episodes, "episodes": self.episodes, "successes": self.successes,
+                "success_rate": self.success_rate,
+                "interval_95": [lo, hi],
+                "per_object": {str(k): list(v) for k, v in sorted(self.per_object.items())}}
 
     def report(self) -> str:
         lo, hi = self.interval
@@ -48,15 +57,15 @@ class EvalResult:
         return "\n".join(lines)
 
 
-def _load(checkpoint_path: str | Path) -> tuple[Any, Any]:
+def _load(checkpoint_path: str | Path) -> tuple[Any, Any, int | None]:
     ckpt = load_checkpoint(checkpoint_path, load_buffer=False)
     config = config_from_dict(ckpt.config, source=str(ckpt.path))
-    return config, restore_agent(ckpt)
+    return config, restore_agent(ckpt), ckpt.counters.get("episode")
 
 
 def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 100, seed: int = 0) -> EvalResult:
     """Greedy policy (``explore=False``) on the ``split`` objects ("train", "test", "default")."""
-    config, agent = _load(checkpoint_path)
+    config, agent, trained_episodes = _load(checkpoint_path)
     env = make_env(config, objects=split)
     goal_dim = len(goal_feature_names(env.height_hack))
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
@@ -76,7 +85,7 @@ def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 1
             counts[int(info["object_id"])][1] += 1
     finally:
         env.close()
-    return EvalResult(episodes, successes, {k: (v[0], v[1]) for k, v in counts.items()})
+    return EvalResult(episodes, successes, {k: (v[0], v[1]) for k, v in counts.items()}, trained_episodes)
 
 
 def collect_burn_in(
@@ -87,7 +96,7 @@ def collect_burn_in(
     Transitions are stored without a HER goal; the trainer gives them priority = reward under PER.
     Returns a summary (transitions, episodes, successes).
     """
-    config, agent = _load(checkpoint_path)
+    config, agent, _ = _load(checkpoint_path)
     env = make_env(config)
     goal_dim = len(goal_columns(env))
     data: dict[str, list] = {k: [] for k in TRANSITION_KEYS}

@@ -258,3 +258,69 @@ def torch_rng_state() -> list[int]:
 
 def set_torch_rng_state(state: list[int]) -> None:
     torch.set_rng_state(torch.tensor(state, dtype=torch.uint8))
+
+
+# ------------------------------------------------------------------------------- exported policies
+
+POLICY_FORMAT = "kuka_rl.policy"
+#: The trained policy shipped with the package (docs/results.md); ``kuka_rl evaluate --checkpoint shipped``.
+SHIPPED_POLICY = Path(__file__).parent / "assets" / "shipped_policy.json"
+
+
+def export_policy(checkpoint_path: str | Path, out: str | Path, *, extra: Mapping[str, Any] | None = None) -> Path:
+    """Writes what acting needs (``Agent.policy_state_dict()``) as ``<out>.safetensors`` + ``<out>.json``.
+
+    A shipped policy: the actor (or Q network) only, about a tenth of a training checkpoint, with the
+    run's config, counters and GER fit in the sidecar so ``kuka_rl evaluate`` rebuilds the same env.
+    Returns the sidecar path.
+    """
+    ckpt = load_checkpoint(checkpoint_path, load_buffer=False)
+    agent = restore_agent(ckpt)
+    out = Path(out)
+    weights = out.with_suffix(".safetensors")
+    data = save_torch_bytes(agent.policy_state_dict(), metadata={"format": POLICY_FORMAT})
+    atomic_write_bytes(weights, data)
+    meta = _json_safe({
+        "format": POLICY_FORMAT,
+        "version": VERSION,
+        "file": {"name": weights.name, "bytes": len(data), "sha256": _sha256(data)},
+        "config": ckpt.config,
+        "counters": ckpt.counters,
+        "agent_hparams": ckpt.meta.get("agent_hparams"),
+        "ger": ckpt.meta.get("ger"),
+        "source_checkpoint": str(ckpt.path),
+        "extra": dict(extra or {}),
+    })
+    sidecar = out.with_suffix(".json")
+    atomic_write_bytes(sidecar, (json.dumps(meta, indent=1, sort_keys=True) + "\n").encode())
+    return sidecar
+
+
+def is_policy_file(path: str | Path) -> bool:
+    path = Path(path)
+    return path.suffix in (".json", ".safetensors") and path.with_suffix(".json").is_file()
+
+
+def load_policy(path: str | Path) -> tuple[dict[str, Any], Any]:
+    """(sidecar, agent) from an exported policy's ``.json`` or ``.safetensors`` path; ``CheckpointError`` if bad."""
+    from kuka_rl.agents import make_agent
+
+    sidecar = Path(path).with_suffix(".json")
+    try:
+        meta = json.loads(sidecar.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CheckpointError(f"policy sidecar {str(sidecar)!r} is unreadable or corrupt: {error}") from None
+    if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT or meta.get("version") != VERSION:
+        raise CheckpointError(f"{str(sidecar)!r} is not a kuka_rl policy sidecar (format {POLICY_FORMAT} v{VERSION})")
+    for key in ("file", "config", "agent_hparams"):
+        if not meta.get(key):
+            raise CheckpointError(f"{str(sidecar)!r} lacks {key!r}")
+    state = _read_data(sidecar.parent, meta["file"], load_torch)
+    hp = dict(meta["agent_hparams"])
+    name, obs_dim, action_dim, seed = hp.pop("name"), hp.pop("obs_dim"), hp.pop("action_dim"), hp.pop("seed")
+    agent = make_agent(name, obs_dim, action_dim, seed=seed, **hp)
+    try:
+        agent.load_policy_state_dict(state)
+    except (KeyError, RuntimeError) as error:
+        raise CheckpointError(f"policy weights in {str(sidecar)!r} do not fit agent {name!r}: {error}") from None
+    return meta, agent

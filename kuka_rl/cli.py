@@ -109,15 +109,37 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Greedy evaluation of a checkpoint: success rate, Wilson 95 % interval, per-object success."""
-    from kuka_rl.checkpoint import atomic_write_bytes
+    from kuka_rl.checkpoint import SHIPPED_POLICY, atomic_write_bytes
     from kuka_rl.training import evaluate
 
-    result = evaluate(args.checkpoint, split=args.split, episodes=args.episodes, seed=args.seed)
+    checkpoint = SHIPPED_POLICY if args.checkpoint == "shipped" else args.checkpoint
+    result = evaluate(checkpoint, split=args.split, episodes=args.episodes, seed=args.seed)
     print(result.report())
     if args.json:
-        record = {"checkpoint": str(args.checkpoint), "split": args.split, "seed": args.seed, **result.to_dict()}
+        record = {"checkpoint": str(checkpoint), "split": args.split, "seed": args.seed, **result.to_dict()}
         atomic_write_bytes(args.json, (json.dumps(record, indent=1) + "\n").encode())
         print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """A checkpoint's policy alone (actor or Q network) as <out>.safetensors + <out>.json, e.g. for shipping."""
+    from kuka_rl.checkpoint import export_policy
+
+    extra: dict = {}
+    for path in args.eval_json or []:
+        try:
+            record = json.loads(open(path).read())
+        except (OSError, ValueError) as error:
+            raise ValueError(f"--eval-json {path!r}: cannot read an evaluation record ({error})") from None
+        if not isinstance(record, dict) or "split" not in record or "success_rate" not in record:
+            raise ValueError(f"--eval-json {path!r}: not a `kuka_rl evaluate --json` record")
+        extra.setdefault("evaluations", {})[record["split"]] = record
+    if args.note:
+        extra["note"] = args.note
+    sidecar = export_policy(args.checkpoint, args.out, extra=extra)
+    weights = sidecar.with_suffix(".safetensors")
+    print(f"exported {weights} ({weights.stat().st_size / 1e3:.0f} kB) and {sidecar}")
     return 0
 
 
@@ -293,12 +315,21 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=cmd_experiment)
 
     ev = sub.add_parser("evaluate", help="evaluate a checkpoint without exploration")
-    ev.add_argument("--checkpoint", required=True, help="checkpoint directory or run directory")
+    ev.add_argument("--checkpoint", required=True,
+                    help="checkpoint or run directory, an exported policy's .json, or 'shipped' (the packaged policy)")
     ev.add_argument("--split", default="test", choices=["train", "test", "default"])
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON to FILE")
     ev.set_defaults(func=cmd_evaluate)
+
+    xp = sub.add_parser("export", help="write a checkpoint's policy alone (small safetensors + JSON sidecar)")
+    xp.add_argument("--checkpoint", required=True, help="checkpoint or run directory")
+    xp.add_argument("--out", required=True, help="output path without suffix, e.g. kuka_rl/assets/shipped_policy")
+    xp.add_argument("--eval-json", action="append", metavar="FILE",
+                    help="an `evaluate --json` record to keep in the sidecar (repeatable)")
+    xp.add_argument("--note", default="", help="free text kept in the sidecar (how the policy was made)")
+    xp.set_defaults(func=cmd_export)
 
     bi = sub.add_parser("burn-in", help="collect a trained agent's transitions into a burn-in file")
     bi.add_argument("--checkpoint", required=True)

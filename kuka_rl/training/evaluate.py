@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from kuka_rl.checkpoint import load_checkpoint, restore_agent
+from kuka_rl.checkpoint import is_policy_file, load_checkpoint, load_policy, restore_agent
 from kuka_rl.config import config_from_dict
 from kuka_rl.replay import goal_feature_names
 from kuka_rl.training.common import (
@@ -58,6 +58,11 @@ class EvalResult:
 
 
 def _load(checkpoint_path: str | Path) -> tuple[Any, Any, int | None]:
+    """(config, agent, training episodes) from a checkpoint, a run directory or an exported policy."""
+    if is_policy_file(checkpoint_path):
+        meta, agent = load_policy(checkpoint_path)
+        config = config_from_dict(meta["config"], source=str(checkpoint_path))
+        return config, agent, (meta.get("counters") or {}).get("episode")
     ckpt = load_checkpoint(checkpoint_path, load_buffer=False)
     config = config_from_dict(ckpt.config, source=str(ckpt.path))
     return config, restore_agent(ckpt), ckpt.counters.get("episode")

@@ -1,8 +1,12 @@
 """CLI: train, resume, evaluate, burn-in and plot, on tiny settings."""
 
+import json
+
+import numpy as np
 import pytest
 import torch
 
+from kuka_rl.checkpoint import CheckpointError, load_checkpoint, load_policy, restore_agent
 from kuka_rl.cli import main
 from kuka_rl.training.common import load_burn_in
 
@@ -36,6 +40,44 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
 
     assert main(["plot", str(run), "--out", str(tmp_path / "plots")]) == 0
     assert (tmp_path / "plots" / "training_curves.png").stat().st_size > 0
+
+
+def test_export_policy_acts_like_the_checkpoint_and_evaluates(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--config", "config/ddpg_per_ger.yaml", "--episodes", "2", "--out", str(run), *SETS]) == 0
+    record = tmp_path / "eval_test.json"
+    assert main(["evaluate", "--checkpoint", str(run), "--split", "test", "--episodes", "2",
+                 "--json", str(record)]) == 0
+    evaluated = json.loads(record.read_text())
+    assert evaluated["trained_episodes"] == 2 and evaluated["split"] == "test"
+
+    out = tmp_path / "assets" / "policy"
+    assert main(["export", "--checkpoint", str(run), "--out", str(out), "--eval-json", str(record),
+                 "--note", "tiny"]) == 0
+    weights, sidecar = out.with_suffix(".safetensors"), out.with_suffix(".json")
+    agent_files = list((run / "checkpoint").glob("agent-*.safetensors"))
+    assert weights.stat().st_size < agent_files[0].stat().st_size / 3  # actor only: no critic, targets, Adam
+    meta, policy = load_policy(sidecar)
+    assert meta["counters"]["episode"] == 2 and meta["extra"]["evaluations"]["test"] == evaluated
+    assert meta["config"]["learner_node"]["ros__parameters"]["method"] == "ddpg_per_ger"
+    assert meta["extra"]["note"] == "tiny"
+    full = restore_agent(load_checkpoint(run, load_buffer=False))
+    obs = np.random.default_rng(0).normal(size=(16, full.obs_dim)).astype(np.float32)
+    np.testing.assert_array_equal(policy.act(obs, explore=False), full.act(obs, explore=False))
+
+    capsys.readouterr()  # the exported policy evaluates exactly like its checkpoint (same scenes, same actions)
+    assert main(["evaluate", "--checkpoint", str(sidecar), "--split", "test", "--episodes", "2",
+                 "--json", str(tmp_path / "again.json")]) == 0
+    again = json.loads((tmp_path / "again.json").read_text())
+    assert {k: again[k] for k in ("successes", "per_object", "trained_episodes")} == \
+        {k: evaluated[k] for k in ("successes", "per_object", "trained_episodes")}
+
+    weights.write_bytes(weights.read_bytes()[:-4] + b"\0\0\0\0")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_policy(sidecar)
+    with pytest.raises(SystemExit) as exc:
+        main(["export", "--checkpoint", str(run), "--out", str(out), "--eval-json", str(sidecar)])
+    assert exc.value.code == 2 and "not a `kuka_rl evaluate --json` record" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -144,10 +144,18 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_burn_in(args: argparse.Namespace) -> int:
-    """Collect transitions with a trained agent into a burn-in file (report section 4.4)."""
-    from kuka_rl.training import collect_burn_in
+    """Collect transitions with a trained agent (or the scripted controller) into a burn-in file (report 4.4)."""
+    from kuka_rl.config import load_config
+    from kuka_rl.training import collect_burn_in, collect_scripted_burn_in
 
-    summary = collect_burn_in(args.checkpoint, args.transitions, args.out, explore=args.explore, seed=args.seed)
+    if bool(args.checkpoint) == bool(args.scripted):
+        raise ValueError("burn-in needs exactly one source: --checkpoint RUN or --scripted --config FILE")
+    if args.scripted:
+        if not args.config:
+            raise ValueError("--scripted needs --config, the method file whose env the transitions are for")
+        summary = collect_scripted_burn_in(load_config(args.config), args.transitions, args.out, seed=args.seed)
+    else:
+        summary = collect_burn_in(args.checkpoint, args.transitions, args.out, explore=args.explore, seed=args.seed)
     print(f"burn-in: {summary['transitions']} transitions from {summary['episodes']} episodes "
           f"({summary['successes']} successes) saved to {args.out}")
     return 0
@@ -332,7 +340,10 @@ def build_parser() -> argparse.ArgumentParser:
     xp.set_defaults(func=cmd_export)
 
     bi = sub.add_parser("burn-in", help="collect a trained agent's transitions into a burn-in file")
-    bi.add_argument("--checkpoint", required=True)
+    bi.add_argument("--checkpoint", default=None, help="the trained agent whose transitions are collected")
+    bi.add_argument("--scripted", action="store_true",
+                    help="collect from the scripted controller instead (needs --config)")
+    bi.add_argument("--config", default=None, help="with --scripted: method file the env is built from")
     bi.add_argument("--transitions", type=_positive_int, default=10_000)
     bi.add_argument("--out", required=True, help="output file (.safetensors)")
     bi.add_argument("--explore", action="store_true", help="act with exploration noise")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,13 +11,13 @@ from typing import Any
 import numpy as np
 
 from kuka_rl.checkpoint import is_policy_file, load_checkpoint, load_policy, restore_agent
-from kuka_rl.config import config_from_dict
+from kuka_rl.config import Config, config_from_dict
+from kuka_rl.envs.scripted import scripted_action
 from kuka_rl.replay import goal_feature_names
 from kuka_rl.training.common import (
     TRANSITION_KEYS,
     agent_obs,
     episode_seed,
-    goal_columns,
     make_env,
     save_burn_in,
     wilson_interval,
@@ -102,17 +103,44 @@ def collect_burn_in(
     Returns a summary (transitions, episodes, successes).
     """
     config, agent, _ = _load(checkpoint_path)
+    goal_dim = len(goal_feature_names(config.sim.height_hack))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return agent.act(agent_obs(config, obs, goal_dim), explore=explore)
+
+    source = {"checkpoint": str(checkpoint_path), "explore": explore}
+    return _collect(config, act, agent.reset, transitions, out, seed, source)
+
+
+def collect_scripted_burn_in(config: Config, transitions: int, out: str | Path, *, seed: int = 0) -> dict[str, Any]:
+    """Burn-in transitions from the scripted controller (``kuka_rl.envs.scripted``) instead of a trained agent.
+
+    The report's §4.4/§4.5 assume "a set of transition tuples of rewarded trajectories or a trained agent";
+    a hand-written controller that centres the gripper over the object is the cheapest such source.
+    Continuous actions only (the controller has no discrete form).
+    """
+    if config.discrete:
+        raise ValueError("scripted burn-in needs a continuous action_type (the scripted controller is continuous)")
+    height_hack = config.sim.height_hack
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return scripted_action(obs, height_hack)
+
+    return _collect(config, act, lambda: None, transitions, out, seed, {"scripted": True})
+
+
+def _collect(config: Config, act: Callable[[np.ndarray], np.ndarray], reset: Callable[[], None], transitions: int,
+             out: str | Path, seed: int, source: dict[str, Any]) -> dict[str, Any]:
     env = make_env(config)
-    goal_dim = len(goal_columns(env))
     data: dict[str, list] = {k: [] for k in TRANSITION_KEYS}
     episodes = successes = 0
     try:
         while len(data["reward"]) < transitions:
             obs, info = env.reset(seed=episode_seed(seed + 2 * EVAL_SEED_OFFSET, episodes))
-            agent.reset()
+            reset()
             done = False
             while not done:
-                action = agent.act(agent_obs(config, obs, goal_dim), explore=explore)
+                action = act(obs)
                 next_obs, reward, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
                 for key, value in (("obs", obs), ("action", action), ("reward", reward), ("next_obs", next_obs),
@@ -132,7 +160,6 @@ def collect_burn_in(
         "object_id": np.asarray(data["object_id"], np.int64)[:transitions],
     }
     meta = {"feature_names": list(env.feature_names), "action_type": config.sim.action_type,
-            "height_hack": config.sim.height_hack, "episodes": episodes, "successes": successes,
-            "checkpoint": str(checkpoint_path), "explore": explore}
+            "height_hack": config.sim.height_hack, "episodes": episodes, "successes": successes, **source}
     save_burn_in(out, arrays, meta)
     return {"transitions": int(len(arrays["reward"])), "episodes": episodes, "successes": successes}

@@ -95,3 +95,25 @@ def test_bad_training_commands_are_clear_errors(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_scripted_burn_in_seeds_a_run(tmp_path, capsys):
+    burn = tmp_path / "scripted.safetensors"
+    assert main(["burn-in", "--scripted", "--config", "config/ddpg_per_ger.yaml", "--transitions", "40",
+                 "--out", str(burn)]) == 0
+    arrays, meta = load_burn_in(burn)
+    assert meta["scripted"] is True and len(arrays["reward"]) == 40
+    # the controller centres the gripper: its actions are the clipped x, y gap, no rotation
+    assert np.all(arrays["action"][:, 2] == 0.0) and np.all(np.abs(arrays["action"]) <= 1.0)
+    rewarded = int(arrays["reward"].sum())  # the last episode may be cut at 40 transitions
+    assert rewarded <= meta["successes"] <= rewarded + 1 and meta["episodes"] >= 40 // 8
+    run = tmp_path / "run"
+    assert main(["train", "--config", "config/ddpg_per_ger.yaml", "--episodes", "1", "--out", str(run), *SETS,
+                 "--set", f"learner_node.burn_in_file={burn}"]) == 0
+    for argv, message in ((["burn-in", "--out", str(burn)], "exactly one source"),
+                          (["burn-in", "--scripted", "--out", str(burn)], "--scripted needs --config"),
+                          (["burn-in", "--scripted", "--config", "config/ddqn.yaml", "--out", str(burn)],
+                           "continuous action_type")):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2 and message in capsys.readouterr().err

@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test lint bench install clean
+.PHONY: run demo test lint bench install clean results figures
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,36 @@ run: $(STAMP)
 	$(VENV)/bin/kuka_rl plot $(RUN_DIR) --out $(RUN_DIR)/plots
 	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/checkpoint --split default --episodes 20
 	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, plots/, tb/)"
+
+# The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), the
+# shipped policy (scripted burn-in, 2 seeds x 2,000 episodes, about 40 minutes), the figures in docs/figures/
+# and kuka_rl/assets/shipped_policy.*. Resumable: rerun after an interruption and finished runs are skipped.
+KUKA := $(VENV)/bin/kuka_rl
+STUDY := runs/experiments/results
+SHIPPED := runs/experiments/shipped
+SHIPPED_BURN_IN := runs/shipped/scripted_burn_in.safetensors
+$(SHIPPED_BURN_IN): | $(STAMP)
+	$(KUKA) burn-in --scripted --config config/ddpg_per_ger.yaml --transitions 10000 --out $@
+
+results: $(STAMP) $(SHIPPED_BURN_IN)
+	$(KUKA) experiment config/experiments/results.yaml --out $(STUDY)
+	$(KUKA) experiment config/experiments/shipped.yaml --out $(SHIPPED)
+	$(KUKA) export $(foreach s,0 1,--checkpoint $(SHIPPED)/ddpg_per_ger/seed$(s)) --select-by default \
+		--out kuka_rl/assets/shipped_policy --note "config/experiments/shipped.yaml via make results"
+	$(MAKE) figures
+	$(KUKA) evaluate --checkpoint shipped --split test --episodes 200
+
+figures: $(STAMP)
+	$(KUKA) plot $(STUDY)/ddqn/seed* $(STUDY)/ddqn_per/seed* --group --figures curves --prefix fig1_ddqn_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg/seed* $(STUDY)/ddpg_per_ger/seed* --group --figures objects --prefix fig2_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg/seed* $(STUDY)/ddpg_per/seed* $(STUDY)/ddpg_per_ger/seed* --group --figures curves \
+		--prefix fig3_ddpg_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg/seed* $(STUDY)/ddpg_her/seed* --group --figures curves --prefix fig4_her_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed* --group --figures rewards --prefix fig5_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed* $(STUDY)/td3/seed* $(STUDY)/sac/seed* $(STUDY)/ddpg_per_ger_scratch/seed* \
+		$(STUDY)/ddpg_per_ger_potential/seed* $(STUDY)/ddpg_per_ger_yaw/seed* $(STUDY)/ddpg_per_ger_3d/seed* \
+		--group --figures curves --prefix beyond_ --out docs/figures
+	$(KUKA) plot $(SHIPPED)/ddpg_per_ger/seed* --figures curves,objects --prefix shipped_ --out docs/figures
 
 demo: $(STAMP)
 	$(VENV)/bin/kuka_rl demo

@@ -9,6 +9,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -122,22 +123,42 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_eval_record(path: str | Path) -> dict:
+    try:
+        record = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{str(path)!r}: cannot read an evaluation record ({error})") from None
+    if not isinstance(record, dict) or "split" not in record or "success_rate" not in record:
+        raise ValueError(f"{str(path)!r}: not a `kuka_rl evaluate --json` record")
+    return record
+
+
+def _select_checkpoint(checkpoints: list[str], split: str | None) -> str:
+    """One checkpoint, or the run whose ``eval_<split>.json`` has the highest success rate (ties: the first)."""
+    if len(checkpoints) == 1:
+        return checkpoints[0]
+    if not split:
+        raise ValueError("several --checkpoint runs need --select-by SPLIT (their eval_<SPLIT>.json decides)")
+    rates = [(_read_eval_record(Path(c) / f"eval_{split}.json")["success_rate"], -i, c)
+             for i, c in enumerate(checkpoints)]
+    best = max(rates)
+    for rate, _, c in rates:
+        print(f"{c}: success {rate:.3f} on {split}" + ("  <- exported" if c == best[2] else ""))
+    return best[2]
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     """A checkpoint's policy alone (actor or Q network) as <out>.safetensors + <out>.json, e.g. for shipping."""
     from kuka_rl.checkpoint import export_policy
 
-    extra: dict = {}
-    for path in args.eval_json or []:
-        try:
-            record = json.loads(open(path).read())
-        except (OSError, ValueError) as error:
-            raise ValueError(f"--eval-json {path!r}: cannot read an evaluation record ({error})") from None
-        if not isinstance(record, dict) or "split" not in record or "success_rate" not in record:
-            raise ValueError(f"--eval-json {path!r}: not a `kuka_rl evaluate --json` record")
-        extra.setdefault("evaluations", {})[record["split"]] = record
+    chosen = _select_checkpoint(args.checkpoint, args.select_by)
+    records = [_read_eval_record(p) for p in args.eval_json or []]
+    if Path(chosen).is_dir() and not args.eval_json:  # a run directory: keep its own evaluations
+        records = [_read_eval_record(p) for p in sorted(Path(chosen).glob("eval_*.json"))]
+    extra: dict = {"evaluations": {r["split"]: r for r in records}} if records else {}
     if args.note:
         extra["note"] = args.note
-    sidecar = export_policy(args.checkpoint, args.out, extra=extra)
+    sidecar = export_policy(chosen, args.out, extra=extra)
     weights = sidecar.with_suffix(".safetensors")
     print(f"exported {weights} ({weights.stat().st_size / 1e3:.0f} kB) and {sidecar}")
     return 0
@@ -332,10 +353,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=cmd_evaluate)
 
     xp = sub.add_parser("export", help="write a checkpoint's policy alone (small safetensors + JSON sidecar)")
-    xp.add_argument("--checkpoint", required=True, help="checkpoint or run directory")
+    xp.add_argument("--checkpoint", required=True, action="append",
+                    help="checkpoint or run directory; repeat with --select-by to export the best of several runs")
+    xp.add_argument("--select-by", default=None, choices=["train", "test", "default"],
+                    help="pick the run whose eval_<SPLIT>.json (kuka_rl experiment) has the highest success")
     xp.add_argument("--out", required=True, help="output path without suffix, e.g. kuka_rl/assets/shipped_policy")
     xp.add_argument("--eval-json", action="append", metavar="FILE",
-                    help="an `evaluate --json` record to keep in the sidecar (repeatable)")
+                    help="an `evaluate --json` record to keep in the sidecar (repeatable; default: the run "
+                         "directory's eval_*.json)")
     xp.add_argument("--note", default="", help="free text kept in the sidecar (how the policy was made)")
     xp.set_defaults(func=cmd_export)
 

@@ -224,3 +224,11 @@ def test_eval_aggregation_pools_episodes_and_ignores_stale_records(tmp_path):
     assert lo < 0.75 < hi and hi - lo < 0.5
     assert "0.750 ± 0.354 [" in markdown_table(aggregate(experiment, tmp_path)) and "2/3 seeds]" in \
         markdown_table(aggregate(experiment, tmp_path))
+
+
+def test_study_files_are_valid():
+    study = load_experiment("config/experiments/results.yaml")
+    assert len(study.methods) == 12 and len(study.seeds) >= 3 and study.eval_episodes > 0
+    assert set(study.reference) == set(study.methods) and study.eval_splits == ["default", "test"]
+    shipped = load_experiment("config/experiments/shipped.yaml", check_overrides=False)  # its burn-in is made first
+    assert shipped.overrides["learner_node.burn_in_file"].endswith(".safetensors") and shipped.eval_episodes >= 100

@@ -117,3 +117,21 @@ def test_scripted_burn_in_seeds_a_run(tmp_path, capsys):
         with pytest.raises(SystemExit) as exc:
             main(argv)
         assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_export_select_by_picks_the_best_evaluated_run(tmp_path, capsys):
+    runs = [tmp_path / "seed0", tmp_path / "seed1"]
+    for seed, (run, rate) in enumerate(zip(runs, (0.25, 0.75), strict=True)):
+        assert main(["train", "--config", "config/ddpg.yaml", "--episodes", "1", "--seed", str(seed),
+                     "--out", str(run), *SETS]) == 0
+        (run / "eval_default.json").write_text(json.dumps({"split": "default", "success_rate": rate}))
+    out = tmp_path / "best"
+    argv = ["export", "--checkpoint", str(runs[0]), "--checkpoint", str(runs[1]), "--out", str(out)]
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2 and "--select-by" in capsys.readouterr().err
+    assert main([*argv, "--select-by", "default"]) == 0
+    assert f"{runs[1]}: success 0.750 on default  <- exported" in capsys.readouterr().out
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["extra"]["evaluations"]["default"]["success_rate"] == 0.75
+    assert meta["source_checkpoint"] == str(runs[1] / "checkpoint")

@@ -27,7 +27,7 @@ run: $(STAMP)
 	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, plots/, tb/)"
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), the
-# shipped policy (scripted burn-in, 2 seeds x 2,000 episodes, about 40 minutes), the figures in docs/figures/
+# shipped policy (scripted burn-in, 2 seeds x 2,500 episodes, about 40 minutes), the figures in docs/figures/
 # and kuka_rl/assets/shipped_policy.*. Resumable: rerun after an interruption and finished runs are skipped.
 KUKA := $(VENV)/bin/kuka_rl
 STUDY := runs/experiments/results

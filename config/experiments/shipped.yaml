@@ -10,7 +10,7 @@
 name: shipped
 methods: [ddpg_per_ger]
 seeds: [0, 1]
-episodes: 2000
+episodes: 2500
 overrides:
   learner_node.tensorboard: false
   learner_node.burn_in_file: runs/shipped/scripted_burn_in.safetensors

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -131,9 +132,12 @@ def collect_scripted_burn_in(config: Config, transitions: int, out: str | Path, 
 
 def _collect(config: Config, act: Callable[[np.ndarray], np.ndarray], reset: Callable[[], None], transitions: int,
              out: str | Path, seed: int, source: dict[str, Any]) -> dict[str, Any]:
+    from tqdm import tqdm
+
     env = make_env(config)
     data: dict[str, list] = {k: [] for k in TRANSITION_KEYS}
     episodes = successes = 0
+    bar = tqdm(total=transitions, desc="burn-in", unit="transition", file=sys.stderr, mininterval=2.0)
     try:
         while len(data["reward"]) < transitions:
             obs, info = env.reset(seed=episode_seed(seed + 2 * EVAL_SEED_OFFSET, episodes))
@@ -149,7 +153,10 @@ def _collect(config: Config, act: Callable[[np.ndarray], np.ndarray], reset: Cal
                 obs = next_obs
             episodes += 1
             successes += int(bool(info["grasp_success"]))
+            bar.update(min(len(data["reward"]), transitions) - bar.n)
+            bar.set_postfix(episodes=episodes, successes=successes)
     finally:
+        bar.close()
         env.close()
     arrays = {
         "obs": np.asarray(data["obs"], np.float32)[:transitions],

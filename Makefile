@@ -45,16 +45,16 @@ results: $(STAMP) $(SHIPPED_BURN_IN)
 	$(KUKA) evaluate --checkpoint shipped --split test --episodes 200
 
 figures: $(STAMP)
-	$(KUKA) plot $(STUDY)/ddqn/seed* $(STUDY)/ddqn_per/seed* --group --figures curves --prefix fig1_ddqn_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg/seed* $(STUDY)/ddpg_per_ger/seed* --group --figures objects --prefix fig2_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg/seed* $(STUDY)/ddpg_per/seed* $(STUDY)/ddpg_per_ger/seed* --group --figures curves \
+	$(KUKA) plot $(STUDY)/ddqn/seed*/ $(STUDY)/ddqn_per/seed*/ --group --figures curves --prefix fig1_ddqn_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg/seed*/ $(STUDY)/ddpg_per_ger/seed*/ --group --figures objects --prefix fig2_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg/seed*/ $(STUDY)/ddpg_per/seed*/ $(STUDY)/ddpg_per_ger/seed*/ --group --figures curves \
 		--prefix fig3_ddpg_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg/seed* $(STUDY)/ddpg_her/seed* --group --figures curves --prefix fig4_her_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed* --group --figures rewards --prefix fig5_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed* $(STUDY)/td3/seed* $(STUDY)/sac/seed* $(STUDY)/ddpg_per_ger_scratch/seed* \
-		$(STUDY)/ddpg_per_ger_potential/seed* $(STUDY)/ddpg_per_ger_yaw/seed* $(STUDY)/ddpg_per_ger_3d/seed* \
+	$(KUKA) plot $(STUDY)/ddpg/seed*/ $(STUDY)/ddpg_her/seed*/ --group --figures curves --prefix fig4_her_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed*/ --group --figures rewards --prefix fig5_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed*/ $(STUDY)/td3/seed*/ $(STUDY)/sac/seed*/ $(STUDY)/ddpg_per_ger_scratch/seed*/ \
+		$(STUDY)/ddpg_per_ger_potential/seed*/ $(STUDY)/ddpg_per_ger_yaw/seed*/ $(STUDY)/ddpg_per_ger_3d/seed*/ \
 		--group --figures curves --prefix beyond_ --out docs/figures
-	$(KUKA) plot $(SHIPPED)/ddpg_per_ger/seed* --figures curves,objects --prefix shipped_ --out docs/figures
+	$(KUKA) plot $(SHIPPED)/ddpg_per_ger/seed*/ --figures curves,objects --prefix shipped_ --out docs/figures
 
 demo: $(STAMP)
 	$(VENV)/bin/kuka_rl demo

@@ -26,18 +26,23 @@ run: $(STAMP)
 	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/checkpoint --split default --episodes 20
 	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, plots/, tb/)"
 
-# The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), the
-# shipped policy (scripted burn-in, 2 seeds x 2,500 episodes, about 40 minutes), the figures in docs/figures/
+# The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
+# with a scripted burn-in (about 15 minutes), the shipped policy (scripted burn-in, 2 seeds x 2,500 episodes, about 40 minutes), the figures in docs/figures/
 # and kuka_rl/assets/shipped_policy.*. Resumable: rerun after an interruption and finished runs are skipped.
 KUKA := $(VENV)/bin/kuka_rl
 STUDY := runs/experiments/results
 SHIPPED := runs/experiments/shipped
+GER3D := runs/experiments/ger3d_demo
 SHIPPED_BURN_IN := runs/shipped/scripted_burn_in.safetensors
+GER3D_BURN_IN := runs/shipped/scripted_burn_in_3d.safetensors
 $(SHIPPED_BURN_IN): | $(STAMP)
 	$(KUKA) burn-in --scripted --config config/ddpg_per_ger.yaml --transitions 10000 --out $@
+$(GER3D_BURN_IN): | $(STAMP)
+	$(KUKA) burn-in --scripted --config config/ddpg_per_ger_3d.yaml --transitions 4000 --out $@
 
-results: $(STAMP) $(SHIPPED_BURN_IN)
+results: $(STAMP) $(SHIPPED_BURN_IN) $(GER3D_BURN_IN)
 	$(KUKA) experiment config/experiments/results.yaml --out $(STUDY)
+	$(KUKA) experiment config/experiments/ger3d_demo.yaml --out $(GER3D)
 	$(KUKA) experiment config/experiments/shipped.yaml --out $(SHIPPED)
 	$(KUKA) export $(foreach s,0 1,--checkpoint $(SHIPPED)/ddpg_per_ger/seed$(s)) --select-by default \
 		--out kuka_rl/assets/shipped_policy --note "config/experiments/shipped.yaml via make results"
@@ -54,6 +59,8 @@ figures: $(STAMP)
 	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed*/ $(STUDY)/td3/seed*/ $(STUDY)/sac/seed*/ $(STUDY)/ddpg_per_ger_scratch/seed*/ \
 		$(STUDY)/ddpg_per_ger_potential/seed*/ $(STUDY)/ddpg_per_ger_yaw/seed*/ $(STUDY)/ddpg_per_ger_3d/seed*/ \
 		--group --figures curves --prefix beyond_ --out docs/figures
+	$(KUKA) plot $(STUDY)/ddpg_per_ger_3d/seed*/ $(GER3D)/ddpg_per_ger_3d/seed*/ --group --figures curves --prefix ger3d_ \
+		--out docs/figures
 	$(KUKA) plot $(SHIPPED)/ddpg_per_ger/seed*/ --figures curves,objects --prefix shipped_ --out docs/figures
 
 demo: $(STAMP)

@@ -65,6 +65,18 @@ def run_labels(runs: Sequence[str | Path]) -> list[str]:
     return labels
 
 
+def group_labels(runs: Sequence[str | Path]) -> list[str]:
+    """Each run's parent folder (its method), with as many more levels as keep distinct parents apart
+    (``results/ddpg_per_ger_3d`` vs ``ger3d_demo/ddpg_per_ger_3d``)."""
+    parents = [Path(r).resolve().parent for r in runs]
+    distinct = list(dict.fromkeys(parents))
+    for depth in range(1, max(len(p.parts) for p in distinct) + 1):
+        names = {p: "/".join(p.parts[-depth:]) for p in distinct}
+        if len(set(names.values())) == len(distinct):
+            return [names[p] for p in parents]
+    return [str(p) for p in parents]  # pragma: no cover - distinct paths always differ at some depth
+
+
 def _stack(seeds: list[np.ndarray]) -> np.ndarray:
     """Seeds' per-episode series, cut to the shortest run, as rows."""
     n = min(len(x) for x in seeds)
@@ -164,7 +176,7 @@ def plot_runs(runs: Sequence[str | Path], out: str | Path = "plots", window: int
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
-    labels = [Path(r).parent.name if group else label for r, label in zip(runs, run_labels(runs), strict=True)]
+    labels = group_labels(runs) if group else run_labels(runs)
     for run, label in zip(runs, labels, strict=True):
         groups.setdefault(label, []).append(read_progress(run))
     paths = []

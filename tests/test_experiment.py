@@ -232,3 +232,5 @@ def test_study_files_are_valid():
     assert set(study.reference) == set(study.methods) and study.eval_splits == ["default", "test"]
     shipped = load_experiment("config/experiments/shipped.yaml", check_overrides=False)  # its burn-in is made first
     assert shipped.overrides["learner_node.burn_in_file"].endswith(".safetensors") and shipped.eval_episodes >= 100
+    demo = load_experiment("config/experiments/ger3d_demo.yaml", check_overrides=False)
+    assert demo.methods == ["ddpg_per_ger_3d"] and demo.episodes == study.episodes and demo.seeds == study.seeds

@@ -78,3 +78,12 @@ def test_plot_option_errors(tmp_path):
         plot_runs([tmp_path / "ddpg"], tmp_path / "out", figures=["pie"])
     with pytest.raises(ValueError, match="prefix"):
         plot_runs([tmp_path / "ddpg"], tmp_path / "out", prefix="a/b")
+
+
+def test_group_labels_keep_same_named_methods_of_two_experiments_apart(tmp_path):
+    from kuka_rl.plots import group_labels
+
+    runs = [tmp_path / "results" / "ddpg_per_ger_3d" / "seed0", tmp_path / "results" / "ddpg_per_ger_3d" / "seed1",
+            tmp_path / "ger3d_demo" / "ddpg_per_ger_3d" / "seed0"]
+    assert group_labels(runs) == ["results/ddpg_per_ger_3d", "results/ddpg_per_ger_3d", "ger3d_demo/ddpg_per_ger_3d"]
+    assert group_labels(runs[:2]) == ["ddpg_per_ger_3d", "ddpg_per_ger_3d"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import sys
 from collections import defaultdict
 from collections.abc import Callable
@@ -59,14 +60,24 @@ class EvalResult:
         return "\n".join(lines)
 
 
+def _acting_config(saved: dict[str, Any], source: str) -> Any:
+    """The saved run's config without its burn-in file: acting never reads it, and a shipped policy or a
+    copied run must evaluate where that file does not exist."""
+    saved = copy.deepcopy(saved)
+    params = (saved.get("learner_node") or {}).get("ros__parameters")
+    if isinstance(params, dict):
+        params["burn_in_file"] = ""
+    return config_from_dict(saved, source=source)
+
+
 def _load(checkpoint_path: str | Path) -> tuple[Any, Any, int | None]:
     """(config, agent, training episodes) from a checkpoint, a run directory or an exported policy."""
     if is_policy_file(checkpoint_path):
         meta, agent = load_policy(checkpoint_path)
-        config = config_from_dict(meta["config"], source=str(checkpoint_path))
+        config = _acting_config(meta["config"], str(checkpoint_path))
         return config, agent, (meta.get("counters") or {}).get("episode")
     ckpt = load_checkpoint(checkpoint_path, load_buffer=False)
-    config = config_from_dict(ckpt.config, source=str(ckpt.path))
+    config = _acting_config(ckpt.config, str(ckpt.path))
     return config, restore_agent(ckpt), ckpt.counters.get("episode")
 
 

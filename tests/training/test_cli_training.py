@@ -110,6 +110,12 @@ def test_scripted_burn_in_seeds_a_run(tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--config", "config/ddpg_per_ger.yaml", "--episodes", "1", "--out", str(run), *SETS,
                  "--set", f"learner_node.burn_in_file={burn}"]) == 0
+    assert main(["export", "--checkpoint", str(run), "--out", str(tmp_path / "policy")]) == 0
+    burn.unlink()  # a shipped policy or a copied run evaluates without the burn-in file it was trained with
+    for checkpoint in (run, tmp_path / "policy.json"):
+        assert main(["evaluate", "--checkpoint", str(checkpoint), "--split", "test", "--episodes", "1"]) == 0
+    assert json.loads((tmp_path / "policy.json").read_text())["config"]["learner_node"]["ros__parameters"][
+        "burn_in_file"] == str(burn)  # the record of how it was trained is kept
     for argv, message in ((["burn-in", "--out", str(burn)], "exactly one source"),
                           (["burn-in", "--scripted", "--out", str(burn)], "--scripted needs --config"),
                           (["burn-in", "--scripted", "--config", "config/ddqn.yaml", "--out", str(burn)],

@@ -297,8 +297,10 @@ def export_policy(checkpoint_path: str | Path, out: str | Path, *, extra: Mappin
 
 
 def is_policy_file(path: str | Path) -> bool:
+    """An exported policy's ``.json`` / ``.safetensors`` path (a checkpoint's own sidecar is not one)."""
     path = Path(path)
-    return path.suffix in (".json", ".safetensors") and path.with_suffix(".json").is_file()
+    return (path.suffix in (".json", ".safetensors") and path.name != SIDECAR
+            and path.with_suffix(".json").is_file())
 
 
 def load_policy(path: str | Path) -> tuple[dict[str, Any], Any]:

@@ -32,6 +32,9 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
     assert main(["evaluate", "--checkpoint", str(run), "--split", "test", "--episodes", "2"]) == 0
     out = capsys.readouterr().out
     assert "Wilson 95% interval" in out and "per object" in out
+    sidecar = run / "checkpoint" / "checkpoint.json"  # a checkpoint's sidecar file is a checkpoint, not a policy
+    assert main(["evaluate", "--checkpoint", str(sidecar), "--split", "test", "--episodes", "2"]) == 0
+    assert capsys.readouterr().out == out
 
     burn = tmp_path / "burn.safetensors"
     assert main(["burn-in", "--checkpoint", str(run), "--transitions", "10", "--out", str(burn)]) == 0

@@ -123,13 +123,27 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_eval_record(path: str | Path) -> dict:
+def _trained_episodes(checkpoint: str | Path) -> int:
+    from kuka_rl.checkpoint import SIDECAR, resolve_checkpoint_dir
+
+    sidecar = resolve_checkpoint_dir(checkpoint) / SIDECAR
+    try:
+        return int(json.loads(sidecar.read_text())["counters"]["episode"])
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"{str(sidecar)!r}: cannot read the checkpoint's episode count ({error})") from None
+
+
+def _read_eval_record(path: str | Path, trained: int) -> dict:
+    """An `evaluate --json` record, refused unless it evaluated the checkpoint with ``trained`` episodes."""
     try:
         record = json.loads(Path(path).read_text())
     except (OSError, ValueError) as error:
         raise ValueError(f"{str(path)!r}: cannot read an evaluation record ({error})") from None
     if not isinstance(record, dict) or "split" not in record or "success_rate" not in record:
         raise ValueError(f"{str(path)!r}: not a `kuka_rl evaluate --json` record")
+    if record.get("trained_episodes") != trained:
+        raise ValueError(f"{str(path)!r} evaluated a checkpoint of {record.get('trained_episodes')} episodes, "
+                         f"this one has {trained}; evaluate it again")
     return record
 
 
@@ -139,7 +153,7 @@ def _select_checkpoint(checkpoints: list[str], split: str | None) -> str:
         return checkpoints[0]
     if not split:
         raise ValueError("several --checkpoint runs need --select-by SPLIT (their eval_<SPLIT>.json decides)")
-    rates = [(_read_eval_record(Path(c) / f"eval_{split}.json")["success_rate"], -i, c)
+    rates = [(_read_eval_record(Path(c) / f"eval_{split}.json", _trained_episodes(c))["success_rate"], -i, c)
              for i, c in enumerate(checkpoints)]
     best = max(rates)
     for rate, _, c in rates:
@@ -147,14 +161,27 @@ def _select_checkpoint(checkpoints: list[str], split: str | None) -> str:
     return best[2]
 
 
+def _run_evaluations(run: Path, trained: int) -> list[dict]:
+    """The run directory's own eval_*.json of this checkpoint; older ones are left out, with a note."""
+    records = []
+    for path in sorted(run.glob("eval_*.json")):
+        try:
+            records.append(_read_eval_record(path, trained))
+        except ValueError as error:
+            print(f"not kept in the sidecar: {error}", file=sys.stderr)
+    return records
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     """A checkpoint's policy alone (actor or Q network) as <out>.safetensors + <out>.json, e.g. for shipping."""
     from kuka_rl.checkpoint import export_policy
 
     chosen = _select_checkpoint(args.checkpoint, args.select_by)
-    records = [_read_eval_record(p) for p in args.eval_json or []]
-    if Path(chosen).is_dir() and not args.eval_json:  # a run directory: keep its own evaluations
-        records = [_read_eval_record(p) for p in sorted(Path(chosen).glob("eval_*.json"))]
+    trained = _trained_episodes(chosen)
+    if args.eval_json:
+        records = [_read_eval_record(p, trained) for p in args.eval_json]
+    else:
+        records = _run_evaluations(Path(chosen), trained) if Path(chosen).is_dir() else []
     extra: dict = {"evaluations": {r["split"]: r for r in records}} if records else {}
     if args.note:
         extra["note"] = args.note

@@ -133,14 +133,25 @@ def test_export_select_by_picks_the_best_evaluated_run(tmp_path, capsys):
     for seed, (run, rate) in enumerate(zip(runs, (0.25, 0.75), strict=True)):
         assert main(["train", "--config", "config/ddpg.yaml", "--episodes", "1", "--seed", str(seed),
                      "--out", str(run), *SETS]) == 0
-        (run / "eval_default.json").write_text(json.dumps({"split": "default", "success_rate": rate}))
+        (run / "eval_default.json").write_text(json.dumps({"split": "default", "success_rate": rate,
+                                                           "trained_episodes": 1}))
+    (runs[1] / "eval_test.json").write_text(json.dumps({"split": "test", "success_rate": 0.5,
+                                                        "trained_episodes": 0}))  # of an older checkpoint
     out = tmp_path / "best"
     argv = ["export", "--checkpoint", str(runs[0]), "--checkpoint", str(runs[1]), "--out", str(out)]
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2 and "--select-by" in capsys.readouterr().err
     assert main([*argv, "--select-by", "default"]) == 0
-    assert f"{runs[1]}: success 0.750 on default  <- exported" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert f"{runs[1]}: success 0.750 on default  <- exported" in printed.out
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["extra"]["evaluations"]["default"]["success_rate"] == 0.75
+    assert "test" not in meta["extra"]["evaluations"]  # the stale record is not kept...
+    assert "evaluated a checkpoint of 0 episodes, this one has 1" in printed.err  # ...and says so
     assert meta["source_checkpoint"] == str(runs[1] / "checkpoint")
+    (runs[0] / "eval_default.json").write_text(json.dumps({"split": "default", "success_rate": 0.9,
+                                                           "trained_episodes": 0}))
+    with pytest.raises(SystemExit) as exc:  # a stale record cannot choose the exported run
+        main([*argv, "--select-by", "default"])
+    assert exc.value.code == 2 and "evaluate it again" in capsys.readouterr().err

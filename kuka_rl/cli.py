@@ -424,6 +424,9 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except ValueError as error:
         parser.exit(2, f"kuka_rl {args.command}: error: {error}\n")
+    except OSError as error:  # an output path that cannot be written (a file in the way, no permission, disk full)
+        where = f" ({error.filename})" if error.filename else ""
+        parser.exit(2, f"kuka_rl {args.command}: error: {error.strerror or error}{where}\n")
     except KeyboardInterrupt:
         return 130
 

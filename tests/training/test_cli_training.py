@@ -44,6 +44,16 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
     assert main(["plot", str(run), "--out", str(tmp_path / "plots")]) == 0
     assert (tmp_path / "plots" / "training_curves.png").stat().st_size > 0
 
+    in_the_way = tmp_path / "a_file"
+    in_the_way.write_text("not a folder")
+    for argv in (["plot", str(run), "--out", str(in_the_way)],
+                 ["export", "--checkpoint", str(run), "--out", str(in_the_way / "policy")],
+                 ["evaluate", "--checkpoint", str(run), "--episodes", "1", "--json", str(in_the_way / "e.json")]):
+        with pytest.raises(SystemExit) as exc:  # unwritable outputs: a clear message, no traceback
+            main(argv)
+        assert exc.value.code == 2 and f"kuka_rl {argv[0]}: error:" in capsys.readouterr().err
+    assert in_the_way.read_text() == "not a folder"
+
 
 def test_export_policy_acts_like_the_checkpoint_and_evaluates(tmp_path, capsys):
     run = tmp_path / "run"

@@ -165,3 +165,21 @@ def test_export_select_by_picks_the_best_evaluated_run(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:  # a stale record cannot choose the exported run
         main([*argv, "--select-by", "default"])
     assert exc.value.code == 2 and "evaluate it again" in capsys.readouterr().err
+
+
+def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_path):
+    from kuka_rl.checkpoint import SHIPPED_POLICY
+
+    meta, agent = load_policy(SHIPPED_POLICY)
+    assert SHIPPED_POLICY.with_suffix(".safetensors").stat().st_size < 1_000_000  # small: the actor only
+    evaluations = meta["extra"]["evaluations"]
+    assert set(evaluations) == {"default", "test"}
+    for record in evaluations.values():  # docs/results.md quotes these: 200 greedy episodes of this checkpoint
+        assert record["episodes"] == 200 and record["trained_episodes"] == meta["counters"]["episode"]
+    record = tmp_path / "shipped.json"
+    assert main(["evaluate", "--checkpoint", "shipped", "--split", "test", "--episodes", "1",
+                 "--json", str(record)]) == 0
+    evaluated = json.loads(record.read_text())
+    assert evaluated["checkpoint"] == str(SHIPPED_POLICY) and evaluated["trained_episodes"] == 2500
+    assert evaluated["episodes"] == 1 and all(int(i) % 10 == 0 for i in evaluated["per_object"])  # held out
+    assert agent.name == meta["agent_hparams"]["name"] == "ddpg"

@@ -226,18 +226,24 @@ def _read_data(directory: Path, entry: Mapping[str, Any], loader: Any) -> dict[s
 
 def restore_agent(checkpoint: Checkpoint, device: str = "cpu") -> Any:
     """Rebuilds the agent from the sidecar's ``agent_hparams`` and loads its saved state."""
-    from kuka_rl.agents import make_agent
-
-    hp = dict(checkpoint.meta.get("agent_hparams") or {})
-    if "name" not in hp:
-        raise CheckpointError(f"{str(checkpoint.path / SIDECAR)!r} lacks agent_hparams")
-    name, obs_dim, action_dim, seed = hp.pop("name"), hp.pop("obs_dim"), hp.pop("action_dim"), hp.pop("seed")
-    agent = make_agent(name, obs_dim, action_dim, seed=seed, device=device, **hp)
+    agent = _agent_from_hparams(checkpoint.meta.get("agent_hparams"), checkpoint.path / SIDECAR, device)
     try:
         agent.load_state_dict(checkpoint.agent_state)
     except (KeyError, RuntimeError) as error:
-        raise CheckpointError(f"agent state in {str(checkpoint.path)!r} does not fit agent {name!r}: {error}") from None
+        raise CheckpointError(f"agent state in {str(checkpoint.path)!r} does not fit agent {agent.name!r}: "
+                              f"{error}") from None
     return agent
+
+
+def _agent_from_hparams(hparams: Mapping[str, Any] | None, sidecar: Path, device: str = "cpu") -> Any:
+    """A fresh agent as ``Agent.hparams()`` describes it (checkpoint and exported-policy sidecars)."""
+    from kuka_rl.agents import make_agent
+
+    hp = dict(hparams or {})
+    if "name" not in hp:
+        raise CheckpointError(f"{str(sidecar)!r} lacks agent_hparams")
+    name, obs_dim, action_dim, seed = hp.pop("name"), hp.pop("obs_dim"), hp.pop("action_dim"), hp.pop("seed")
+    return make_agent(name, obs_dim, action_dim, seed=seed, device=device, **hp)
 
 
 # ------------------------------------------------------------------------------------ RNG helpers
@@ -305,8 +311,6 @@ def is_policy_file(path: str | Path) -> bool:
 
 def load_policy(path: str | Path) -> tuple[dict[str, Any], Any]:
     """(sidecar, agent) from an exported policy's ``.json`` or ``.safetensors`` path; ``CheckpointError`` if bad."""
-    from kuka_rl.agents import make_agent
-
     sidecar = Path(path).with_suffix(".json")
     try:
         meta = json.loads(sidecar.read_text())
@@ -318,11 +322,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, Any], Any]:
         if not meta.get(key):
             raise CheckpointError(f"{str(sidecar)!r} lacks {key!r}")
     state = _read_data(sidecar.parent, meta["file"], load_torch)
-    hp = dict(meta["agent_hparams"])
-    name, obs_dim, action_dim, seed = hp.pop("name"), hp.pop("obs_dim"), hp.pop("action_dim"), hp.pop("seed")
-    agent = make_agent(name, obs_dim, action_dim, seed=seed, **hp)
+    agent = _agent_from_hparams(meta["agent_hparams"], sidecar)
     try:
         agent.load_policy_state_dict(state)
     except (KeyError, RuntimeError) as error:
-        raise CheckpointError(f"policy weights in {str(sidecar)!r} do not fit agent {name!r}: {error}") from None
+        raise CheckpointError(f"policy weights in {str(sidecar)!r} do not fit agent {agent.name!r}: {error}") from None
     return meta, agent

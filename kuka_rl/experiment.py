@@ -290,13 +290,25 @@ def _stages(experiment: Experiment, run: Run) -> list[tuple[str, list[str]]]:
     return stages + [(f"eval {split}", eval_command(experiment, run, split)) for split in run.evals]
 
 
+@dataclass
+class _Active:
+    """A run holding a slot: its stages still to run and the one running now."""
+
+    run: Run
+    stages: list[tuple[str, list[str]]]
+    stage: str = ""
+    proc: subprocess.Popen | None = None
+    logf: Any = None
+    began: float = 0.0
+
+
 def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print) -> dict[str, dict[str, Any]]:
     """Runs the runs' pending stages (training, then evaluations), at most ``parallel`` runs at once.
 
     Returns {label: status} for every run. A failed stage ends its run (later stages are not started).
     """
     status: dict[str, dict[str, Any]] = {}
-    todo: list[tuple[Run, list[tuple[str, list[str]]]]] = []
+    todo: list[_Active] = []
     for run in runs:
         if run.action == "error":
             status[run.label] = {"status": "failed", "error": run.note}
@@ -307,48 +319,47 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
             log(f"skip {run.label}: {run.done} episodes already in {run.dir}" + (f" ({run.note})" if run.note else ""))
         stages = _stages(experiment, run)
         if stages:
-            todo.append((run, stages))
+            todo.append(_Active(run, stages))
     total, finished = len(todo), 0
-    running: list[list[Any]] = []  # [run, stages left, process, log file, stage start, stage name]
+    running: list[_Active] = []
     env = _child_env()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
 
-    def start(item: list[Any]) -> None:
-        run, stages = item[0], item[1]
-        name, cmd = stages.pop(0)
-        run.dir.parent.mkdir(parents=True, exist_ok=True)
-        if name == "train" and run.action == "fresh":
-            (run.dir / WALLCLOCK).unlink(missing_ok=True)
-        logf = run.log.open("a")
-        logf.write(f"\n$ {' '.join(cmd)}\n")
-        logf.flush()
-        proc = subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
-        item[2:] = [proc, logf, time.monotonic(), name]
+    def start(item: _Active) -> None:
+        item.stage, cmd = item.stages.pop(0)
+        item.run.dir.parent.mkdir(parents=True, exist_ok=True)
+        if item.stage == "train" and item.run.action == "fresh":
+            (item.run.dir / WALLCLOCK).unlink(missing_ok=True)
+        item.logf = item.run.log.open("a")
+        item.logf.write(f"\n$ {' '.join(cmd)}\n")
+        item.logf.flush()
+        item.proc = subprocess.Popen(cmd, stdout=item.logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=env)
+        item.began = time.monotonic()
 
     try:
         while todo or running:
             while todo and len(running) < parallel:
-                run, stages = todo.pop(0)
-                item = [run, stages, None, None, 0.0, ""]
+                item = todo.pop(0)
                 start(item)
                 running.append(item)
             time.sleep(0.05)
             for item in list(running):
-                run, stages, proc, logf, began, name = item
-                code = proc.poll()
+                code = item.proc.poll()
                 if code is None:
                     continue
-                logf.close()
-                seconds = time.monotonic() - began
-                if name == "train":
+                run = item.run
+                item.logf.close()
+                seconds = time.monotonic() - item.began
+                if item.stage == "train":
                     _add_wallclock(run.dir, seconds)
-                if code == 0 and name == "train":
+                if code == 0 and item.stage == "train":
                     verb = "resumed" if run.action == "resume" else "ran"
                     status[run.label] = {"status": "ok", "seconds": seconds}
                     log(f"{run.label}: {verb} {experiment.episodes - run.done} episodes in {seconds:.1f} s")
                 elif code == 0:
-                    log(f"{run.label}: {name} in {seconds:.1f} s")
-                if code == 0 and stages:
+                    log(f"{run.label}: {item.stage} in {seconds:.1f} s")
+                if code == 0 and item.stages:
                     start(item)
                     continue
                 running.remove(item)
@@ -357,16 +368,17 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
                     status.setdefault(run.label, {"status": "ok"})
                     log(f"[{finished}/{total}] {run.label}: done")
                 else:
-                    status[run.label] = {"status": "failed", "stage": name, "exit_code": code, "log": str(run.log)}
-                    log(f"[{finished}/{total}] FAILED {run.label}: {name} exit code {code}; log {run.log}")
+                    status[run.label] = {"status": "failed", "stage": item.stage, "exit_code": code,
+                                         "log": str(run.log)}
+                    log(f"[{finished}/{total}] FAILED {run.label}: {item.stage} exit code {code}; log {run.log}")
     except KeyboardInterrupt:
         log(f"interrupted: stopping {len(running)} run(s); rerun the same command to resume")
-        _stop([item[2] for item in running])
-        for run, _, _, logf, began, name in running:
-            logf.close()
-            if name == "train":
-                _add_wallclock(run.dir, time.monotonic() - began)
-            log(f"stopped {run.label} ({name}); its last checkpoint is kept")
+        _stop([item.proc for item in running])
+        for item in running:
+            item.logf.close()
+            if item.stage == "train":
+                _add_wallclock(item.run.dir, time.monotonic() - item.began)
+            log(f"stopped {item.run.label} ({item.stage}); its last checkpoint is kept")
         raise
     finally:
         if previous is not None:

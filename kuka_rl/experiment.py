@@ -204,10 +204,9 @@ def plan(experiment: Experiment, out: Path) -> list[Run]:
                     run.note = f"holds {done} episodes, more than the budget; the first {experiment.episodes} count"
             else:
                 run.action, run.done = "resume", done
-            if experiment.eval_episodes and run.action != "error":
-                n = experiment.eval_episodes
-                stale = [s for s in experiment.eval_splits if read_eval(run.dir, s, done, n) is None]
-                run.evals = stale if run.action == "skip" else list(experiment.eval_splits)
+            if experiment.eval_episodes:  # training changes the checkpoint: evaluate again; else only what is stale
+                run.evals = [s for s in experiment.eval_splits if run.action != "skip"
+                             or read_eval(run.dir, s, done, experiment.eval_episodes) is None]
             runs.append(run)
     return runs
 

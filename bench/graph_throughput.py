@@ -2,7 +2,7 @@
 
 One run measures, one after the other, on the same machine:
 
-(a) graph: ``kuka_rl launch``'s process set (kuka_rl.ros.launch.graph_specs + Launcher): one
+(a) graph: ``kuka_rl launch``'s process set (kuka_rl.devtools.launch.graph_specs + Launcher): one
     learner_node and ``--actors`` sim_node/actor_node pairs over real DDS, on a private ROS_DOMAIN_ID
     with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, until the learner's budget of ``--episodes`` is spent;
 (b) in-process: ``--actors`` ``kuka_rl.training.Trainer`` processes in parallel (the trainer has one env,
@@ -164,7 +164,7 @@ def ros_child_env(domain_id: int, threads: int) -> dict[str, str]:
 
 def run_graph(config: Path, work: Path, episodes: int, actors: int, threads: int, domain_id: int,
               timeout: float) -> dict[str, Any]:
-    from kuka_rl.ros.launch import Launcher, graph_specs, namespaced_params_file
+    from kuka_rl.devtools.launch import Launcher, graph_specs, namespaced_params_file
 
     out = work / "graph_run"
     specs = graph_specs(namespaced_params_file(config, work), actors, episodes, config=config)

@@ -232,7 +232,7 @@ def _positive_float(text: str) -> float:
 
 def _ros_tool(args: argparse.Namespace, run) -> int:
     """Runs a topic/node tool; its user-facing failures (unknown topic, no message in time) exit 1."""
-    from kuka_rl.ros.tools import ToolError
+    from kuka_rl.devtools.topic_tools import ToolError
 
     try:
         return run()
@@ -249,44 +249,44 @@ def _ros_tool(args: argparse.Namespace, run) -> int:
 
 def cmd_topic(args: argparse.Namespace) -> int:
     """`kuka_rl topic list|echo|hz|info`: ros2 topic on rclpy's graph API."""
-    from kuka_rl.ros import tools
+    from kuka_rl.devtools import topic_tools
 
     if args.subcommand == "list":
-        return _ros_tool(args, lambda: tools.topic_list(args.show_types, args.include_hidden, args.wait))
+        return _ros_tool(args, lambda: topic_tools.topic_list(args.show_types, args.include_hidden, args.wait))
     if args.subcommand == "echo":
         truncate = None if args.full_length else args.truncate_length
-        return _ros_tool(args, lambda: tools.topic_echo(args.topic, args.type, args.once, args.timeout, truncate,
-                                                        args.no_arr, args.wait))
+        return _ros_tool(args, lambda: topic_tools.topic_echo(args.topic, args.type, args.once, args.timeout,
+                                                              truncate, args.no_arr, args.wait))
     if args.subcommand == "hz":
-        return _ros_tool(args, lambda: tools.topic_hz(args.topic, args.window, args.duration, args.wait))
-    return _ros_tool(args, lambda: tools.topic_info(args.topic, args.verbose, args.wait))
+        return _ros_tool(args, lambda: topic_tools.topic_hz(args.topic, args.window, args.duration, args.wait))
+    return _ros_tool(args, lambda: topic_tools.topic_info(args.topic, args.verbose, args.wait))
 
 
 def cmd_node(args: argparse.Namespace) -> int:
     """`kuka_rl node list`."""
-    from kuka_rl.ros import tools
+    from kuka_rl.devtools import topic_tools
 
-    return _ros_tool(args, lambda: tools.node_list(args.include_hidden, args.wait))
+    return _ros_tool(args, lambda: topic_tools.node_list(args.include_hidden, args.wait))
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     """`kuka_rl run <node> [--ros-args ...]`, as `ros2 run kuka_rl <node>` would."""
-    from kuka_rl.ros.launch import run_node
+    from kuka_rl.devtools.launch import run_node
 
     return run_node(args.node, args.args)
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
     """`kuka_rl launch config/<method>.yaml`: the learner and N sim/actor pairs as supervised processes."""
-    from kuka_rl.ros.launch import launch_graph
+    from kuka_rl.devtools.launch import launch_graph
 
     return launch_graph(args.config, actors=args.actors, episodes=args.episodes, dry_run=args.dry_run,
                         sigint_timeout=args.sigint_timeout, run_dir=args.out)
 
 
 def _add_ros_parsers(sub) -> None:
-    from kuka_rl.ros.launch import NODES  # no rclpy: the launcher only manages processes
-    from kuka_rl.ros.tools import DEFAULT_TRUNCATE, DEFAULT_WAIT_S, LIST_WAIT_S
+    from kuka_rl.devtools.launch import NODES  # no rclpy: the launcher only manages processes
+    from kuka_rl.devtools.topic_tools import DEFAULT_TRUNCATE, DEFAULT_WAIT_S, LIST_WAIT_S
 
     wait_help = "seconds to wait for discovery (default %(default)s)"
     topic = sub.add_parser("topic", help="inspect topics on the ROS 2 graph (like ros2 topic)")

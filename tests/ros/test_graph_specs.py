@@ -1,6 +1,6 @@
 """What `kuka_rl launch` starts: one /clock publisher, the run directory handed to the learner."""
 
-from kuka_rl.ros.launch import graph_specs
+from kuka_rl.devtools.launch import graph_specs
 
 
 def test_only_the_first_sim_publishes_the_clock_and_the_learner_gets_the_run_dir(tmp_path):

@@ -164,7 +164,8 @@ def ros_child_env(domain_id: int, threads: int) -> dict[str, str]:
 
 def run_graph(config: Path, work: Path, episodes: int, actors: int, threads: int, domain_id: int,
               timeout: float) -> dict[str, Any]:
-    from kuka_rl.devtools.launch import Launcher, graph_specs, namespaced_params_file
+    from kuka_rl.devtools.launch import graph_specs, namespaced_params_file
+    from kuka_rl.devtools.supervise import Launcher
 
     out = work / "graph_run"
     specs = graph_specs(namespaced_params_file(config, work), actors, episodes, config=config)

@@ -21,7 +21,7 @@ import pytest
 
 from kuka_rl.cli import main as cli_main
 from kuka_rl.devtools import launch
-from kuka_rl.devtools.launch import Launcher, ProcessSpec
+from kuka_rl.devtools.supervise import Launcher, ProcessSpec
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 REPO = Path(__file__).resolve().parents[2]

@@ -1,13 +1,18 @@
-"""Process supervision: what `ros2 launch` does with processes (launch is not installable here).
+"""Process supervision: what `ros2 launch` does with processes (launch is not installable here), shared by
+``kuka_rl launch`` (the node graph) and ``kuka_rl experiment`` (a queue of training runs).
 
-``Launcher(specs).run()`` starts every ``ProcessSpec`` as a child process and then:
+``Launcher(specs).run()`` starts every ``ProcessSpec`` as a child process (at most ``max_running`` at a
+time, the others waiting in order) and then:
 
-- prefixes each line a child writes (stdout and stderr) with its name: ``[arm0/sim_node] ...``;
+- prefixes each line a child writes (stdout and stderr) with its name: ``[arm0/sim_node] ...``, or, for a
+  spec with a ``log_file``, appends them to that file after a ``$ <argv>`` line;
+- calls ``on_exit`` with a ``ChildExit`` on every child's exit; a spec it returns is started in the slot
+  the child leaves (a child's next stage: experiment's evaluations after its training);
 - respawns a child marked ``respawn`` when it dies, at most ``max_restarts`` times in a row, waiting
   ``respawn_delay`` seconds, doubling up to ``MAX_BACKOFF_S`` (a child that ran ``STABLE_S`` seconds
   starts a new series); every death and restart is logged as ``[launch] ...``;
 - ends the launch when a ``required`` child exits (the learner once its episode budget is spent) and
-  returns that child's exit code; also when every child has exited for good;
+  returns that child's exit code; also when every child has exited for good and none is waiting;
 - on Ctrl-C (SIGINT) or SIGTERM: SIGINT to every child, ``sigint_timeout`` to exit (the nodes' shutdown
   idiom), then SIGTERM, ``sigterm_timeout``, then SIGKILL. A second Ctrl-C escalates at once. Returns 130
   (128 + the signal: 143 for SIGTERM).
@@ -27,10 +32,14 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TextIO
 
 MAX_BACKOFF_S = 30.0
 STABLE_S = 30.0
+CANNOT_START = 127  # the exit code ``on_exit`` sees for a child that could not be started (as a shell says)
 
 
 @dataclasses.dataclass
@@ -45,6 +54,17 @@ class ProcessSpec:
     max_restarts: int = 5
     respawn_delay: float = 1.0  # seconds before the first restart; doubles per consecutive restart
     cwd: str | None = None
+    log_file: str | Path | None = None  # its output is appended here instead of prefixed on the launcher's out
+
+
+@dataclasses.dataclass(frozen=True)
+class ChildExit:
+    """What ``on_exit`` learns of one child process's end."""
+
+    name: str
+    code: int  # exit code; -N: killed by signal N; CANNOT_START: never ran
+    seconds: float  # wall-clock seconds it ran
+    stopped: bool  # it ended while the launcher was stopping everything (after an interrupt or a required exit)
 
 
 def _pdeathsig_preexec():
@@ -88,18 +108,32 @@ def _describe_exit(code: int) -> str:
 
 
 class Launcher:
-    """Runs ``ProcessSpec`` children until a required one exits, all have exited, or it is interrupted."""
+    """Runs ``ProcessSpec`` children until a required one exits, all have exited, or it is interrupted.
+
+    ``max_running``: at most this many children at once (a respawning child holds its slot), the rest start
+    in order as slots free up; ``on_exit``: called from ``run()``'s thread on every exit, may return the spec
+    to start next in the freed slot (only for a child that is done for good, and not while stopping);
+    ``messages``: receives the launcher's own messages (default: ``[launch] ...`` lines on ``out``);
+    ``quiet``: leave out the routine ones (started, exited, all done), keep failures and the shutdown.
+    """
 
     def __init__(self, specs: list[ProcessSpec], out: TextIO | None = None, sigint_timeout: float = 5.0,
                  sigterm_timeout: float = 3.0, poll: float = 0.05, stable_s: float = STABLE_S,
-                 max_backoff: float = MAX_BACKOFF_S):
-        names = [s.name for s in specs]
+                 max_backoff: float = MAX_BACKOFF_S, max_running: int | None = None,
+                 on_exit: Callable[[ChildExit], ProcessSpec | None] | None = None,
+                 messages: Callable[[str], None] | None = None, quiet: bool = False):
         if not specs:
             raise ValueError("nothing to launch")
-        if len(set(names)) != len(names):
-            raise ValueError(f"process names must be unique: {names}")
-        self.children = [_Child(spec) for spec in specs]
+        if max_running is not None and max_running < 1:
+            raise ValueError(f"max_running must be >= 1, got {max_running}")
+        self.children: list[_Child] = []
+        self._queue: deque[ProcessSpec] = deque()
+        self._names: set[str] = set()
+        for spec in specs:
+            self._enqueue(spec)
+        self.max_running, self.on_exit = max_running, on_exit
         self.out = out if out is not None else sys.stdout
+        self._messages, self._quiet = messages, quiet
         self.sigint_timeout, self.sigterm_timeout = sigint_timeout, sigterm_timeout
         self.poll, self.stable_s, self.max_backoff = poll, stable_s, max_backoff
         self._lock = threading.Lock()
@@ -109,10 +143,20 @@ class Launcher:
         self._start_failed = False  # a required process could not be started
         self._preexec = _pdeathsig_preexec()
 
+    @property
+    def interrupted(self) -> bool:
+        """True once Ctrl-C / SIGTERM / SIGHUP (or ``interrupt()``) began the shutdown."""
+        return self._interrupts > 0
+
     # ---- output
 
-    def log(self, text: str) -> None:
-        self._write(f"[launch] {text}\n")
+    def log(self, text: str, routine: bool = False) -> None:
+        if routine and self._quiet:
+            return
+        if self._messages is not None:
+            self._messages(text)
+        else:
+            self._write(f"[launch] {text}\n")
 
     def _write(self, text: str) -> None:
         with self._lock:
@@ -131,34 +175,77 @@ class Launcher:
 
     # ---- processes
 
+    def _enqueue(self, spec: ProcessSpec, first: bool = False) -> None:
+        if spec.name in self._names:
+            raise ValueError(f"process names must be unique: {spec.name!r} is given twice")
+        self._names.add(spec.name)
+        if first:
+            self._queue.appendleft(spec)
+        else:
+            self._queue.append(spec)
+
+    def _fill_slots(self) -> None:
+        """Starts waiting specs while fewer than ``max_running`` children hold a slot."""
+        while self._queue and (self.max_running is None
+                               or sum(not c.done for c in self.children) < self.max_running):
+            child = _Child(self._queue.popleft())
+            self.children.append(child)
+            self._start(child)
+
+    def _popen(self, spec: ProcessSpec, env: dict[str, str]) -> subprocess.Popen:
+        options = dict(stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT, env=env, cwd=spec.cwd,
+                       start_new_session=True, preexec_fn=self._preexec)
+        if spec.log_file is None:
+            return subprocess.Popen(spec.argv, stdout=subprocess.PIPE, **options)
+        path = Path(spec.log_file)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("a") as log:  # the child keeps its own copy of the descriptor
+            log.write(f"\n$ {' '.join(spec.argv)}\n")
+            log.flush()
+            return subprocess.Popen(spec.argv, stdout=log, **options)
+
     def _start(self, child: _Child) -> None:
         spec = child.spec
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")  # children's lines arrive as they are written
         env.update(spec.env or {})
         try:
-            proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, env=env, cwd=spec.cwd, start_new_session=True,
-                                    preexec_fn=self._preexec)
+            proc = self._popen(spec, env)
         except OSError as error:
             self.log(f"{spec.name}: cannot start {spec.argv[0]!r}: {error}")
             child.proc, child.done = None, True
             if spec.required:
                 self._start_failed = True
+            self._notify(child, CANNOT_START, 0.0, stopped=False)
             return
         child.proc, child.started_at, child.next_start = proc, time.monotonic(), None
-        child.reader = threading.Thread(target=self._pump, args=(spec.name, proc.stdout), daemon=True)
-        child.reader.start()
-        self.log(f"started {spec.name} (pid {proc.pid})")
+        if proc.stdout is not None:
+            child.reader = threading.Thread(target=self._pump, args=(spec.name, proc.stdout), daemon=True)
+            child.reader.start()
+        self.log(f"started {spec.name} (pid {proc.pid})", routine=True)
+
+    def _notify(self, child: _Child, code: int, seconds: float, stopped: bool) -> None:
+        """Tells ``on_exit``; queues the spec it returns first, for the slot this child leaves."""
+        if self.on_exit is None:
+            return
+        follow_up = self.on_exit(ChildExit(child.spec.name, code, seconds, stopped))
+        if follow_up is not None and child.done and not stopped:  # (a required exit's shutdown drops it)
+            self._enqueue(follow_up, first=True)
 
     def _on_exit(self, child: _Child, code: int, stopping: bool) -> int | None:
         """Handles one child's death; returns an exit code when the launch should end."""
-        spec, now = child.spec, time.monotonic()
-        self.log(f"{spec.name} (pid {child.proc.pid}) {_describe_exit(code)}")
+        self.log(f"{child.spec.name} (pid {child.proc.pid}) {_describe_exit(code)}", routine=True)
         # start_new_session made the child the leader of group <pid>: what it spawned and left behind
         # is still in that group; kill it now, while the id cannot have been reused
         self._kill_group(child.proc.pid, signal.SIGKILL)
         child.proc = None
+        result = self._after_exit(child, code, stopping)
+        self._notify(child, code, time.monotonic() - child.started_at, stopped=stopping)
+        return result
+
+    def _after_exit(self, child: _Child, code: int, stopping: bool) -> int | None:
+        """Done for good, or a respawn scheduled; an exit code when the launch should end."""
+        spec, now = child.spec, time.monotonic()
         if stopping:
             child.done = True
             return None
@@ -225,8 +312,7 @@ class Launcher:
                 previous[sig] = signal.signal(sig, self._on_signal)
         code = 0
         try:
-            for child in self.children:
-                self._start(child)
+            self._fill_slots()
             code = self._supervise()
         finally:
             self._shutdown()
@@ -250,13 +336,15 @@ class Launcher:
             for child in self.children:
                 if child.next_start is not None and now >= child.next_start:
                     self._start(child)
-            if all(c.done for c in self.children):
-                self.log("every process has exited")
+            self._fill_slots()
+            if all(c.done for c in self.children) and not self._queue:
+                self.log("every process has exited", routine=True)
                 return 0
             self._wake.wait(self.poll)
             self._wake.clear()
 
     def _shutdown(self) -> None:
+        self._queue.clear()  # what has not started, never starts
         for child in self.children:
             child.next_start = None
         self._reap(stopping=True)

@@ -1,0 +1,134 @@
+"""The supervisor's queue (what `kuka_rl experiment` needs): at most N children at once, per-child log files,
+on_exit with follow-up stages, and an interrupt that stops the running children and starts no queued one.
+Children are tests/ros/fixtures/proc.py (a plain process) and one-line Python scripts."""
+
+from __future__ import annotations
+
+import io
+import re
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from kuka_rl.devtools.supervise import CANNOT_START, ChildExit, Launcher, ProcessSpec
+
+PROC = [sys.executable, str(Path(__file__).resolve().parents[1] / "ros" / "fixtures" / "proc.py")]
+# appends "<name> start <t>" and "<name> end <t>" (CLOCK_MONOTONIC is one clock for every process) around a sleep
+TIMED = ("import sys, time; name, path = sys.argv[1:3]; "
+         "open(path, 'a').write(f'{name} start {time.monotonic()}\\n'); time.sleep(0.4); "
+         "open(path, 'a').write(f'{name} end {time.monotonic()}\\n'); print('done', name); sys.exit(int(sys.argv[3]))")
+
+
+def timed(name: str, events: Path, code: int = 0, log_dir: Path | None = None) -> ProcessSpec:
+    return ProcessSpec(name, [sys.executable, "-c", TIMED, name, str(events), str(code)],
+                       log_file=None if log_dir is None else log_dir / f"{name}.log")
+
+
+def most_at_once(events: Path) -> int:
+    """The largest number of children between their start and end lines at any moment."""
+    marks = []
+    for line in events.read_text().splitlines():
+        _, kind, stamp = line.split()
+        marks.append((float(stamp), 1 if kind == "start" else -1))
+    running = peak = 0
+    for _, step in sorted(marks, key=lambda m: (m[0], m[1])):  # an end before a start at the same instant
+        running += step
+        peak = max(peak, running)
+    return peak
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def test_at_most_n_at_once_with_log_files_exit_codes_and_follow_ups(tmp_path):
+    events = tmp_path / "events.txt"
+    ended: list[ChildExit] = []
+
+    def on_exit(child: ChildExit) -> ProcessSpec | None:
+        ended.append(child)
+        return timed("a-next", events, log_dir=tmp_path) if child.name == "a" else None
+
+    specs = [timed("a", events, log_dir=tmp_path), timed("b", events, code=3, log_dir=tmp_path),
+             timed("c", events, log_dir=tmp_path), timed("d", events, log_dir=tmp_path)]
+    out = io.StringIO()
+    launcher = Launcher(specs, out=out, max_running=2, on_exit=on_exit)
+    assert launcher.run() == 0 and not launcher.interrupted
+    assert most_at_once(events) == 2
+    assert {c.name: c.code for c in ended} == {"a": 0, "b": 3, "c": 0, "d": 0, "a-next": 0}
+    assert not any(c.stopped for c in ended) and all(0.3 < c.seconds < 10 for c in ended)
+    starts = {line.split()[0]: float(line.split()[2]) for line in events.read_text().splitlines() if " start " in line}
+    ends = {line.split()[0]: float(line.split()[2]) for line in events.read_text().splitlines() if " end " in line}
+    assert starts["a-next"] > ends["a"]  # a's next stage waited for a ...
+    assert starts["a-next"] < starts["d"]  # ... and took its slot before the queue's next
+    log = (tmp_path / "b.log").read_text()
+    assert log.startswith("\n$ ") and log.rstrip().endswith("done b")  # the command line, then the output
+    assert "[b]" not in out.getvalue() and "[launch] b (pid" in out.getvalue()  # output in the file, not prefixed
+
+
+def test_a_child_that_cannot_start_is_reported_and_the_rest_run(tmp_path):
+    events = tmp_path / "events.txt"
+    ended: list[ChildExit] = []
+    specs = [ProcessSpec("missing", ["/nonexistent/binary"]), timed("a", events)]
+    messages: list[str] = []
+    launcher = Launcher(specs, max_running=1, on_exit=lambda c: ended.append(c), messages=messages.append,
+                        quiet=True)
+    assert launcher.run() == 0
+    assert [(c.name, c.code) for c in ended] == [("missing", CANNOT_START), ("a", 0)]
+    assert len(messages) == 1  # quiet: only the failure, no started/exited lines
+    assert messages[0].startswith("missing: cannot start '/nonexistent/binary': ")
+
+
+def test_interrupt_stops_the_running_children_and_starts_no_queued_one(tmp_path):
+    specs = [ProcessSpec(name, PROC + ["--sleep", "-1", "--ignore-sigint", "--grandchild"],
+                         log_file=tmp_path / f"{name}.log") for name in ("a", "b", "c")]
+    ended: list[ChildExit] = []
+    launcher = Launcher(specs, out=io.StringIO(), max_running=2, on_exit=ended.append, sigint_timeout=0.5,
+                        sigterm_timeout=2.0)
+
+    def reported_grandchild(name: str) -> bool:  # the child is running with its SIGINT handler installed
+        log = tmp_path / f"{name}.log"
+        return log.exists() and re.search(r"^grandchild \d+$", log.read_text(), re.M) is not None
+
+    def interrupt_once_running() -> None:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (reported_grandchild("a") and reported_grandchild("b")):
+            time.sleep(0.05)
+        launcher.interrupt()
+
+    thread = threading.Thread(target=interrupt_once_running)
+    thread.start()
+    start = time.monotonic()
+    code = launcher.run()
+    thread.join()
+    assert code == 130 and launcher.interrupted
+    assert time.monotonic() - start < 25
+    assert not (tmp_path / "c.log").exists()  # queued, never started
+    # SIGINT first (ignored by these children), then SIGTERM, which ends them
+    assert sorted((c.name, c.code, c.stopped) for c in ended) == [("a", -signal.SIGTERM, True),
+                                                                  ("b", -signal.SIGTERM, True)]
+    pids = []
+    for name in ("a", "b"):
+        text = (tmp_path / f"{name}.log").read_text()
+        assert "got SIGINT" in text
+        pids += [int(p) for p in re.findall(r"^(?:pid|grandchild) (\d+)$", text, re.M)]
+    assert len(pids) == 4
+    deadline = time.monotonic() + 5
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(alive(p) for p in pids)  # the grandchildren too: each child's process group is killed
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(ValueError, match="max_running must be >= 1"):
+        Launcher([ProcessSpec("a", ["true"])], max_running=0)
+    with pytest.raises(ValueError, match="'a' is given twice"):
+        Launcher([ProcessSpec("a", ["true"]), ProcessSpec("a", ["false"])])

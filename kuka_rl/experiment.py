@@ -13,8 +13,10 @@ Experiment file (``config/experiments/<name>.yaml``)::
     reference: {ddpg: "65-70 %"}  # optional: the report's figure per method, a column of the table
 
 Each pair runs as its own ``python -m kuka_rl.cli train`` process into ``<out>/<method>/seed<S>/``, its
-stdout/stderr going to ``<out>/<method>/seed<S>.log``. Resumable: a run whose checkpoint holds the budget is
-skipped, one with fewer episodes is continued with ``--resume``, any other starts fresh. Wall-clock seconds
+stdout/stderr going to ``<out>/<method>/seed<S>.log``, supervised as ``kuka_rl launch`` supervises its nodes
+(kuka_rl.devtools.supervise: own process groups, no orphans; Ctrl-C stops every run). Resumable: a run whose
+checkpoint holds the budget is skipped, one with fewer episodes is continued with ``--resume``, any other
+starts fresh. Wall-clock seconds
 spent in a run's training processes (summed over its sessions, interrupted ones included) are kept in
 ``<run dir>/wallclock.json``. With ``eval_episodes``, each finished run's checkpoint is then evaluated without
 exploration (``kuka_rl evaluate --json``, evaluation seed 0: every run sees the same scenes) into
@@ -34,10 +36,7 @@ import csv
 import json
 import math
 import os
-import signal
-import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,6 +44,7 @@ from typing import Any
 import yaml
 
 from kuka_rl.config import METHODS, load_config, method_config_path
+from kuka_rl.devtools.supervise import ChildExit, Launcher, ProcessSpec
 from kuka_rl.envs.objects import OBJECT_SETS
 from kuka_rl.training.common import wilson_interval
 
@@ -258,29 +258,9 @@ def _add_wallclock(run_dir: Path, seconds: float) -> None:
         (run_dir / WALLCLOCK).write_text(json.dumps({"seconds": _read_wallclock(run_dir) + seconds}) + "\n")
 
 
-def _child_env() -> dict[str, str]:
-    env = dict(os.environ)
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # N runs share the cores: one thread each
-        env.setdefault(var, "1")
-    env.setdefault("PYTHONUNBUFFERED", "1")
-    return env
-
-
-def _stop(processes: list[subprocess.Popen], timeout: float = 10.0) -> None:
-    for proc in processes:
-        if proc.poll() is None:
-            proc.terminate()
-    deadline = time.monotonic() + timeout
-    for proc in processes:
-        try:
-            proc.wait(max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
-def _raise_interrupt(signum, frame):  # SIGTERM: stop the children as Ctrl-C does
-    raise KeyboardInterrupt
+def _thread_env() -> dict[str, str]:
+    """N runs share the cores: one math thread each, unless the caller's environment says otherwise."""
+    return {var: os.environ.get(var, "1") for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
 def _stages(experiment: Experiment, run: Run) -> list[tuple[str, list[str]]]:
@@ -290,24 +270,29 @@ def _stages(experiment: Experiment, run: Run) -> list[tuple[str, list[str]]]:
 
 
 @dataclass
-class _Active:
+class _Job:
     """A run holding a slot: its stages still to run and the one running now."""
 
     run: Run
     stages: list[tuple[str, list[str]]]
     stage: str = ""
-    proc: subprocess.Popen | None = None
-    logf: Any = None
-    began: float = 0.0
+
+    def next_process(self) -> ProcessSpec:
+        self.stage, argv = self.stages.pop(0)
+        if self.stage == "train" and self.run.action == "fresh":
+            (self.run.dir / WALLCLOCK).unlink(missing_ok=True)
+        return ProcessSpec(f"{self.run.label}: {self.stage}", argv, env=_thread_env(), log_file=self.run.log)
 
 
 def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print) -> dict[str, dict[str, Any]]:
-    """Runs the runs' pending stages (training, then evaluations), at most ``parallel`` runs at once.
+    """Runs the runs' pending stages (training, then evaluations), at most ``parallel`` runs at once, under
+    the launcher's supervision (kuka_rl.devtools.supervise: process groups, no orphans, Ctrl-C / SIGTERM
+    stop every child with SIGINT, then SIGTERM, then SIGKILL; KeyboardInterrupt is raised afterwards).
 
     Returns {label: status} for every run. A failed stage ends its run (later stages are not started).
     """
     status: dict[str, dict[str, Any]] = {}
-    todo: list[_Active] = []
+    jobs: list[_Job] = []
     for run in runs:
         if run.action == "error":
             status[run.label] = {"status": "failed", "error": run.note}
@@ -318,77 +303,50 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
             log(f"skip {run.label}: {run.done} episodes already in {run.dir}" + (f" ({run.note})" if run.note else ""))
         stages = _stages(experiment, run)
         if stages:
-            todo.append(_Active(run, stages))
-    total, finished = len(todo), 0
-    running: list[_Active] = []
-    env = _child_env()
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+            jobs.append(_Job(run, stages))
+    if not jobs:
+        return status
+    total, finished = len(jobs), 0
+    running: dict[str, _Job] = {}  # process name -> its job
 
-    def start(item: _Active) -> None:
-        item.stage, cmd = item.stages.pop(0)
-        item.run.dir.parent.mkdir(parents=True, exist_ok=True)
-        if item.stage == "train" and item.run.action == "fresh":
-            (item.run.dir / WALLCLOCK).unlink(missing_ok=True)
-        item.logf = item.run.log.open("a")
-        item.logf.write(f"\n$ {' '.join(cmd)}\n")
-        item.logf.flush()
-        item.proc = subprocess.Popen(cmd, stdout=item.logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=env)
-        item.began = time.monotonic()
+    def next_process(job: _Job) -> ProcessSpec:
+        spec = job.next_process()
+        running[spec.name] = job
+        return spec
 
-    try:
-        while todo or running:
-            while todo and len(running) < parallel:
-                item = todo.pop(0)
-                start(item)
-                running.append(item)
-            time.sleep(0.05)
-            for item in list(running):
-                code = item.proc.poll()
-                if code is None:
-                    continue
-                run = item.run
-                item.logf.close()
-                seconds = time.monotonic() - item.began
-                if item.stage == "train":
-                    _add_wallclock(run.dir, seconds)
-                if code == 0 and item.stage == "train":
-                    verb = "resumed" if run.action == "resume" else "ran"
-                    status[run.label] = {"status": "ok", "seconds": seconds}
-                    log(f"{run.label}: {verb} {experiment.episodes - run.done} episodes in {seconds:.1f} s")
-                elif code == 0:
-                    log(f"{run.label}: {item.stage} in {seconds:.1f} s")
-                if code == 0 and item.stages:
-                    start(item)
-                    continue
-                running.remove(item)
-                finished += 1
-                if code == 0:
-                    status.setdefault(run.label, {"status": "ok"})
-                    log(f"[{finished}/{total}] {run.label}: done")
-                else:
-                    status[run.label] = {"status": "failed", "stage": item.stage, "exit_code": code,
-                                         "log": str(run.log)}
-                    log(f"[{finished}/{total}] FAILED {run.label}: {item.stage} exit code {code}; log {run.log}")
-    except KeyboardInterrupt:
-        log(f"interrupted: stopping {len(running)} run(s); rerun the same command to resume")
-        _stop([item.proc for item in running])
-        for item in running:
-            item.logf.close()
-            if item.stage == "train":
-                _add_wallclock(item.run.dir, time.monotonic() - item.began)
-            log(f"stopped {item.run.label} ({item.stage}); its last checkpoint is kept")
-        raise
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+    def on_exit(ended: ChildExit) -> ProcessSpec | None:
+        nonlocal finished
+        job = running.pop(ended.name)
+        run, code, seconds = job.run, ended.code, ended.seconds
+        if job.stage == "train":
+            _add_wallclock(run.dir, seconds)
+        if ended.stopped:
+            log(f"stopped {run.label} ({job.stage}); its last checkpoint is kept")
+            return None
+        if code == 0 and job.stage == "train":
+            verb = "resumed" if run.action == "resume" else "ran"
+            status[run.label] = {"status": "ok", "seconds": seconds}
+            log(f"{run.label}: {verb} {experiment.episodes - run.done} episodes in {seconds:.1f} s")
+        elif code == 0:
+            log(f"{run.label}: {job.stage} in {seconds:.1f} s")
+        if code == 0 and job.stages:
+            return next_process(job)
+        finished += 1
+        if code == 0:
+            status.setdefault(run.label, {"status": "ok"})
+            log(f"[{finished}/{total}] {run.label}: done")
+        else:
+            status[run.label] = {"status": "failed", "stage": job.stage, "exit_code": code, "log": str(run.log)}
+            log(f"[{finished}/{total}] FAILED {run.label}: {job.stage} exit code {code}; log {run.log}")
+        return None
+
+    launcher = Launcher([next_process(job) for job in jobs], max_running=parallel, on_exit=on_exit,
+                        messages=log, quiet=True)
+    launcher.run()
+    if launcher.interrupted:
+        log("interrupted: rerun the same command to resume")
+        raise KeyboardInterrupt
     return status
-
-
-def _main_thread() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()
 
 
 # ==================================================================================== aggregation

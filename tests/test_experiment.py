@@ -2,6 +2,12 @@
 
 import csv
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 import yaml
@@ -28,6 +34,7 @@ TINY = {
     "learner_node.tensorboard": False,
     "learner_node.agent_params.hidden_sizes": [8],
 }
+REPO = Path(__file__).resolve().parents[1]
 VALID = {"name": "t", "methods": ["ddpg", "ddqn"], "seeds": [0, 1], "episodes": 2, "overrides": TINY}
 
 
@@ -234,3 +241,41 @@ def test_study_files_are_valid():
     assert shipped.overrides["learner_node.burn_in_file"].endswith(".safetensors") and shipped.eval_episodes >= 100
     demo = load_experiment("config/experiments/ger3d_demo.yaml", check_overrides=False)
     assert demo.methods == ["ddpg_per_ger_3d"] and demo.episodes == study.episodes and demo.seeds == study.seeds
+
+
+def _processes_naming(text: str) -> list[int]:
+    """Pids of the live processes whose command line contains ``text``."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and text in (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode():
+                pids.append(int(proc.name))
+        except OSError:
+            pass
+    return pids
+
+
+def test_ctrl_c_stops_the_running_runs_starts_no_other_and_keeps_their_wallclock(tmp_path):
+    spec = tmp_path / "long.yaml"
+    spec.write_text(yaml.safe_dump({**VALID, "methods": ["ddpg"], "episodes": 10_000, "parallel": 1}))
+    out = tmp_path / "out"
+    experiment = subprocess.Popen([sys.executable, "-m", "kuka_rl.cli", "experiment", str(spec), "--out", str(out)],
+                                  cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "ddpg" / "seed0" / "progress.csv").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)  # the first episode is in: training runs
+        assert experiment.poll() is None, experiment.stdout.read()
+        os.kill(experiment.pid, signal.SIGINT)  # what Ctrl-C in its terminal does
+        printed, _ = experiment.communicate(timeout=30)
+    finally:
+        if experiment.poll() is None:
+            os.killpg(experiment.pid, signal.SIGKILL)
+            experiment.wait()
+    assert experiment.returncode == 130, printed
+    assert "stopped ddpg seed 0 (train); its last checkpoint is kept" in printed
+    assert "interrupted: rerun the same command to resume" in printed and "results:" not in printed
+    assert json.loads((out / "ddpg" / "seed0" / "wallclock.json").read_text())["seconds"] > 0
+    assert not (out / "ddpg" / "seed1.log").exists()  # parallel 1: seed 1 was waiting and never started
+    assert _processes_naming(str(out)) == []  # no train process left behind

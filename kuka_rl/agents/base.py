@@ -3,7 +3,8 @@
 An agent owns its networks, optimizers and random generators. The replay buffer hands it a batch of
 numpy arrays; ``update`` returns the losses and the per-sample |TD error| that prioritized replay
 (Schaul et al. 2016; report section 4.2) needs to refresh priorities. Weights travel as flat
-``name -> tensor`` dicts so that they can be written with safetensors (no pickle, DESIGN.md).
+``name -> tensor`` dicts so that they can be written with safetensors: unlike pickle, loading a checkpoint
+or a ``/policy_weights`` message (docs/interfaces.md) runs no code.
 """
 
 from __future__ import annotations

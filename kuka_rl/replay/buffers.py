@@ -1,6 +1,7 @@
 """Replay buffers: a uniform ring buffer and prioritized experience replay (PER).
 
-Storage is preallocated numpy arrays, one per field (DESIGN.md "Algorithms"):
+Storage is preallocated numpy arrays, one per field (memory fixed at construction, a batch is one
+indexing per field):
 
 - ``obs``, ``next_obs``: float32 ``(capacity, obs_dim)`` (goal-conditioned obs for HER: obs + goal).
 - ``action``: ``(capacity, *action_shape)`` of ``action_dtype``: float32 ``(act_dim,)`` for DDPG, int64 ``()``
@@ -226,7 +227,7 @@ class ReplayBuffer:
         return views
 
     def set_extrinsic(self, indices: np.ndarray, values: np.ndarray) -> None:
-        """Overwrite the GER term of stored transitions (after a refit, DESIGN.md future work)."""
+        """Overwrite the GER term of stored transitions (after a refit: GER from scratch, report §7)."""
         if not self.store_extrinsic:
             raise ValueError("set_extrinsic: buffer was built with store_extrinsic=False")
         idx = self._check_stored_indices(indices)

@@ -11,7 +11,7 @@ Three modes, all sharing one fit:
   successes; R_new = R + R_g(s').
 - ``from_scratch`` (report §7): the same additive reward, refit every ``refit_every``
   episodes from the replay buffer's rewarded transitions; the trainer keeps burning in
-  until every object has a success (:meth:`GaussianExtrinsicReward.ready`).
+  until every object has a success (the training loop decides, not this class).
 - ``potential`` (Ng, Harada & Russell 1999): R_new = R + F with
   F = gamma * Phi(s') - Phi(s), Phi = R_g and Phi(terminal) = 0. Over an episode the
   shaping telescopes to -Phi(s_0), which does not depend on the policy, so the optimal
@@ -27,7 +27,7 @@ for moving the gripper towards the success spot rather than for where it started
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -396,15 +396,6 @@ class GaussianExtrinsicReward:
         """The fit R_g uses for ``object_id``: its own, else the pooled one, else None."""
         return self.params.get(int(object_id), self.pooled)
 
-    def has_fit_for_all(self, objects: Iterable[int]) -> bool:
-        """True when every object gets a non-trivial R_g (own fit or the pooled fallback)."""
-        return all(self.params_for(o) is not None for o in objects)
-
-    def ready(self, object_ids_seen: Iterable[int]) -> bool:
-        """Whether burn-in may stop (report §7): every object seen has >= 1 success and a fit."""
-        objs = [int(o) for o in object_ids_seen]
-        return all(self.counts.get(o, 0) >= 1 for o in objs) and self.has_fit_for_all(objs)
-
     def refit_due(self, episode: int) -> bool:
         """``from_scratch`` only: True once ``refit_every`` episodes have passed since the last fit."""
         if self.mode != "from_scratch":
@@ -468,11 +459,6 @@ class GaussianExtrinsicReward:
         done = _as_vector(dones, n, "dones").astype(bool)
         phi = self.extrinsic(ids, cur)
         return r + gamma * np.where(done, 0.0, phi_next) - phi
-
-    @property
-    def error_bound(self) -> float:
-        """PER priority cap for this mode (see :func:`error_bound`)."""
-        return error_bound(self.mode)
 
     # ------------------------------------------------------------------ persistence
 

@@ -231,14 +231,12 @@ def test_no_fit_gives_zero_and_refit_replaces():
     assert ger.params == {} and ger.pooled is None and ger.counts == {}
 
 
-def test_ready_has_fit_for_all_and_refit_due():
+def test_refit_due_counts_from_the_last_fit():
     rng = np.random.default_rng(7)
     ids, pos, succ = make_dataset(rng)
     ger = GaussianExtrinsicReward(mode="from_scratch", refit_every=50)
-    assert not ger.ready([1, 2]) and ger.refit_due(0)
+    assert ger.refit_due(0)
     ger.fit_from_transitions(ids, pos, succ.astype(float), episode=100)
-    assert ger.ready([1, 2]) and ger.has_fit_for_all([1, 2, 3])
-    assert not ger.ready([1, 2, 3])  # object 3 has no success yet: keep burning in (report §7)
     assert not ger.refit_due(149) and ger.refit_due(150)
     assert not GaussianExtrinsicReward(mode="prior").refit_due(10**6)
 
@@ -260,7 +258,7 @@ def test_additive_mode_is_r_plus_rg_of_next_state(mode):
     np.testing.assert_array_equal(out, r + ger.extrinsic(obj, s2))
     assert np.all((out >= 0.0) & (out <= 2.0)) and out.max() > 1.0
     np.testing.assert_array_equal(ger.shaped_reward(r, obj, None, s2, 0.99, False), out)
-    assert ger.error_bound == 2.0
+    assert error_bound(ger.mode) == 2.0
 
 
 @pytest.mark.parametrize("d", [2, 3])
@@ -286,7 +284,7 @@ def test_potential_shaping_telescopes_over_an_episode(d):
     trunc = ger.shaped_reward(r, 1, traj[:-1], traj[1:], gamma, False)
     phiT = ger.extrinsic(1, traj[-1:])[0]
     assert np.sum(discount * (trunc - r)) == pytest.approx(gamma**T * phiT - phi0, abs=1e-12)
-    assert ger.error_bound == 1.0
+    assert error_bound(ger.mode) == 1.0
 
 
 def test_potential_mode_needs_current_state_and_valid_gamma():

@@ -75,13 +75,6 @@ def import_message_type(type_name: str) -> type:
     return cls
 
 
-def message_type_name(msg: Any) -> str:
-    """The ``pkg/msg/Name`` string of a message instance or class."""
-    cls = msg if isinstance(msg, type) else type(msg)
-    module = cls.__module__.split(".")
-    return f"{module[0]}/{module[1] if len(module) > 1 else 'msg'}/{cls.__name__}"
-
-
 # ------------------------------------------------------------------------------------------ echo formatting
 
 
@@ -354,11 +347,6 @@ class GraphClient:
             self.node.destroy_node()
         finally:
             self._rclpy.try_shutdown(context=self.context)
-
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while (left := deadline - time.monotonic()) > 0:
-            self.executor.spin_once(timeout_sec=min(left, 0.05))
 
     def wait_until(self, predicate: Callable[[], bool], timeout: float, poll: float = 0.05) -> bool:
         """Spins until ``predicate()`` is true (-> True) or ``timeout`` passes (-> False)."""

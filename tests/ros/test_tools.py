@@ -47,7 +47,6 @@ def test_import_message_type_from_type_strings():
 
     assert tools.import_message_type("sensor_msgs/msg/JointState") is JointState
     assert tools.import_message_type("sensor_msgs/JointState") is JointState
-    assert tools.message_type_name(JointState()) == "sensor_msgs/msg/JointState"
     for bad, fragment in [("no_such_pkg/msg/X", "not installed"), ("sensor_msgs/msg/Nope", "no message type"),
                           ("JointState", "invalid message type")]:
         with pytest.raises(tools.ToolError, match=fragment):

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from kuka_rl.devtools.supervise import CANNOT_START, ChildExit, Launcher, ProcessSpec
+from tests.processes import wait_dead
 
 PROC = [sys.executable, str(Path(__file__).resolve().parents[1] / "ros" / "fixtures" / "proc.py")]
 # appends "<name> start <t>" and "<name> end <t>" (CLOCK_MONOTONIC is one clock for every process) around a sleep
@@ -39,14 +40,6 @@ def most_at_once(events: Path) -> int:
         running += step
         peak = max(peak, running)
     return peak
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return False
-    return state not in ("Z", "X")
 
 
 def test_at_most_n_at_once_with_log_files_exit_codes_and_follow_ups(tmp_path):
@@ -121,10 +114,7 @@ def test_interrupt_stops_the_running_children_and_starts_no_queued_one(tmp_path)
         assert "got SIGINT" in text
         pids += [int(p) for p in re.findall(r"^(?:pid|grandchild) (\d+)$", text, re.M)]
     assert len(pids) == 4
-    deadline = time.monotonic() + 5
-    while any(alive(p) for p in pids) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not any(alive(p) for p in pids)  # the grandchildren too: each child's process group is killed
+    assert wait_dead(pids) == []  # the grandchildren too: each child's process group is killed
 
 
 def test_bad_arguments_are_refused():

@@ -22,6 +22,7 @@ import pytest
 from kuka_rl.cli import main as cli_main
 from kuka_rl.devtools import launch
 from kuka_rl.devtools.supervise import Launcher, ProcessSpec
+from tests.processes import alive, wait_dead
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 REPO = Path(__file__).resolve().parents[2]
@@ -34,22 +35,6 @@ def ros_env() -> dict[str, str]:
     domain = 30 + (os.getpid() * 7 + next(_domains)) % 70
     return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                 PYTHONUNBUFFERED="1")
-
-
-def alive(pid: int) -> bool:
-    """True while the process exists and is not a zombie (an orphan waits for init to reap it)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return False
-    return state not in ("Z", "X")
-
-
-def wait_dead(pids: list[int], timeout: float = 5.0) -> list[int]:
-    deadline = time.monotonic() + timeout
-    while (left := [p for p in pids if alive(p)]) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return left
 
 
 def pids_in(text: str) -> list[int]:

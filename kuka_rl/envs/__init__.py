@@ -4,7 +4,7 @@ from gymnasium.envs.registration import register, registry
 
 from kuka_rl.envs.features import compose_features, feature_names
 from kuka_rl.envs.kuka_grasp_env import KukaGraspEnv
-from kuka_rl.envs.objects import DEFAULT_OBJECT_IDS, resolve_object_ids, test_split_ids, train_split_ids
+from kuka_rl.envs.objects import DEFAULT_OBJECT_IDS, held_out_ids, resolve_object_ids, train_split_ids
 
 ENV_ID = "KukaGrasp-v0"
 if ENV_ID not in registry:
@@ -12,5 +12,5 @@ if ENV_ID not in registry:
 
 __all__ = [
     "DEFAULT_OBJECT_IDS", "ENV_ID", "KukaGraspEnv", "compose_features", "feature_names",
-    "resolve_object_ids", "test_split_ids", "train_split_ids",
+    "held_out_ids", "resolve_object_ids", "train_split_ids",
 ]

@@ -28,7 +28,8 @@ def train_split_ids() -> tuple[int, ...]:
     return tuple(i for i in range(NUM_RANDOM_URDFS) if not is_test_object(i))
 
 
-def test_split_ids() -> tuple[int, ...]:
+def held_out_ids() -> tuple[int, ...]:
+    """The held-out objects (not named test_*: pytest would collect it)."""
     return tuple(i for i in range(NUM_RANDOM_URDFS) if is_test_object(i))
 
 
@@ -49,7 +50,7 @@ def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
         if objects == "train":
             return train_split_ids()
         if objects == "test":
-            return test_split_ids()
+            return held_out_ids()
         raise ValueError(f"unknown object set {objects!r}: expected one of {OBJECT_SETS} or a list of ids")
     ids = tuple(objects)
     if not ids:

@@ -5,7 +5,7 @@ import pybullet as p
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from kuka_rl.envs import DEFAULT_OBJECT_IDS, KukaGraspEnv, test_split_ids, train_split_ids
+from kuka_rl.envs import DEFAULT_OBJECT_IDS, KukaGraspEnv, held_out_ids, train_split_ids
 from kuka_rl.envs.scripted import scripted_action
 
 
@@ -149,7 +149,7 @@ def test_episode_ends_within_max_steps_and_reward_is_binary(env):
 
 
 def test_splits_are_disjoint_and_complete():
-    train, test = set(train_split_ids()), set(test_split_ids())
+    train, test = set(train_split_ids()), set(held_out_ids())
     assert not train & test
     assert len(train) == 900 and len(test) == 100
     assert all(i % 10 == 0 for i in test)
@@ -157,7 +157,7 @@ def test_splits_are_disjoint_and_complete():
 
 
 def test_training_env_never_draws_test_objects(train_env):
-    test = set(test_split_ids())
+    test = set(held_out_ids())
     seen = set()
     for seed in range(40):
         _, info = train_env.reset(seed=seed)
@@ -169,7 +169,7 @@ def test_test_env_draws_only_test_objects():
     env = KukaGraspEnv(objects="test")
     ids = {env.reset(seed=s)[1]["object_id"] for s in range(10)}
     env.close()
-    assert ids <= set(test_split_ids())
+    assert ids <= set(held_out_ids())
 
 
 def test_scripted_policy_beats_random(env):

@@ -21,7 +21,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from packaging.version import parse as parse_version
 
-from kuka_rl.envs.features import compose_features
+from kuka_rl.task import compose_features
 
 
 def _install_shims() -> None:

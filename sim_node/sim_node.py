@@ -15,7 +15,7 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
   publishes right after.
 
 The env always runs with continuous actions (a discrete actor sends the equivalent continuous
-vector, ``kuka_rl.ros.contract.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
+vector, ``kuka_rl.task.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
 run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``; ``action_type`` is
 accepted for the shared file but the env is continuous), plus ``seed`` (episode seeds, as the
 in-process trainer derives them), ``joint_names`` (names published in ``joint_states``) and

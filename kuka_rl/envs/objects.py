@@ -11,7 +11,6 @@ import os
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet_data
 
 NUM_RANDOM_URDFS = 1000
 #: The report trains on a small fixed set; these are the first ten training-split ids.
@@ -34,7 +33,11 @@ def held_out_ids() -> tuple[int, ...]:
 
 
 def object_urdf_path(object_id: int, data_path: str | None = None) -> str:
-    root = data_path or pybullet_data.getDataPath()
+    if data_path is None:
+        import pybullet_data  # only the simulator needs the files
+
+        data_path = pybullet_data.getDataPath()
+    root = data_path
     return os.path.join(root, "random_urdfs", f"{object_id:03d}", f"{object_id:03d}.urdf")
 
 

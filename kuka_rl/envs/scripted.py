@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kuka_rl.envs.features import feature_names
-from kuka_rl.envs.kuka_grasp_env import DV
+from kuka_rl.task import DV, feature_names
 
 _NAMES = feature_names()
 _DX, _DY, _DZ = (_NAMES.index(n) for n in ("object_dx", "object_dy", "object_dz"))

@@ -18,7 +18,7 @@ in-process trainer feeds the env (float32 from a continuous agent: the round tri
 float64 for a discrete config). With the height hack the env lowers the gripper by DV per action
 on its own: ``linear.z`` is then ignored (actor_node sends ``-DV / ACTION_PERIOD_S``, the motion
 that really happens). A discrete policy
-(DDQN) sends the continuous vector of its action index (``discrete_to_continuous``): the env's
+(DDQN) sends the continuous vector of its action index (``kuka_rl.task.discrete_to_continuous``): the env's
 discrete table is rows of -1/0/+1 in units of DV and DA, so this is exact.
 """
 
@@ -26,10 +26,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from kuka_rl.envs.kuka_grasp_env import ACTION_REPEAT, DA, DV, MAX_STEPS, TIME_STEP
+from kuka_rl.task import ACTION_PERIOD_S, DA, DV, MAX_STEPS
 
 WORLD_FRAME = "world"
-ACTION_PERIOD_S = ACTION_REPEAT * TIME_STEP  # 1/3 s: one action is held for 80 physics steps
 MAX_EPISODE_STEPS = MAX_STEPS
 LINEAR_SPEED_PER_UNIT = DV / ACTION_PERIOD_S  # m/s of a unit action (0.18 m/s)
 YAW_RATE_PER_UNIT = DA / ACTION_PERIOD_S  # rad/s of a unit action (0.75 rad/s)
@@ -115,16 +114,6 @@ CONTRACT: tuple[Endpoint, ...] = (
     Endpoint(LEARNER_SAVE, "std_srvs/srv/Trigger", "service", ("learner_node",), ("user",), "",
              "on demand", "writes a checkpoint; response.message = its path"),
 )
-
-
-def discrete_to_continuous(index: int, height_hack: bool) -> tuple[float, ...]:
-    """The continuous action equal to discrete action ``index`` of ``KukaGraspEnv`` (exact)."""
-    from kuka_rl.envs.kuka_grasp_env import _DISCRETE_HACK, _DISCRETE_NO_HACK
-
-    table = _DISCRETE_HACK if height_hack else _DISCRETE_NO_HACK
-    if isinstance(index, bool) or not 0 <= int(index) < len(table) or int(index) != index:
-        raise ValueError(f"discrete action {index!r} out of range 0..{len(table) - 1}")
-    return tuple(float(v) for v in table[int(index)])
 
 
 def markdown_table() -> str:

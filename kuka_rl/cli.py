@@ -30,6 +30,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from kuka_rl.envs import KukaGraspEnv
     from kuka_rl.envs.scripted import scripted_action
+    from kuka_rl.training.episode import rollout
 
     env = KukaGraspEnv(objects=args.objects, num_objects=args.num_objects)
     rng = np.random.default_rng(args.seed)
@@ -39,12 +40,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         successes, start = 0, time.perf_counter()
         bar = tqdm(range(args.episodes), desc=f"{name:>8}", unit="ep", file=sys.stdout)
         for episode in bar:
-            obs, _ = env.reset(seed=args.seed + episode)
-            done, reward = False, 0.0
-            while not done:
-                obs, reward, terminated, truncated, _ = env.step(policy(obs))
-                done = terminated or truncated
-            successes += int(reward > 0)
+            successes += int(rollout(env, policy, seed=args.seed + episode)[0].success)
             bar.set_postfix(success=f"{successes / (episode + 1):.2f}")
         results[name] = (successes / args.episodes, args.episodes / (time.perf_counter() - start))
     env.close()

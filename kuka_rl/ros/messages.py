@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt8MultiArray
 
 from kuka_rl.ros import contract
+from kuka_rl.training.episode import Episode
 
 EPISODE_EXTRA_FIELDS = 6  # reward, done, object_id, final_rel_x/y/z
 _ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
@@ -235,32 +236,6 @@ class EpisodeLayout:
         return 2 * self.obs_dim + self.action_dim + EPISODE_EXTRA_FIELDS
 
 
-@dataclass
-class Episode:
-    actor_id: str
-    seq: int
-    obs: np.ndarray  # (T, D) float32
-    action: np.ndarray  # (T, A) float32; a discrete index as a column
-    reward: np.ndarray  # (T,)
-    next_obs: np.ndarray  # (T, D)
-    done: np.ndarray  # (T,)
-    object_id: int
-    final_rel: np.ndarray  # (3,)
-    session: str = "0"  # random per actor process (hex)
-
-    @property
-    def stream(self) -> str:
-        """``actor_id/session``: the learner accounts for seq 0, 1, 2, ... per stream."""
-        return f"{self.actor_id}/{self.session}"
-
-    @property
-    def success(self) -> bool:
-        return bool(self.reward[-1] > 0)
-
-    def __len__(self) -> int:
-        return len(self.reward)
-
-
 def episode_msg(ep: Episode) -> Float32MultiArray:
     t = len(ep.reward)
     layout = EpisodeLayout(ep.obs.shape[1], ep.action.reshape(t, -1).shape[1])
@@ -334,8 +309,9 @@ def episode_from_msg(
             raise MessageRejected("action", f"discrete actions must be integers in 0..{discrete_actions - 1}")
     elif np.any(np.abs(action) > 1.0 + 1e-6):
         raise MessageRejected("action", "continuous actions must lie in [-1, 1]")
-    return Episode(actor_id, seq, obs.copy(), action.copy(), reward.copy(), next_obs.copy(), done.copy(), object_id,
-                   final_rel[0].astype(np.float64), session)
+    return Episode(obs=obs.copy(), action=action.copy(), reward=reward.copy(), next_obs=next_obs.copy(),
+                   done=done.copy(), object_id=object_id, final_rel=final_rel[0].astype(np.float64),
+                   actor_id=actor_id, seq=seq, session=session)
 
 
 # ------------------------------------------------------------------------------------------ weights

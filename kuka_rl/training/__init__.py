@@ -1,4 +1,4 @@
-"""Training: the in-process trainer, evaluation and success burn-in collection."""
+"""Training: the learner (run state), the in-process trainer, rollouts, evaluation and burn-in collection."""
 
 from kuka_rl.training.evaluate import EvalResult, collect_burn_in, collect_scripted_burn_in, evaluate
 from kuka_rl.training.trainer import CSV_COLUMNS, Trainer, TrainResult, train

@@ -14,15 +14,16 @@ from safetensors.numpy import save as save_numpy_bytes
 
 from kuka_rl.checkpoint import atomic_write_bytes
 from kuka_rl.config import Config
-from kuka_rl.envs import KukaGraspEnv
-from kuka_rl.replay import goal_conditioned, goal_feature_names
+from kuka_rl.replay import goal_conditioned
 
 BURN_IN_FORMAT = "kuka_rl.burn_in"
 TRANSITION_KEYS = ("obs", "action", "reward", "next_obs", "done", "object_id")
 
 
-def make_env(config: Config, objects: str | None = None) -> KukaGraspEnv:
-    """The env a config describes; ``objects`` overrides the object set (evaluation splits)."""
+def make_env(config: Config, objects: str | None = None) -> Any:
+    """The ``KukaGraspEnv`` a config describes; ``objects`` overrides the object set (evaluation splits)."""
+    from kuka_rl.envs.kuka_grasp_env import KukaGraspEnv  # the simulator only where an env is made
+
     s = config.sim
     return KukaGraspEnv(
         height_hack=s.height_hack,
@@ -33,23 +34,11 @@ def make_env(config: Config, objects: str | None = None) -> KukaGraspEnv:
     )
 
 
-def goal_columns(env: KukaGraspEnv) -> list[int]:
-    """Feature columns of the achieved goal / relative position: (dx, dy), or (dx, dy, dz) without the hack."""
-    return [env.feature_names.index(n) for n in goal_feature_names(env.height_hack)]
-
-
 def agent_obs(config: Config, obs: np.ndarray, goal_dim: int) -> np.ndarray:
     """What the agent sees: the features, with the real goal (the origin) appended when HER is on."""
     if config.learner.her:
         return goal_conditioned(obs, np.zeros(goal_dim, dtype=np.float32))
     return np.asarray(obs, dtype=np.float32)
-
-
-def action_spec(env: KukaGraspEnv) -> tuple[int, tuple[int, ...], type]:
-    """(action_dim or number of actions, per-transition action shape, dtype) for agent and buffer."""
-    if env.action_type == "discrete":
-        return int(env.action_space.n), (), np.int64
-    return int(env.action_space.shape[0]), tuple(env.action_space.shape), np.float32
 
 
 def episode_seed(seed: int, episode: int) -> int:

@@ -24,6 +24,7 @@ from kuka_rl.training.common import (
     save_burn_in,
     wilson_interval,
 )
+from kuka_rl.training.episode import rollout
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes never reuse training episodes' seeds
 
@@ -88,19 +89,16 @@ def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 1
     goal_dim = len(goal_feature_names(env.height_hack))
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
     successes = 0
+
+    def greedy(obs: np.ndarray) -> np.ndarray:
+        return agent.act(agent_obs(config, obs, goal_dim), explore=False)
+
     try:
         for episode in range(episodes):
-            obs, info = env.reset(seed=episode_seed(seed + EVAL_SEED_OFFSET, episode))
-            agent.reset()
-            done = False
-            while not done:
-                action = agent.act(agent_obs(config, obs, goal_dim), explore=False)
-                obs, _, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
-            ok = int(bool(info["grasp_success"]))
-            successes += ok
-            counts[int(info["object_id"])][0] += ok
-            counts[int(info["object_id"])][1] += 1
+            ep, _ = rollout(env, greedy, seed=episode_seed(seed + EVAL_SEED_OFFSET, episode), reset_policy=agent.reset)
+            successes += int(ep.success)
+            counts[ep.object_id][0] += int(ep.success)
+            counts[ep.object_id][1] += 1
     finally:
         env.close()
     return EvalResult(episodes, successes, {k: (v[0], v[1]) for k, v in counts.items()}, trained_episodes)
@@ -146,37 +144,22 @@ def _collect(config: Config, act: Callable[[np.ndarray], np.ndarray], reset: Cal
     from tqdm import tqdm
 
     env = make_env(config)
-    data: dict[str, list] = {k: [] for k in TRANSITION_KEYS}
-    episodes = successes = 0
+    parts: list[dict[str, np.ndarray]] = []
+    collected = episodes = successes = 0
     bar = tqdm(total=transitions, desc="burn-in", unit="transition", file=sys.stderr, mininterval=2.0)
     try:
-        while len(data["reward"]) < transitions:
-            obs, info = env.reset(seed=episode_seed(seed + 2 * EVAL_SEED_OFFSET, episodes))
-            reset()
-            done = False
-            while not done:
-                action = act(obs)
-                next_obs, reward, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
-                for key, value in (("obs", obs), ("action", action), ("reward", reward), ("next_obs", next_obs),
-                                   ("done", float(terminated)), ("object_id", info["object_id"])):
-                    data[key].append(value)
-                obs = next_obs
+        while collected < transitions:
+            ep, _ = rollout(env, act, seed=episode_seed(seed + 2 * EVAL_SEED_OFFSET, episodes), reset_policy=reset)
+            parts.append(ep.transitions(config.discrete))
+            collected += len(ep)
             episodes += 1
-            successes += int(bool(info["grasp_success"]))
-            bar.update(min(len(data["reward"]), transitions) - bar.n)
+            successes += int(ep.success)
+            bar.update(min(collected, transitions) - bar.n)
             bar.set_postfix(episodes=episodes, successes=successes)
     finally:
         bar.close()
         env.close()
-    arrays = {
-        "obs": np.asarray(data["obs"], np.float32)[:transitions],
-        "action": np.asarray(data["action"], np.int64 if config.discrete else np.float32)[:transitions],
-        "reward": np.asarray(data["reward"], np.float32)[:transitions],
-        "next_obs": np.asarray(data["next_obs"], np.float32)[:transitions],
-        "done": np.asarray(data["done"], np.float32)[:transitions],
-        "object_id": np.asarray(data["object_id"], np.int64)[:transitions],
-    }
+    arrays = {key: np.concatenate([part[key] for part in parts])[:transitions] for key in TRANSITION_KEYS}
     meta = {"feature_names": list(env.feature_names), "action_type": config.sim.action_type,
             "height_hack": config.sim.height_hack, "episodes": episodes, "successes": successes, **source}
     save_burn_in(out, arrays, meta)

@@ -17,7 +17,6 @@ import numpy as np
 from kuka_rl.agents import Agent
 from kuka_rl.agents import Batch as AgentBatch
 from kuka_rl.config import Config
-from kuka_rl.envs.features import feature_names as env_feature_names
 from kuka_rl.replay import (
     PrioritizedReplayBuffer,
     ReplayBuffer,
@@ -26,9 +25,8 @@ from kuka_rl.replay import (
     relabel_episode,
 )
 from kuka_rl.rewards import GaussianExtrinsicReward
-
-#: Discrete action count of ``KukaGraspEnv`` with / without the height hack (its action tables).
-NUM_DISCRETE_ACTIONS = {True: 7, False: 9}
+from kuka_rl.task import continuous_action_dim, discrete_actions
+from kuka_rl.task import feature_names as env_feature_names
 
 
 @dataclass(frozen=True)
@@ -56,8 +54,8 @@ def layout_from_config(config: Config) -> Layout:
     cols = goal_columns_for(names, s.height_hack)
     obs_dim = len(names) + (len(cols) if config.learner.her else 0)
     if config.discrete:
-        return Layout(names, cols, len(cols), obs_dim, NUM_DISCRETE_ACTIONS[bool(s.height_hack)], (), np.int64)
-    dim = 3 if s.height_hack else 4
+        return Layout(names, cols, len(cols), obs_dim, len(discrete_actions(s.height_hack)), (), np.int64)
+    dim = continuous_action_dim(s.height_hack)
     return Layout(names, cols, len(cols), obs_dim, dim, (dim,), np.float32)
 
 
@@ -67,7 +65,7 @@ def make_buffer(config: Config, obs_dim: int, action_shape: tuple[int, ...], act
     if lc.replay == "per":
         return PrioritizedReplayBuffer(
             lc.buffer_capacity, obs_dim, action_shape, action_dtype, seed=lc.seed,
-            store_extrinsic=config.ger_enabled, scheme=lc.per_scheme, alpha=lc.per_alpha,
+            store_extrinsic=config.ger_enabled, scheme=lc.per_scheme, alpha=config.per_alpha,
             error_bound=config.per_error_bound, beta_steps=max(1, lc.episodes * 8),
         )
     return ReplayBuffer(
@@ -81,6 +79,7 @@ def make_ger(config: Config) -> GaussianExtrinsicReward | None:
         return None
     return GaussianExtrinsicReward(
         dim=lc.ger_dim, mode=lc.ger_mode, min_successes=lc.ger_min_successes, refit_every=lc.ger_refit_every,
+        min_sigma=lc.ger_min_sigma,
     )
 
 

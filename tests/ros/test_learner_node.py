@@ -20,10 +20,10 @@ def _episode(seq: int, object_id: int = DEFAULT_OBJECT_IDS[0], obs_dim: int = 8,
     t = 4
     done = np.zeros(t, dtype=np.float32)
     done[-1] = 1
-    return Episode("fake0", seq, rng.normal(size=(t, obs_dim)).astype(np.float32),
-                   rng.uniform(-1, 1, (t, 3)).astype(np.float32), np.zeros(t, dtype=np.float32),
-                   rng.normal(size=(t, obs_dim)).astype(np.float32), done, object_id, np.array([0.01, 0.02, 0.03]),
-                   session)
+    return Episode(obs=rng.normal(size=(t, obs_dim)).astype(np.float32),
+                   action=rng.uniform(-1, 1, (t, 3)).astype(np.float32), reward=np.zeros(t, dtype=np.float32),
+                   next_obs=rng.normal(size=(t, obs_dim)).astype(np.float32), done=done, object_id=object_id,
+                   final_rel=np.array([0.01, 0.02, 0.03]), actor_id="fake0", seq=seq, session=session)
 
 
 class _Learner:

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 
-from actor_node.actor_node import features_from_messages
 from kuka_rl.envs import KukaGraspEnv
 from kuka_rl.ros import contract
 from kuka_rl.ros.messages import (
@@ -25,6 +24,8 @@ from kuka_rl.ros.messages import (
     weights_from_msg,
     weights_msg,
 )
+from kuka_rl.ros.remote_arm import features_from_messages
+from kuka_rl.task import discrete_to_continuous
 
 STAMP = Time(sec=12, nanosec=345)
 
@@ -86,22 +87,24 @@ def test_discrete_actions_map_exactly_to_continuous_ones():
         b, _ = continuous.reset(seed=5)
         for index in (2, 4, 6, 0, 1):
             a, ra, *_ = discrete.step(index)
-            b, rb, *_ = continuous.step(np.asarray(contract.discrete_to_continuous(index, True)))
+            b, rb, *_ = continuous.step(np.asarray(discrete_to_continuous(index, True)))
             assert np.array_equal(a, b) and ra == rb
     finally:
         discrete.close()
         continuous.close()
     with pytest.raises(ValueError):
-        contract.discrete_to_continuous(7, True)
+        discrete_to_continuous(7, True)
 
 
 def _episode(t=3, obs_dim=8, object_id=3) -> Episode:
     rng = np.random.default_rng(1)
     done = np.zeros(t, dtype=np.float32)
     done[-1] = 1
-    return Episode("arm0", 7, rng.normal(size=(t, obs_dim)).astype(np.float32),
-                   rng.uniform(-1, 1, (t, 3)).astype(np.float32), np.array([0, 0, 1][-t:], dtype=np.float32),
-                   rng.normal(size=(t, obs_dim)).astype(np.float32), done, object_id, np.array([0.01, -0.02, 0.03]))
+    return Episode(obs=rng.normal(size=(t, obs_dim)).astype(np.float32),
+                   action=rng.uniform(-1, 1, (t, 3)).astype(np.float32),
+                   reward=np.array([0, 0, 1][-t:], dtype=np.float32),
+                   next_obs=rng.normal(size=(t, obs_dim)).astype(np.float32), done=done, object_id=object_id,
+                   final_rel=np.array([0.01, -0.02, 0.03]), actor_id="arm0", seq=7, session="0")
 
 
 def test_episode_message_round_trip_and_rejects():

@@ -51,9 +51,9 @@ def test_learning_updates_and_per_priorities(tmp_path):
     try:
         result = trainer.train(2)
         # episode 1 fills the buffer (transitions are stored at the episode's end); episode 2 learns at 2 per step
-        assert result.updates == 2 * int(_rows(tmp_path)[1]["steps"]) and trainer.updates == result.updates
-        assert isinstance(trainer.buffer, PrioritizedReplayBuffer)
-        assert np.any(trainer.buffer.priorities != 1.0)  # refreshed from TD errors
+        assert result.updates == 2 * int(_rows(tmp_path)[1]["steps"]) and trainer.learner.updates == result.updates
+        assert isinstance(trainer.learner.buffer, PrioritizedReplayBuffer)
+        assert np.any(trainer.learner.buffer.priorities != 1.0)  # refreshed from TD errors
         assert _rows(tmp_path)[-1]["critic_loss"] != ""
         assert any((tmp_path / "tb").iterdir())
     finally:
@@ -65,8 +65,9 @@ def test_resume_continues_counters_and_buffer(tmp_path):
     size_before = load_checkpoint(tmp_path).meta["buffer_meta"]["size"]
     trainer = Trainer(tiny("ddpg_per_ger"), tmp_path, resume=True, progress=False)
     try:
-        assert trainer.episode == 2 and trainer.env_steps == first.env_steps and trainer.updates == first.updates
-        assert len(trainer.buffer) == size_before
+        learner = trainer.learner
+        assert learner.episode == 2 and learner.env_steps == first.env_steps and learner.updates == first.updates
+        assert len(trainer.learner.buffer) == size_before
         second = trainer.train(1)
     finally:
         trainer.close()
@@ -85,14 +86,14 @@ def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
 
 def _fake_rewarded(trainer, n=6):
     rng = np.random.default_rng(0)
-    d = trainer.obs_dim
-    cols = trainer.goal_cols
+    d = trainer.learner.layout.obs_dim
+    cols = trainer.learner.layout.goal_cols
     next_obs = rng.normal(0, 0.02, (n, d)).astype(np.float32)
     batch = {"obs": rng.normal(0, 0.02, (n, d)).astype(np.float32),
              "action": rng.uniform(-1, 1, (n, 3)).astype(np.float32), "reward": np.ones(n, np.float32),
              "next_obs": next_obs, "done": np.ones(n, np.float32), "object_id": np.full(n, 3),
              "extrinsic": np.zeros(n, np.float32)}
-    trainer.buffer.add_batch(batch)
+    trainer.learner.buffer.add_batch(batch)
     return next_obs[:, cols]
 
 
@@ -101,11 +102,11 @@ def test_prior_ger_fits_from_first_successes_and_relabels_buffer(method, tmp_pat
     trainer = Trainer(tiny(method), tmp_path, progress=False)
     try:
         trainer.train(1)
-        assert trainer.ger.pooled is None and np.all(trainer.buffer.as_dict()["extrinsic"] == 0)
-        trainer.success_log = [(3, [0.01, -0.01]), (3, [0.0, 0.02]), (4, [-0.01, 0.0])]
-        trainer._maybe_fit_ger()
-        assert trainer.ger.pooled is not None and trainer.ger.params_for(3) is not None
-        assert np.any(trainer.buffer.as_dict()["extrinsic"] != 0)
+        assert trainer.learner.ger.pooled is None and np.all(trainer.learner.buffer.as_dict()["extrinsic"] == 0)
+        trainer.learner.success_log = [(3, [0.01, -0.01]), (3, [0.0, 0.02]), (4, [-0.01, 0.0])]
+        trainer.learner._maybe_fit_ger()
+        assert trainer.learner.ger.pooled is not None and trainer.learner.ger.params_for(3) is not None
+        assert np.any(trainer.learner.buffer.as_dict()["extrinsic"] != 0)
         trainer.train(1)
         assert _rows(tmp_path)[-1]["extrinsic_reward"] != "0.0"
     finally:
@@ -116,13 +117,13 @@ def test_from_scratch_ger_refits_from_buffer(tmp_path):
     trainer = Trainer(tiny("ddpg_per_ger_scratch"), tmp_path, progress=False)
     try:
         trainer.train(1)
-        assert trainer.ger.pooled is None
-        trainer.scratch_burn_in = False  # the periodic refit, after the burn-in (tested below)
+        assert trainer.learner.ger.pooled is None
+        trainer.learner.scratch_burn_in = False  # the periodic refit, after the burn-in (tested below)
         _fake_rewarded(trainer)
-        trainer.episode += 1
-        trainer._maybe_fit_ger()
-        assert trainer.ger.last_fit_episode == trainer.episode and trainer.ger.counts == {3: 6}
-        ext = trainer.buffer.as_dict()["extrinsic"]
+        trainer.learner.episode += 1
+        trainer.learner._maybe_fit_ger()
+        assert trainer.learner.ger.last_fit_episode == trainer.learner.episode and trainer.learner.ger.counts == {3: 6}
+        ext = trainer.learner.buffer.as_dict()["extrinsic"]
         assert np.all(ext[-6:] > 0) and np.all(ext <= 1.0)
     finally:
         trainer.close()
@@ -132,16 +133,16 @@ def test_from_scratch_burns_in_until_every_object_has_a_success(tmp_path):
     trainer = Trainer(tiny("ddpg_per_ger_scratch"), tmp_path, progress=False)
     try:
         trainer.train(2)
-        assert trainer.scratch_burn_in and trainer.updates == 0  # random actions, no learning yet
+        assert trainer.learner.scratch_burn_in and trainer.learner.updates == 0  # random actions, no learning yet
         _fake_rewarded(trainer)
-        trainer.success_log = [(o, [0.0, 0.0]) for o in trainer.env.object_ids[:-1]]
-        trainer._maybe_fit_ger()
-        assert trainer.scratch_burn_in and trainer.ger.pooled is None  # one object still missing
-        trainer.success_log.append((trainer.env.object_ids[-1], [0.0, 0.0]))
-        trainer._maybe_fit_ger()
-        assert not trainer.scratch_burn_in and trainer.ger.pooled is not None
+        trainer.learner.success_log = [(o, [0.0, 0.0]) for o in trainer.env.object_ids[:-1]]
+        trainer.learner._maybe_fit_ger()
+        assert trainer.learner.scratch_burn_in and trainer.learner.ger.pooled is None  # one object still missing
+        trainer.learner.success_log.append((trainer.env.object_ids[-1], [0.0, 0.0]))
+        trainer.learner._maybe_fit_ger()
+        assert not trainer.learner.scratch_burn_in and trainer.learner.ger.pooled is not None
         trainer.train(1)
-        assert trainer.updates > 0
+        assert trainer.learner.updates > 0
     finally:
         trainer.close()
 
@@ -151,13 +152,13 @@ def test_from_scratch_burn_in_stops_at_its_cap(tmp_path):
     trainer = Trainer(config, tmp_path, progress=False)
     try:
         trainer.train(1)
-        assert not trainer.scratch_burn_in
+        assert not trainer.learner.scratch_burn_in
     finally:
         trainer.close()
 
 
 def _burn_in_file(tmp_path, config):
-    from kuka_rl.envs.features import feature_names
+    from kuka_rl.task import feature_names
 
     names = feature_names(config.sim.include_object_yaw)
     rng = np.random.default_rng(1)
@@ -177,17 +178,17 @@ def test_burn_in_file_seeds_buffer_and_ger(tmp_path):
     config = tiny("ddpg_per_ger", **{"learner_node.burn_in_file": str(path), "learner_node.burn_in_transitions": 10})
     trainer = Trainer(config, tmp_path / "run", progress=False)
     try:
-        assert len(trainer.buffer) == 10
-        assert trainer.ger.pooled is not None  # fitted from the burn-in successes
-        stored = trainer.buffer.as_dict()
+        assert len(trainer.learner.buffer) == 10
+        assert trainer.learner.ger.pooled is not None  # fitted from the burn-in successes
+        stored = trainer.learner.buffer.as_dict()
         expected = np.clip(stored["reward"] + stored["extrinsic"], 0.01, 2.0)  # priority = reward (+ R_g)
-        np.testing.assert_allclose(trainer.buffer.priorities, expected, rtol=1e-6)
+        np.testing.assert_allclose(trainer.learner.buffer.priorities, expected, rtol=1e-6)
     finally:
         trainer.close()
     potential = tiny("ddpg_per_ger_potential", **{"learner_node.burn_in_file": str(path)})
     trainer = Trainer(potential, tmp_path / "run_potential", progress=False)
     try:
-        assert len(trainer.buffer) == 12 and np.all(trainer.buffer.priorities >= 0.01)
+        assert len(trainer.learner.buffer) == 12 and np.all(trainer.learner.buffer.priorities >= 0.01)
     finally:
         trainer.close()
     bad = tiny("ddpg_per_ger_yaw", **{"learner_node.burn_in_file": str(path)})
@@ -206,11 +207,11 @@ def test_ger_parameters_are_written_beside_the_checkpoint(tmp_path):
 
     trainer = Trainer(tiny("ddpg_per_ger"), tmp_path, progress=False)
     try:
-        trainer.success_log = [(3, [0.01, -0.01]), (3, [0.0, 0.02]), (4, [-0.01, 0.0])]
-        trainer._maybe_fit_ger()
+        trainer.learner.success_log = [(3, [0.01, -0.01]), (3, [0.0, 0.02]), (4, [-0.01, 0.0])]
+        trainer.learner._maybe_fit_ger()
         trainer.save()
         saved = json.loads((tmp_path / "ger.json").read_text())
-        assert saved == json.loads(json.dumps(trainer.ger.state_dict()))
+        assert saved == json.loads(json.dumps(trainer.learner.ger.state_dict()))
     finally:
         trainer.close()
 

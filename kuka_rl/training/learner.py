@@ -1,0 +1,317 @@
+"""``Learner``: the whole state of a training run in one place, shared by the trainer and learner_node.
+
+It owns the agent, the replay buffer, the GER fit, the counters, the RNG states, the progress log
+(``progress.csv`` + TensorBoard) and the checkpoint. The two shells only differ in where episodes
+come from and when gradient steps run:
+
+- ``Trainer`` (kuka_rl/training/trainer.py): ``rollout`` in a local env with ``Learner.act``; after each
+  env step ``record_steps(1)`` + ``train()``; at the episode's end ``add_episode``.
+- ``learner_node``: ``/episodes`` messages -> ``record_steps(len(ep))`` + ``add_episode`` under a lock;
+  a thread calls ``train(1)`` while ``updates_owed()``.
+
+Episode bookkeeping (``add_episode``, in this order): the success log (GER data), the episode counter,
+the GER (re)fit when due (see kuka_rl/training/learning.py ``maybe_fit_ger``; GER from scratch burns
+in until every object has a success, report §7), the buffer (HER relabelling, GER term), the running
+success, one progress row, and a checkpoint every ``checkpoint_every`` episodes.
+
+Run directory (``out``)::
+
+    config.yaml     the validated config of the run
+    progress.csv    one row per episode (``CSV_COLUMNS``); on resume, rows after the checkpoint are dropped
+    tb/             TensorBoard scalars (``learner_node.tensorboard``)
+    ger.json        the GER fit, readable without loading the checkpoint
+    checkpoint/     the latest checkpoint (kuka_rl.checkpoint)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from collections import deque
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from kuka_rl.agents import make_agent
+from kuka_rl.checkpoint import (
+    Checkpoint,
+    atomic_write_bytes,
+    load_checkpoint,
+    numpy_rng_state,
+    restore_agent,
+    save_checkpoint,
+    set_numpy_rng_state,
+    set_torch_rng_state,
+    torch_rng_state,
+)
+from kuka_rl.config import Config, agent_kwargs, config_from_dict
+from kuka_rl.envs.objects import resolve_object_ids
+from kuka_rl.training.common import agent_obs
+from kuka_rl.training.episode import Episode
+from kuka_rl.training.learning import (
+    agent_gamma,
+    exploration_value,
+    gradient_step,
+    layout_from_config,
+    learning_started,
+    load_burn_in_buffer,
+    make_buffer,
+    make_ger,
+    maybe_fit_ger,
+    scratch_burn_in_missing,
+    store_episode,
+    write_scalars,
+)
+
+CSV_COLUMNS = (
+    "episode", "reward", "success", "object_id", "final_rel_x", "final_rel_y", "final_rel_z",
+    "intrinsic_reward", "extrinsic_reward", "critic_loss", "actor_loss", "exploration",
+    "steps", "env_steps", "updates",
+)
+"""``reward`` and ``intrinsic_reward``: the env's grasp reward summed over the episode (0 or 1);
+``extrinsic_reward``: the GER term summed over the episode's transitions; losses: means over the
+updates since the previous episode (empty before learning starts); ``exploration``: epsilon (DDQN),
+noise sigma (DDPG/TD3) or entropy temperature alpha (SAC)."""
+
+RUNNING_WINDOW = 100
+
+
+class ResumeError(ValueError):
+    """A checkpoint that cannot continue this run (missing, corrupt, or of another config)."""
+
+
+def checkpoint_config(out: str | Path) -> Config:
+    """The config a run directory's checkpoint was trained with (``kuka_rl train --resume``)."""
+    try:
+        checkpoint = load_checkpoint(Path(out) / "checkpoint", load_buffer=False)
+    except (ValueError, KeyError, OSError) as error:
+        raise ResumeError(f"cannot resume from {Path(out) / 'checkpoint'}: {error}") from None
+    return config_from_dict(checkpoint.config, source=str(checkpoint.path))
+
+
+class Learner:
+    """Builds everything ``config`` describes in ``out``; ``resume`` continues from ``out/checkpoint``."""
+
+    def __init__(self, config: Config, out: str | Path, *, resume: bool = False,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.config = config
+        self.out = Path(out)
+        self.log = log or (lambda text: print(text, file=sys.stderr))
+        lc = config.learner
+        torch.set_num_threads(lc.torch_threads)
+        self.out.mkdir(parents=True, exist_ok=True)
+        config.save(self.out / "config.yaml")
+
+        self.layout = layout = layout_from_config(config)
+        self.object_ids = resolve_object_ids(config.sim.objects)
+        self.agent = make_agent(lc.agent, layout.obs_dim, layout.action_dim, seed=lc.seed, **agent_kwargs(config))
+        self.gamma = agent_gamma(self.agent)
+        self.buffer = make_buffer(config, layout.obs_dim, layout.action_shape, layout.action_dtype)
+        self.ger = make_ger(config)
+        self.success_log: list[tuple[int, list[float]]] = []  # (object id, final relative position)
+        self.scratch_burn_in = bool(self.ger is not None and lc.ger_mode == "from_scratch" and not lc.burn_in_file)
+        self.rng = np.random.default_rng(lc.seed)  # warm-up actions, HER "future"
+        self.episode = 0
+        self.env_steps = 0
+        self.updates = 0
+        self.update_budget = 0.0
+        self.recent: deque[float] = deque(maxlen=RUNNING_WINDOW)
+        self.losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}  # since the last episode
+        self.last_losses: dict[str, float] = {}
+        self.extra: dict[str, Any] = {}  # the shell's own checkpointed state (learner_node: streams, versions)
+
+        if resume:
+            self.restore()
+        elif lc.burn_in_file:
+            load_burn_in_buffer(config, lc.burn_in_file, self.buffer, self.ger, layout.feature_names,
+                                layout.goal_cols, self.gamma)
+        self.csv_path = self.out / "progress.csv"
+        self._prepare_progress_log()
+        self.writer = None
+        if lc.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.out / "tb"), purge_step=self.episode + 1 if resume else None)
+
+    # ------------------------------------------------------------------------------------ acting
+
+    def act(self, obs: np.ndarray) -> Any:
+        """The in-process acting policy: uniform random during warm-up and a GER burn-in, else the agent."""
+        if self.env_steps < self.config.learner.warmup_steps or self.scratch_burn_in:
+            return self.random_action()
+        return self.agent.act(agent_obs(self.config, obs, self.layout.goal_dim), explore=self.config.actor.explore)
+
+    def random_action(self) -> Any:
+        if self.config.discrete:
+            return np.int64(self.rng.integers(self.layout.action_dim))
+        return self.rng.uniform(-1.0, 1.0, self.layout.action_shape).astype(np.float32)
+
+    # ---------------------------------------------------------------------------------- training
+
+    def record_steps(self, steps: int) -> None:
+        """``steps`` env steps were taken: each owes ``updates_per_step`` gradient steps."""
+        self.env_steps += steps
+        self.update_budget += self.config.learner.updates_per_step * steps
+
+    def updates_owed(self) -> int:
+        return int(self.update_budget)
+
+    def learning_started(self) -> bool:
+        return learning_started(self.config, self.env_steps, len(self.buffer), self.scratch_burn_in)
+
+    def train(self, max_updates: int | None = None) -> int:
+        """Pays owed gradient steps (at most ``max_updates``); returns how many were made (0 before learning)."""
+        made = 0
+        paid = 0
+        while self.update_budget >= 1.0 and (max_updates is None or paid < max_updates):
+            self.update_budget -= 1.0
+            paid += 1
+            if not self.learning_started():
+                continue
+            info = gradient_step(self.agent, self.buffer, self.config.learner.batch_size)
+            self.updates += 1
+            made += 1
+            for key, value in info.items():
+                self.losses[key].append(value)
+            self.last_losses = info
+        return made
+
+    # ---------------------------------------------------------------------------------- episodes
+
+    def add_episode(self, episode: Episode) -> dict[str, Any]:
+        """Stores one finished episode; returns (and logs) its progress row."""
+        lc = self.config.learner
+        success = episode.success
+        if success:
+            self.success_log.append((episode.object_id, [float(v) for v in episode.final_rel[: lc.ger_dim]]))
+        self.episode += 1
+        self._maybe_fit_ger()
+        extrinsic = store_episode(self.config, self.buffer, self.ger, episode.transitions(self.config.discrete),
+                                  self.layout.goal_cols, self.gamma, self.rng)
+        self.recent.append(float(success))
+        losses = {k: (float(np.mean(v)) if v else "") for k, v in self.losses.items()}
+        self.losses = {"critic_loss": [], "actor_loss": []}
+        reward = float(episode.reward.sum())
+        row = {
+            "episode": self.episode, "reward": reward, "success": int(success), "object_id": episode.object_id,
+            "final_rel_x": float(episode.final_rel[0]), "final_rel_y": float(episode.final_rel[1]),
+            "final_rel_z": float(episode.final_rel[2]), "intrinsic_reward": reward, "extrinsic_reward": extrinsic,
+            **losses, "exploration": exploration_value(self.agent), "steps": len(episode),
+            "env_steps": self.env_steps, "updates": self.updates,
+        }
+        self._log_row(row)
+        if self.episode % lc.checkpoint_every == 0:
+            self.save()
+        return row
+
+    @property
+    def success_rate(self) -> float:
+        """Running success over the last ``RUNNING_WINDOW`` episodes."""
+        return float(np.mean(self.recent)) if self.recent else 0.0
+
+    def _maybe_fit_ger(self) -> None:
+        force = False
+        if self.ger is not None and self.ger.mode == "from_scratch" and self.scratch_burn_in:
+            missing = scratch_burn_in_missing(self.success_log, self.object_ids, self.episode,
+                                              self.config.learner.ger_burn_in_max_episodes)
+            if missing is None:
+                return
+            if missing:
+                self.log(f"GER from scratch: burn-in stopped after {self.episode} episodes; {len(missing)} objects "
+                         "without a success use the pooled fit")
+            self.scratch_burn_in = False
+            force = True
+        maybe_fit_ger(self.config, self.ger, self.buffer, self.success_log, self.episode, self.layout.goal_cols,
+                      self.gamma, force=force)
+
+    # ------------------------------------------------------------------------------ progress log
+
+    def _prepare_progress_log(self) -> None:
+        """Fresh run: a header. Resume: keep the rows up to the checkpoint's episode (later ones are not in
+        the restored state, so they are dropped; their episodes are trained again or re-received)."""
+        rows = []
+        if self.episode > 0 and self.csv_path.exists():
+            with self.csv_path.open(newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= self.episode]
+        with self.csv_path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+
+    def _log_row(self, row: Mapping[str, Any]) -> None:
+        with self.csv_path.open("a", newline="") as f:
+            csv.DictWriter(f, fieldnames=CSV_COLUMNS).writerow(row)
+        if self.writer is not None:
+            write_scalars(self.writer, row, self.success_rate)
+
+    # ---------------------------------------------------------------------------- checkpointing
+
+    def save(self) -> Path:
+        """Checkpoint (atomic), and the GER parameters as ger.json."""
+        lc = self.config.learner
+        if self.ger is not None:
+            atomic_write_bytes(self.out / "ger.json", json.dumps(self.ger.state_dict(), indent=1).encode())
+        return save_checkpoint(
+            self.out / "checkpoint", self.agent.state_dict(), config=self.config.to_dict(),
+            counters={"episode": self.episode, "env_steps": self.env_steps, "updates": self.updates},
+            agent_hparams=self.agent.hparams(), ger=None if self.ger is None else self.ger.state_dict(),
+            rng={"trainer": numpy_rng_state(self.rng), "torch": torch_rng_state()},
+            buffer_state=self.buffer.state_dict(), buffer_meta={"kind": lc.replay, "size": len(self.buffer)},
+            extra={
+                "update_budget": self.update_budget, "recent": list(self.recent),
+                "success_log": [[o, p] for o, p in self.success_log],
+                "feature_names": list(self.layout.feature_names),
+                "her_goal_dim": self.layout.goal_dim if lc.her else 0, "scratch_burn_in": self.scratch_burn_in,
+                **self.extra,
+            },
+        )
+
+    def restore(self) -> None:
+        """Continues from ``out/checkpoint``; refuses one whose agent does not fit this config."""
+        checkpoint, self.agent = self._load_fitting_checkpoint()
+        self.buffer.load_state_dict(checkpoint.buffer_state)
+        if self.ger is not None and checkpoint.meta.get("ger") is not None:
+            self.ger.load_state_dict(checkpoint.meta["ger"])
+        set_numpy_rng_state(self.rng, checkpoint.meta["rng"]["trainer"])
+        set_torch_rng_state(checkpoint.meta["rng"]["torch"])
+        counters, extra = checkpoint.counters, dict(checkpoint.meta.get("extra", {}))
+        self.episode, self.env_steps, self.updates = counters["episode"], counters["env_steps"], counters["updates"]
+        self.update_budget = float(extra.pop("update_budget", 0.0))
+        self.recent.extend(extra.pop("recent", []))
+        self.success_log = [(int(o), list(p)) for o, p in extra.pop("success_log", [])]
+        self.scratch_burn_in = bool(extra.pop("scratch_burn_in", self.scratch_burn_in))
+        for key in ("feature_names", "her_goal_dim"):
+            extra.pop(key, None)
+        self.extra = extra
+
+    def _load_fitting_checkpoint(self) -> tuple[Checkpoint, Any]:
+        path = self.out / "checkpoint"
+        try:
+            checkpoint = load_checkpoint(path)
+            agent = restore_agent(checkpoint)
+        except (ValueError, KeyError, OSError) as error:
+            raise ResumeError(f"cannot resume from {path}: {error}") from None
+        if agent.hparams()["obs_dim"] != self.layout.obs_dim or type(agent) is not type(self.agent):
+            raise ResumeError(f"cannot resume from {path}: the checkpoint's agent does not fit this config")
+        if checkpoint.buffer_state is None:
+            raise ResumeError(f"cannot resume from {path}: the checkpoint has no replay buffer")
+        return checkpoint, agent
+
+    def metrics(self) -> dict[str, Any]:
+        """Counters for status messages and summaries."""
+        return {
+            "episodes_received": self.episode, "success_rate": self.success_rate, "buffer_size": len(self.buffer),
+            "env_steps": self.env_steps, "updates": self.updates,
+            "critic_loss": self.last_losses.get("critic_loss", math.nan),
+            "actor_loss": self.last_losses.get("actor_loss", math.nan),
+        }
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None

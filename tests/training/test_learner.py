@@ -1,0 +1,135 @@
+"""The Learner: one run state for the in-process trainer and learner_node.
+
+The cross-path test feeds the episodes a Trainer produced to a real LearnerNode (as /episodes
+messages through its subscription callback) and compares what the two shells stored and logged.
+"""
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from kuka_rl.config import load_config, method_config_path
+from kuka_rl.envs.scripted import scripted_action
+from kuka_rl.training import Trainer
+from kuka_rl.training.episode import Episode, make_episode
+from kuka_rl.training.learner import Learner, ResumeError
+
+torch.set_num_threads(1)
+
+SETTINGS = {
+    "learner_node.batch_size": 4, "learner_node.warmup_steps": 0, "learner_node.buffer_capacity": 500,
+    "learner_node.checkpoint_every": 3, "learner_node.ger_min_successes": 2, "learner_node.tensorboard": False,
+    "learner_node.agent_params.hidden_sizes": [8], "learner_node.episodes": 1000,
+}
+
+
+def _config(path, **extra):
+    return load_config(method_config_path("ddpg_per_ger"), {**SETTINGS, **extra})
+
+
+def _rows(run):
+    with (run / "progress.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _fake_episode(rng, object_id=1, success=False, t=3) -> Episode:
+    steps = []
+    for i in range(t):
+        obs, next_obs = rng.normal(size=8).astype(np.float32), rng.normal(size=8).astype(np.float32)
+        steps.append((obs, rng.uniform(-1, 1, 3).astype(np.float32), float(success and i == t - 1), next_obs,
+                      i == t - 1))
+    return make_episode(steps, object_id, ("gripper_x", "gripper_y", "gripper_z", "gripper_yaw", "object_dx",
+                                           "object_dy", "object_dz", "steps_left"))
+
+
+def test_add_episode_counts_logs_and_fits_the_ger(tmp_path):
+    learner = Learner(_config(tmp_path), tmp_path)
+    rng = np.random.default_rng(0)
+    rows = [learner.add_episode(_fake_episode(rng, success=s)) for s in (False, True, True)]
+    assert [r["episode"] for r in rows] == [1, 2, 3] and [r["success"] for r in rows] == [0, 1, 1]
+    assert learner.ger.pooled is not None  # ger_min_successes = 2 reached at episode 3
+    assert rows[2]["extrinsic_reward"] != 0.0 and len(learner.buffer) == 9
+    assert [int(r["episode"]) for r in _rows(tmp_path)] == [1, 2, 3]
+    assert (tmp_path / "checkpoint" / "checkpoint.json").exists() and (tmp_path / "ger.json").exists()  # every 3
+    learner.close()
+
+
+def test_updates_are_owed_per_step_and_paid_once_learning_starts(tmp_path):
+    learner = Learner(_config(tmp_path, **{"learner_node.updates_per_step": 0.5}), tmp_path)
+    learner.record_steps(3)
+    assert learner.updates_owed() == 1 and learner.train() == 0  # buffer below batch_size: budget spent, no step
+    rng = np.random.default_rng(1)
+    learner.add_episode(_fake_episode(rng, t=5))
+    learner.record_steps(4)
+    assert learner.updates_owed() == 2 and learner.train(max_updates=1) == 1 and learner.updates_owed() == 1
+    assert learner.train() == 1 and learner.updates == 2 and learner.updates_owed() == 0
+    row = learner.add_episode(_fake_episode(rng))
+    assert row["critic_loss"] != "" and row["updates"] == 2  # the losses since the last episode
+    learner.close()
+
+
+def test_resume_restores_state_and_trims_the_progress_log(tmp_path):
+    learner = Learner(_config(tmp_path), tmp_path)
+    rng = np.random.default_rng(2)
+    for _ in range(4):  # checkpoint at episode 3; episode 4 is after it
+        learner.add_episode(_fake_episode(rng))
+    learner.close()
+    resumed = Learner(_config(tmp_path), tmp_path, resume=True)
+    assert resumed.episode == 3 and len(resumed.buffer) == 9
+    assert [int(r["episode"]) for r in _rows(tmp_path)] == [1, 2, 3]  # never duplicated
+    resumed.add_episode(_fake_episode(rng))
+    assert [int(r["episode"]) for r in _rows(tmp_path)] == [1, 2, 3, 4]
+    resumed.close()
+    with pytest.raises(ResumeError, match="does not fit"):
+        Learner(_config(tmp_path, **{"sim_node.include_object_yaw": True}), tmp_path, resume=True)
+    with pytest.raises(ResumeError, match="cannot resume"):
+        Learner(_config(tmp_path), tmp_path / "empty", resume=True)
+
+
+def test_trainer_and_learner_node_store_and_log_the_same_episodes(tmp_path, monkeypatch):
+    """Same episodes in, same buffer, GER fit, counters and progress rows out (no updates: they run on a
+    thread in the node, so their timing differs by design)."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from kuka_rl.ros.messages import episode_msg
+    from learner_node.learner_node import LearnerNode
+    from tests.ros.graph import new_domain_id
+
+    overrides = {"learner_node.updates_per_step": 0.0}
+    trainer = Trainer(_config(tmp_path, **overrides), tmp_path / "trainer", progress=False)
+    episodes: list[Episode] = []
+    add = trainer.learner.add_episode
+    monkeypatch.setattr(trainer.learner, "add_episode", lambda ep: (episodes.append(ep), add(ep))[1])
+    monkeypatch.setattr(trainer.learner, "act", lambda obs: scripted_action(obs, True))  # successes for the GER
+    trainer.train(8)
+    trainer.close()
+    assert sum(ep.success for ep in episodes) >= 2, "the scripted policy should grasp at least twice in 8 episodes"
+
+    config_file = tmp_path / "run.yaml"
+    _config(tmp_path, **overrides).save(config_file)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(domain_id=new_domain_id(), signal_handler_options=SignalHandlerOptions.NO,
+               args=["x", "--ros-args", "-p", f"config:={config_file}", "-p", f"out:={tmp_path / 'node'}"])
+    try:
+        node = LearnerNode()
+        for seq, ep in enumerate(episodes):
+            ep.actor_id, ep.seq, ep.session = "arm0", seq, "ab"
+            node._on_episode(episode_msg(ep))  # the subscription callback: decode, validate, store
+        node_learner = node.learner
+        trained = Trainer(_config(tmp_path, **overrides), tmp_path / "trainer", resume=True, progress=False).learner
+        assert node_learner.episode == trained.episode == len(episodes)
+        assert node_learner.env_steps == trained.env_steps == sum(len(ep) for ep in episodes)
+        assert node_learner.updates == trained.updates == 0
+        mine, theirs = trained.buffer.as_dict(), node_learner.buffer.as_dict()
+        assert mine.keys() == theirs.keys()
+        for key in mine:
+            np.testing.assert_array_equal(mine[key], theirs[key], err_msg=key)
+        np.testing.assert_array_equal(trained.buffer.priorities, node_learner.buffer.priorities)
+        assert trained.ger.state_dict() == node_learner.ger.state_dict() and trained.ger.pooled is not None
+        assert _rows(tmp_path / "trainer") == _rows(tmp_path / "node")
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -59,7 +59,7 @@ def write_config(path: Path, episodes: int, batch_size: int, warmup: int, seed: 
     """config/ddpg.yaml with the benchmark's learner settings (validated by kuka_rl.config)."""
     from kuka_rl.config import load_config
 
-    data = yaml.safe_load(CONFIG.read_text())
+    data = load_config(CONFIG).to_dict()  # the method file on config/base.yaml, every key written out
     data["learner_node"]["ros__parameters"].update({
         "episodes": episodes, "batch_size": batch_size, "warmup_steps": warmup, "updates_per_step": 1.0,
         "replay": "uniform", "tensorboard": False, "checkpoint_every": 10 * episodes + 1000, "seed": seed,

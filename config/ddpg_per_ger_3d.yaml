@@ -1,47 +1,17 @@
 # ddpg_per_ger_3d: DDPG + PER + 3-D GER, height hack off (report §7)
-# ROS 2 params file; also read by `kuka_rl train --config config/ddpg_per_ger_3d.yaml`.
-# Keys, types, defaults and their sources: kuka_rl/config.py. per_error_bound 0 = auto (1.0; 2.0 with GER).
+# On config/base.yaml (the shared settings); `kuka_rl train --config config/ddpg_per_ger_3d.yaml` reads both.
 # GER prior mode fits from burn_in_file's successes (report §4.4-4.5) when given; otherwise from
 # the first successful episodes as they arrive (fit once ger_min_successes are in).
 sim_node:
   ros__parameters:
     height_hack: false
-    action_type: continuous
-    objects: default
-    num_objects: 1
-    include_object_yaw: false
-actor_node:
-  ros__parameters:
-    explore: true
-    sim_timeout_s: 5.0
 learner_node:
   ros__parameters:
     method: ddpg_per_ger_3d
     agent: ddpg
     agent_params:
-      hidden_sizes:
-      - 400
-      - 300
-      noise: gaussian
+      noise: gaussian  # report §3: pi(s) + N(0, 1)
       noise_sigma: 1.0
-    seed: 0
-    episodes: 50000
-    batch_size: 64
-    buffer_capacity: 100000
-    warmup_steps: 1000
-    updates_per_step: 1.0
     replay: per
-    per_scheme: report
-    per_alpha: 0.4
-    per_error_bound: 0.0
-    her: false
-    her_strategy: final
-    her_k: 4
     ger_mode: prior
     ger_dim: 3
-    ger_min_successes: 5
-    ger_refit_every: 100
-    burn_in_file: ''
-    burn_in_transitions: 10000
-    checkpoint_every: 1000
-    tensorboard: true

@@ -1,45 +1,11 @@
 # ddpg_per_ger_scratch: DDPG + PER + GER refit from scratch every N episodes (report §7)
-# ROS 2 params file; also read by `kuka_rl train --config config/ddpg_per_ger_scratch.yaml`.
-# Keys, types, defaults and their sources: kuka_rl/config.py. per_error_bound 0 = auto (1.0; 2.0 with GER).
-sim_node:
-  ros__parameters:
-    height_hack: true
-    action_type: continuous
-    objects: default
-    num_objects: 1
-    include_object_yaw: false
-actor_node:
-  ros__parameters:
-    explore: true
-    sim_timeout_s: 5.0
+# On config/base.yaml (the shared settings); `kuka_rl train --config config/ddpg_per_ger_scratch.yaml` reads both.
 learner_node:
   ros__parameters:
     method: ddpg_per_ger_scratch
     agent: ddpg
     agent_params:
-      hidden_sizes:
-      - 400
-      - 300
-      noise: gaussian
+      noise: gaussian  # report §3: pi(s) + N(0, 1)
       noise_sigma: 1.0
-    seed: 0
-    episodes: 50000
-    batch_size: 64
-    buffer_capacity: 100000
-    warmup_steps: 1000
-    updates_per_step: 1.0
     replay: per
-    per_scheme: report
-    per_alpha: 0.4
-    per_error_bound: 0.0
-    her: false
-    her_strategy: final
-    her_k: 4
     ger_mode: from_scratch
-    ger_dim: 2
-    ger_min_successes: 5
-    ger_refit_every: 100
-    burn_in_file: ''
-    burn_in_transitions: 10000
-    checkpoint_every: 1000
-    tensorboard: true

@@ -1,6 +1,6 @@
-"""Run configuration: one YAML file per method, in ROS 2 params format, read by the trainer and the nodes.
+"""Run configuration: one typed schema for every key, read from ROS 2 params files by the trainer and the nodes.
 
-File layout (``ros2 run ... --ros-args --params-file config/ddpg.yaml`` reads the same file)::
+A run is three node sections (``kuka_rl train --config`` and ``--ros-args --params-file`` read the same files)::
 
     sim_node:
       ros__parameters: {height_hack: true, action_type: continuous, objects: default, ...}   # SimConfig
@@ -12,12 +12,19 @@ File layout (``ros2 run ... --ros-args --params-file config/ddpg.yaml`` reads th
         agent: ddpg
         agent_params: {hidden_sizes: [400, 300], noise_sigma: 1.0}   # -> kuka_rl.agents.make_config
         replay: per
-        ...
 
-Every key has a typed default (the dataclasses below; the comment gives its source). ``load_config``
-rejects, before any training starts, with a ``ValueError`` naming the key: unknown sections or keys,
-wrong types, unknown method/agent/mode names, out-of-range values and inconsistent combinations
-(e.g. a discrete agent with continuous actions, a 2-D GER without the height hack).
+Layers: ``config/base.yaml`` holds what every method shares and ``config/<method>.yaml`` only what the
+method changes. A file is read on top of the ``base.yaml`` beside it (``config_layers``), which is on top
+of the schema defaults; mappings merge key by key, as ROS 2 merges ``--params-file base.yaml
+--params-file <method>.yaml``, so the nodes and the trainer see the same values.
+
+The schema (``SimConfig``, ``ActorConfig``, ``LearnerConfig``; ``NODE_PARAMS`` for each node's own
+parameters, which no run file holds) states each key's type, range or allowed values, default and
+description once; ``kuka_rl.ros.params`` generates the nodes' typed ROS parameter descriptors from it.
+Types are strict (an int is not a bool, a float accepts an int). ``load_config`` and
+``config_from_dict`` reject, before anything runs, with a ``ValueError`` naming the dotted key: unknown
+sections or keys, wrong types, values out of range and inconsistent combinations (a discrete agent with
+continuous actions, a 2-D GER without the height hack, ...).
 """
 
 from __future__ import annotations
@@ -25,13 +32,22 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator, model_validator
+from pydantic_core import PydanticCustomError
+
+from kuka_rl.rewards.ger import (
+    DEFAULT_MIN_SIGMA,
+    DEFAULT_MIN_SUCCESSES,
+    DEFAULT_REFIT_EVERY,
+    MODES,
+    error_bound,
+)
 
 METHODS: dict[str, str] = {
     "ddqn": "Double DQN, discrete actions (report §2, baseline)",
@@ -49,81 +65,194 @@ METHODS: dict[str, str] = {
 }
 AGENT_NAMES = ("ddqn", "ddpg", "td3", "sac")
 DISCRETE_AGENTS = ("ddqn",)
-GER_MODES = ("none", "prior", "from_scratch", "potential")
+GER_MODES = ("none", *MODES)
+#: Each PER scheme's own priority exponent: report §4.2 and Schaul et al. 2016 (proportional variant).
+PER_SCHEME_ALPHA = {"report": 0.4, "schaul": 0.6}
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+BASE_FILE = "base.yaml"
 
 
-@dataclasses.dataclass
-class SimConfig:
+# ------------------------------------------------------------------------------------------ the schema
+
+
+class Section(BaseModel):
+    """Strict, closed: an unknown key or a value of the wrong type is an error, never ignored."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, validate_assignment=True)
+
+
+class SimConfig(Section):
     """``sim_node``: the environment (``kuka_rl.envs.KukaGraspEnv``)."""
 
-    height_hack: bool = True  # report §5 ("we kept height-hack open")
-    action_type: str = "continuous"  # "discrete" for DDQN (report §2)
-    objects: str = "default"  # "default" (10 fixed objects), "train" or "test" split (DESIGN.md)
-    num_objects: int = 1  # objects in the tray per episode (stock env default is 5; report Fig. 2 is per object)
-    include_object_yaw: bool = False  # the report's features lacked it (DESIGN.md)
+    height_hack: bool = Field(True, description="the env lowers the gripper one step per action on its own (the "
+                              "stock env's height hack; report §5 kept it on); off: the agent controls dz (report §7)")
+    action_type: Literal["continuous", "discrete"] = Field(
+        "continuous", description="'discrete' (the stock env's action table) for DDQN (report §2); sim_node itself "
+        "always steps continuous actions, a discrete actor sends the equivalent vector")
+    objects: Literal["default", "train", "test"] = Field(
+        "default", description="'default' (10 fixed training objects: the report trains on a small set), 'train' or "
+        "'test' (the stock env's split: object folders ending in 0 are held out)")
+    num_objects: int = Field(1, ge=1, description="objects in the tray per episode (the stock env drops 5; "
+                             "the report's Fig. 2 is per object)")
+    include_object_yaw: bool = Field(False, description="add the object's yaw relative to the gripper to the "
+                                     "features (beyond the report: its §2 finds nothing indicated the rotation)")
+    physics: Literal["exact", "fast"] = Field(
+        "exact", description="'exact': the stock env's physics, bit for bit; 'fast': a cheaper training profile "
+        "(kuka_rl/envs/physics.py); evaluate under 'exact'")
 
 
-@dataclasses.dataclass
-class ActorConfig:
+class ActorConfig(Section):
     """``actor_node``: acting."""
 
-    explore: bool = True  # exploration noise / epsilon during training episodes
-    sim_timeout_s: float = 5.0  # actor_node: give up on a silent sim after this long (DESIGN.md)
+    explore: bool = Field(True, description="exploration noise / epsilon during training episodes")
+    sim_timeout_s: float = Field(5.0, gt=0, description="give up on a silent sim after this long (s) and drop the "
+                                 "unfinished episode (ours)")
 
 
-@dataclasses.dataclass
-class LearnerConfig:
+class LearnerConfig(Section):
     """``learner_node`` and the in-process trainer: algorithm, replay, shaping, schedule."""
 
-    method: str = "ddpg"  # label, one of METHODS
-    agent: str = "ddpg"  # one of AGENT_NAMES
-    agent_params: dict[str, Any] = dataclasses.field(default_factory=dict)  # agent config overrides
-    seed: int = 0
-    episodes: int = 50_000  # report §4.1, Fig. 1/3
-    batch_size: int = 64  # not in the report; SB3 DDPG uses 256, CleanRL 256; small keeps CPU cost low
-    buffer_capacity: int = 100_000  # not in the report; CleanRL uses 1e6
-    warmup_steps: int = 1_000  # random-action steps before learning (SB3 learning_starts); 0 with burn-in
-    updates_per_step: float = 1.0  # gradient steps per env step (update-to-data ratio)
-    replay: str = "uniform"  # "uniform" or "per"
-    per_scheme: str = "report"  # "report" (§4.2) or "schaul" (Schaul et al. 2016)
-    per_alpha: float = 0.4  # report §4.2
-    per_error_bound: float = 0.0  # 0 = auto: 1.0, 2.0 with additive GER (report §4.2, §4.5)
-    her: bool = False
-    her_strategy: str = "final"  # report §4.3; "future" (Andrychowicz et al. 2017)
-    her_k: int = 4  # "future" only (Andrychowicz et al. 2017)
-    her_only_failed: bool = True  # report §4.3: relabel only zero-reward episodes
-    her_tolerance: float = 0.01  # metres
-    ger_mode: str = "none"  # "none", "prior" (report §4.5), "from_scratch", "potential" (report §7)
-    ger_dim: int = 2  # 2 with the height hack (report §4.5), 3 without (report §7)
-    ger_min_successes: int = 5  # kuka_rl.rewards.DEFAULT_MIN_SUCCESSES
-    ger_refit_every: int = 100  # from_scratch: the report's N (kuka_rl.rewards.DEFAULT_REFIT_EVERY)
-    # from_scratch: random burn-in until every object has a success (report §7), at most this many episodes
-    ger_burn_in_max_episodes: int = 2_000
-    burn_in_file: str = ""  # replay buffer saved by `kuka_rl burn-in` (report §4.4); "" = none
-    burn_in_transitions: int = 10_000  # report §4.4
-    checkpoint_every: int = 1_000  # episodes
-    torch_threads: int = 1  # torch intra-op threads for learning (the SB3 comparisons use 1 as well)
-    tensorboard: bool = True
+    method: Literal[tuple(METHODS)] = Field("ddpg", description="run label: the method (config/<method>.yaml)")
+    agent: Literal[AGENT_NAMES] = Field("ddpg", description="'ddqn' (discrete actions), 'ddpg', 'td3' or 'sac'")
+    agent_params: dict[str, Any] = Field(
+        default_factory=dict, description="agent hyperparameters overriding its defaults (the agent's Config "
+        "dataclass in kuka_rl/agents/<agent>.py); validated against that dataclass")
+    seed: int = Field(0, ge=0, description="run seed: networks, replay sampling and the episodes' env seeds")
+    episodes: int = Field(50_000, ge=1, description="training episodes (report §4.1, Fig. 1/3)")
+    batch_size: int = Field(64, ge=1, description="minibatch size (not in the report; SB3 DDPG and CleanRL use "
+                            "256; 64 keeps the CPU cost low)")
+    buffer_capacity: int = Field(100_000, ge=1, description="replay capacity in transitions (not in the report; "
+                                 "CleanRL uses 1e6)")
+    warmup_steps: int = Field(1_000, ge=0, description="random-action env steps before learning (SB3 "
+                              "learning_starts); 0 with a burn-in file")
+    updates_per_step: float = Field(1.0, ge=0, description="gradient steps per env step (update-to-data ratio; "
+                                    "SB3 DDPG: 1)")
+    replay: Literal["uniform", "per"] = Field("uniform", description="'uniform' or 'per' (prioritized, report §4.2)")
+    per_scheme: Literal[tuple(PER_SCHEME_ALPHA)] = Field(
+        "report", description="'report' (§4.2: new transitions at priority 1, no importance weights) or 'schaul' "
+        "(Schaul et al. 2016: new at the max priority, importance weights with beta annealed 0.4 -> 1)")
+    per_alpha: float = Field(0.0, ge=0, le=1, description="priority exponent; 0 = the scheme's own: 0.4 (report "
+                             "§4.2) or 0.6 (Schaul et al. 2016)")
+    per_error_bound: float = Field(0.0, ge=0, description="priority cap; 0 = auto: 1.0, 2.0 with additive GER "
+                                   "(report §4.2, §4.5)", json_schema_extra={"constraints": "0 (auto) or >= 0.01"})
+    her: bool = Field(False, description="hindsight experience replay (report §4.3)")
+    her_strategy: Literal["final", "future"] = Field("final", description="'final' (report §4.3) or 'future' "
+                                                     "(Andrychowicz et al. 2017)")
+    her_k: int = Field(4, ge=1, description="'future' only: relabelled goals per transition (Andrychowicz et al. "
+                       "2017)")
+    her_only_failed: bool = Field(True, description="relabel only zero-reward episodes (report §4.3)")
+    her_tolerance: float = Field(0.01, ge=0, description="distance (m) at which an achieved goal counts as "
+                                 "reached (ours)")
+    ger_mode: Literal[GER_MODES] = Field("none", description="Gaussian extrinsic reward: 'none', 'prior' (report "
+                                         "§4.5), 'from_scratch' or 'potential' (report §7; Ng et al. 1999)")
+    ger_dim: int = Field(2, ge=2, le=3, description="GER dimensions: 2 (x, y) with the height hack (report §4.5), "
+                         "3 (x, y, z) without (report §7)",
+                         json_schema_extra={"constraints": "2 with sim_node.height_hack, 3 without, when GER is on"})
+    ger_min_successes: int = Field(DEFAULT_MIN_SUCCESSES, ge=2, description="successes an object needs for its own "
+                                   "Gaussian; below it uses the pooled fit (ours)")
+    ger_refit_every: int = Field(DEFAULT_REFIT_EVERY, ge=1, description="'from_scratch': episodes between refits "
+                                 "(the report's N, §7, is unspecified; ours)")
+    ger_burn_in_max_episodes: int = Field(2_000, ge=0, description="'from_scratch': random burn-in until every "
+                                          "object has a success (report §7), at most this many episodes (ours)")
+    ger_min_sigma: float = Field(DEFAULT_MIN_SIGMA, gt=0, description="floor (m) on each fitted standard deviation: "
+                                 "keeps R_g finite and not a spike (ours)")
+    burn_in_file: str = Field("", description="replay buffer saved by `kuka_rl burn-in` (report §4.4); '' = none",
+                              json_schema_extra={"constraints": "an existing file, or ''"})
+    burn_in_transitions: int = Field(10_000, ge=1, description="transitions taken from the burn-in file (report "
+                                     "§4.4)")
+    checkpoint_every: int = Field(1_000, ge=1, description="episodes between checkpoints")
+    torch_threads: int = Field(1, ge=1, description="torch intra-op threads for learning (the SB3 comparisons "
+                               "use 1 as well)")
+    tensorboard: bool = Field(True, description="write TensorBoard scalars to <out>/tb")
+
+    @field_validator("per_error_bound")
+    @classmethod
+    def _bound_is_auto_or_usable(cls, value: float) -> float:
+        if 0 < value < 0.01:  # below PER's epsilon floor (0.01, report §4.2) every priority would be the bound
+            raise PydanticCustomError("error_bound", "must be 0 (auto) or >= 0.01")
+        return value
+
+    @field_validator("burn_in_file")
+    @classmethod
+    def _burn_in_file_exists(cls, value: str) -> str:
+        if value and not Path(value).exists():
+            raise PydanticCustomError("missing_file", "names a file that does not exist")
+        return value
 
 
-SECTIONS: dict[str, type] = {"sim_node": SimConfig, "actor_node": ActorConfig, "learner_node": LearnerConfig}
+SECTIONS: dict[str, type[Section]] = {"sim_node": SimConfig, "actor_node": ActorConfig, "learner_node": LearnerConfig}
 
 
-@dataclasses.dataclass
-class Config:
-    """A whole run: the three node sections."""
+class SimNodeParams(Section):
+    """sim_node's own parameters (beside its section of the run)."""
 
-    sim: SimConfig = dataclasses.field(default_factory=SimConfig)
-    actor: ActorConfig = dataclasses.field(default_factory=ActorConfig)
-    learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
+    seed: int = Field(0, ge=0, description="episode seeds: episode k uses the env seed the in-process trainer uses")
+    joint_names: list[str] = Field(default_factory=list, description="names published in joint_states, one per "
+                                   "joint of the arm model (iiwa + gripper); [] = the model's own names")
+    publish_clock: bool = Field(True, description="publish sim time on /clock (global: one sim per graph should)")
+
+    @field_validator("joint_names")
+    @classmethod
+    def _names_not_empty(cls, names: list[str]) -> list[str]:
+        if not all(names):
+            raise PydanticCustomError("empty_name", "must not hold an empty name")
+        return names
+
+
+class ActorNodeParams(Section):
+    """actor_node's own parameters."""
+
+    actor_id: str = Field("", pattern=r"^([A-Za-z0-9_./-]{1,64})?$", description="id in episode messages; '' = "
+                          "the namespace (arm0; 'actor' at the root)")
+    seed: int = Field(-1, ge=-1, description="exploration seed; -1 = derived from learner_node.seed and actor_id")
+    episodes: int = Field(0, ge=0, description="stop acting after this many episodes (0 = no limit)")
+    status_period_s: float = Field(1.0, gt=0, description="period of actor_status (s)")
+
+
+class LearnerNodeParams(Section):
+    """learner_node's own parameters."""
+
+    out: str = Field("runs/learner", min_length=1, description="run directory: checkpoint/, progress.csv, "
+                     "summary.json")
+    resume: bool = Field(False, description="continue from <out>/checkpoint")
+    weights_every: int = Field(50, ge=1, description="publish policy weights every K gradient updates")
+    metrics_period_s: float = Field(1.0, gt=0, description="period of /learner/metrics (s)")
+
+
+NodeParams = SimNodeParams | ActorNodeParams | LearnerNodeParams
+NODE_PARAMS: dict[str, type[Section]] = {
+    "sim_node": SimNodeParams, "actor_node": ActorNodeParams, "learner_node": LearnerNodeParams,
+}
+
+
+class Config(BaseModel):
+    """A whole run: the three node sections, checked for consistency across them."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, validate_by_name=True, validate_by_alias=True)
+
+    sim: SimConfig = Field(default_factory=SimConfig, alias="sim_node")
+    actor: ActorConfig = Field(default_factory=ActorConfig, alias="actor_node")
+    learner: LearnerConfig = Field(default_factory=LearnerConfig, alias="learner_node")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Config:
+        s, lr = self.sim, self.learner
+        if (lr.agent in DISCRETE_AGENTS) != self.discrete:
+            _inconsistent("sim_node.action_type", f"{s.action_type!r} does not fit agent {lr.agent!r}")
+        _check_agent_params(lr.agent, lr.agent_params)
+        if self.ger_enabled and lr.ger_dim != (2 if s.height_hack else 3):
+            _inconsistent("learner_node.ger_dim", f"must be {2 if s.height_hack else 3} with sim_node.height_hack="
+                          f"{s.height_hack} (report §4.5, §7)")
+        if lr.her and self.ger_enabled:
+            _inconsistent("learner_node.her", "cannot be combined with learner_node.ger_mode (HER changes the "
+                          "observation the GER reads)")
+        return self
 
     def to_dict(self) -> dict[str, Any]:
         """The ROS params layout (what ``load_config`` reads), JSON/YAML-safe."""
-        return {
-            "sim_node": {"ros__parameters": dataclasses.asdict(self.sim)},
-            "actor_node": {"ros__parameters": dataclasses.asdict(self.actor)},
-            "learner_node": {"ros__parameters": copy.deepcopy(dataclasses.asdict(self.learner))},
-        }
+        return {section: {"ros__parameters": copy.deepcopy(getattr(self, name).model_dump())}
+                for section, name in _FIELD_OF.items()}
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
@@ -139,18 +268,40 @@ class Config:
         return self.learner.ger_mode != "none"
 
     @property
+    def per_alpha(self) -> float:
+        """The PER exponent the buffer uses: the key's value, or the scheme's own when it is 0."""
+        return self.learner.per_alpha or PER_SCHEME_ALPHA[self.learner.per_scheme]
+
+    @property
     def per_error_bound(self) -> float:
+        """The PER priority cap: the key's value, or ``kuka_rl.rewards.error_bound`` of the GER mode when 0."""
         if self.learner.per_error_bound > 0:
             return self.learner.per_error_bound
-        return 2.0 if self.learner.ger_mode in ("prior", "from_scratch") else 1.0
+        return error_bound(self.learner.ger_mode if self.ger_enabled else None)
+
+
+_FIELD_OF = {"sim_node": "sim", "actor_node": "actor", "learner_node": "learner"}
+
+
+def _inconsistent(key: str, message: str) -> None:
+    raise PydanticCustomError("inconsistent", "{key} {message}", {"key": key, "message": message})
 
 
 # ------------------------------------------------------------------------------------------ loading
 
 
-def load_config(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Config:
-    """Reads and validates a config file; ``overrides`` maps dotted keys
-    (``"learner_node.batch_size"``, ``"learner_node.agent_params.hidden_sizes"``) to values."""
+def config_layers(path: str | Path) -> list[Path]:
+    """The files a params file stands for, in merge order: the ``base.yaml`` beside it (when there is one
+    and it is not that file), then the file. ROS gets the same list as repeated ``--params-file``."""
+    path = Path(path)
+    base = path.parent / BASE_FILE
+    if path.name != BASE_FILE and base.is_file():
+        return [base, path]
+    return [path]
+
+
+def read_params_file(path: str | Path) -> dict[str, Any]:
+    """One params file as a mapping ({} when empty); a ValueError names the file when it cannot be read."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config file {str(path)!r} does not exist")
@@ -158,7 +309,29 @@ def load_config(path: str | Path, overrides: Mapping[str, Any] | None = None) ->
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
         raise ValueError(f"config file {str(path)!r} is not valid YAML: {error}") from None
-    return config_from_dict(data if data is not None else {}, overrides, source=str(path))
+    if data is not None and not isinstance(data, Mapping):
+        raise ValueError(f"config file {str(path)!r}: top level must be a mapping of node names, "
+                         f"got {type(data).__name__}")
+    return dict(data or {})
+
+
+def merge_layers(*layers: Mapping[str, Any]) -> dict[str, Any]:
+    """Later layers win key by key; nested mappings merge (as ROS merges several params files), lists do not."""
+    out: dict[str, Any] = {}
+    for layer in layers:
+        for key, value in layer.items():
+            if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+                out[key] = merge_layers(out[key], value)
+            else:
+                out[key] = copy.deepcopy(dict(value) if isinstance(value, Mapping) else value)
+    return out
+
+
+def load_config(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Config:
+    """Reads and validates a config file on its layers (``config_layers``); ``overrides`` maps dotted keys
+    (``"learner_node.batch_size"``, ``"learner_node.agent_params.hidden_sizes"``) to values."""
+    data = merge_layers(*(read_params_file(layer) for layer in config_layers(path)))
+    return config_from_dict(data, overrides, source=str(path))
 
 
 def config_from_dict(
@@ -173,18 +346,27 @@ def config_from_dict(
     unknown = sorted(set(data) - set(SECTIONS))
     if unknown:
         raise ValueError(f"{source}: unknown section {unknown[0]!r}; valid: {', '.join(SECTIONS)}")
-    built: dict[str, Any] = {}
-    for section, cls in SECTIONS.items():
-        node = data.get(section, {}) or {}
+    sections: dict[str, Any] = {}
+    for section in SECTIONS:
+        node = data.get(section) or {}
         if not isinstance(node, Mapping) or set(node) - {"ros__parameters"}:
             raise ValueError(f"{source}: section {section!r} must hold only 'ros__parameters'")
-        params = node.get("ros__parameters", {}) or {}
+        params = node.get("ros__parameters") or {}
         if not isinstance(params, Mapping):
             raise ValueError(f"{source}: {section}.ros__parameters must be a mapping")
-        built[section] = _build_section(cls, section, params, source)
-    config = Config(sim=built["sim_node"], actor=built["actor_node"], learner=built["learner_node"])
-    validate(config, source)
-    return config
+        sections[section] = dict(params)
+    try:
+        return Config.model_validate(sections)
+    except ValidationError as error:
+        raise ValueError(describe_errors(error, source)) from None
+
+
+def validate_node_params(section: str, values: Mapping[str, Any], source: str = "parameters") -> NodeParams:
+    """A node's own parameters (``NODE_PARAMS[section]``), with the same messages as the run keys."""
+    try:
+        return NODE_PARAMS[section].model_validate(dict(values))
+    except ValidationError as error:
+        raise ValueError(describe_errors(error, source, prefix=section)) from None
 
 
 def _apply_override(data: dict[str, Any], dotted: str, value: Any) -> None:
@@ -202,140 +384,88 @@ def _apply_override(data: dict[str, Any], dotted: str, value: Any) -> None:
     target[parts[-1]] = value
 
 
-def _build_section(cls: type, section: str, params: Mapping[str, Any], source: str) -> Any:
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    hints = typing.get_type_hints(cls)
-    values = {}
-    for key, value in params.items():
-        name = f"{section}.{key}"
-        if key not in fields:
-            raise ValueError(f"{source}: unknown key {name!r}; valid: {', '.join(fields)}")
-        values[key] = _check_type(name, value, hints[key], source)
-    return cls(**values)
+_TYPE_WORDS = {"int": "an integer", "float": "a number", "bool": "true or false", "string": "a string",
+               "dict": "a mapping", "list": "a list", "finite_number": "finite"}
 
 
-def _check_type(name: str, value: Any, hint: Any, source: str) -> Any:
-    """int for int (not bool), int or float for float, bool for bool, str for str, mapping for dict."""
-    origin = typing.get_origin(hint)
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(hint)
-        if value is None and type(None) in args:
-            return None
-        hint = next(a for a in args if a is not type(None))
-        origin = typing.get_origin(hint)
-    if hint is bool:
-        ok = isinstance(value, bool)
-    elif hint is int:
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif hint is float:
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
-        value = float(value) if ok else value
-    elif hint is str:
-        ok = isinstance(value, str)
-    elif origin is dict or hint is dict:
-        ok = isinstance(value, Mapping)
-        value = dict(value) if ok else value
-    else:  # pragma: no cover - schema uses only the types above
-        ok = True
-    if not ok:
-        expected = getattr(hint, "__name__", str(hint))
-        raise ValueError(f"{source}: key {name!r} must be of type {expected}, got {value!r}")
-    return value
+def describe_errors(error: ValidationError, source: str, prefix: str | None = None) -> str:
+    """pydantic's errors as ``source: learner_node.batch_size must be >= 1, got 0`` (one per key, '; ')."""
+    lines = []
+    for item in error.errors():
+        ctx = item.get("ctx") or {}
+        if item["type"] == "inconsistent":
+            lines.append(f"{ctx['key']} {ctx['message']}")
+            continue
+        loc = [str(p) for p in item["loc"]]
+        key = ".".join([prefix, *loc] if prefix else loc)
+        lines.append(f"{key} {_explain(item, key, prefix)}")
+    return f"{source}: {'; '.join(lines)}"
 
 
-def _require(ok: bool, source: str, key: str, message: str) -> None:
-    if not ok:
-        raise ValueError(f"{source}: key {key!r} {message}")
+def _explain(item: Any, key: str, prefix: str | None) -> str:
+    kind, ctx, got = item["type"], item.get("ctx") or {}, f", got {item['input']!r}"
+    if kind == "extra_forbidden":
+        section = key.rsplit(".", 1)[0]
+        if "." not in key:
+            return f"is an unknown section; valid: {', '.join(SECTIONS)}"
+        model = NODE_PARAMS[prefix] if prefix else SECTIONS.get(section)
+        return "is an unknown key" + (f"; valid: {', '.join(model.model_fields)}" if model else "")
+    bounds = {"greater_than_equal": (">=", "ge"), "greater_than": (">", "gt"), "less_than_equal": ("<=", "le"),
+              "less_than": ("<", "lt")}
+    if kind in bounds:
+        op, name = bounds[kind]
+        return f"must be {op} {ctx[name]}{got}"
+    if kind == "literal_error":
+        return f"must be one of {ctx['expected']}{got}"
+    if kind == "string_pattern_mismatch":
+        return f"must match {ctx['pattern']}{got}"
+    word = _TYPE_WORDS.get(kind.removesuffix("_type"))
+    if word:
+        return f"must be {word}{got}"
+    return f"{item['msg']}{got}"
 
 
-def validate(config: Config, source: str = "config") -> None:
-    """Range and consistency checks; raises ValueError naming the offending key."""
-    s, a, lr = config.sim, config.actor, config.learner
-    _require(s.action_type in ("continuous", "discrete"), source, "sim_node.action_type",
-             f"must be 'continuous' or 'discrete', got {s.action_type!r}")
-    _require(s.num_objects >= 1, source, "sim_node.num_objects", f"must be >= 1, got {s.num_objects}")
-    from kuka_rl.envs import resolve_object_ids
-
-    try:
-        resolve_object_ids(s.objects)
-    except ValueError as error:
-        raise ValueError(f"{source}: key 'sim_node.objects': {error}") from None
-    _require(a.sim_timeout_s > 0, source, "actor_node.sim_timeout_s", f"must be > 0, got {a.sim_timeout_s}")
-
-    _require(lr.method in METHODS, source, "learner_node.method",
-             f"names an unknown method {lr.method!r}; valid: {', '.join(METHODS)}")
-    _require(lr.agent in AGENT_NAMES, source, "learner_node.agent",
-             f"names an unknown agent {lr.agent!r}; valid: {', '.join(AGENT_NAMES)}")
-    discrete_agent = lr.agent in DISCRETE_AGENTS
-    _require(discrete_agent == config.discrete, source, "sim_node.action_type",
-             f"{s.action_type!r} does not fit agent {lr.agent!r}")
-    _check_agent_params(lr.agent, lr.agent_params, source)
-    for key in ("episodes", "batch_size", "buffer_capacity", "her_k", "ger_refit_every", "checkpoint_every",
-                "burn_in_transitions"):
-        _require(getattr(lr, key) >= 1, source, f"learner_node.{key}", f"must be >= 1, got {getattr(lr, key)}")
-    _require(lr.warmup_steps >= 0, source, "learner_node.warmup_steps", f"must be >= 0, got {lr.warmup_steps}")
-    _require(math.isfinite(lr.updates_per_step) and lr.updates_per_step >= 0, source,
-             "learner_node.updates_per_step", f"must be finite and >= 0, got {lr.updates_per_step}")
-    _require(lr.replay in ("uniform", "per"), source, "learner_node.replay",
-             f"must be 'uniform' or 'per', got {lr.replay!r}")
-    _require(lr.per_scheme in ("report", "schaul"), source, "learner_node.per_scheme",
-             f"must be 'report' or 'schaul', got {lr.per_scheme!r}")
-    _require(0.0 <= lr.per_alpha <= 1.0, source, "learner_node.per_alpha", f"must lie in [0, 1], got {lr.per_alpha}")
-    _require(lr.per_error_bound == 0.0 or lr.per_error_bound >= 0.01, source, "learner_node.per_error_bound",
-             f"must be 0 (auto) or >= 0.01, got {lr.per_error_bound}")
-    _require(lr.her_strategy in ("final", "future"), source, "learner_node.her_strategy",
-             f"must be 'final' or 'future', got {lr.her_strategy!r}")
-    _require(lr.her_tolerance >= 0, source, "learner_node.her_tolerance", f"must be >= 0, got {lr.her_tolerance}")
-    _require(lr.ger_mode in GER_MODES, source, "learner_node.ger_mode",
-             f"names an unknown GER mode {lr.ger_mode!r}; valid: {', '.join(GER_MODES)}")
-    _require(lr.ger_dim in (2, 3), source, "learner_node.ger_dim", f"must be 2 or 3, got {lr.ger_dim}")
-    if config.ger_enabled:
-        want = 2 if s.height_hack else 3
-        _require(lr.ger_dim == want, source, "learner_node.ger_dim",
-                 f"must be {want} with sim_node.height_hack={s.height_hack} (report §4.5, §7)")
-    _require(lr.ger_min_successes >= 2, source, "learner_node.ger_min_successes",
-             f"must be >= 2, got {lr.ger_min_successes}")
-    _require(lr.torch_threads >= 1, source, "learner_node.torch_threads", f"must be >= 1, got {lr.torch_threads}")
-    _require(lr.ger_burn_in_max_episodes >= 0, source, "learner_node.ger_burn_in_max_episodes",
-             f"must be >= 0, got {lr.ger_burn_in_max_episodes}")
-    _require(not (lr.her and config.ger_enabled), source, "learner_node.her",
-             "cannot be combined with learner_node.ger_mode (HER changes the observation the GER reads)")
-    if lr.burn_in_file:
-        _require(Path(lr.burn_in_file).exists(), source, "learner_node.burn_in_file",
-                 f"names a file that does not exist: {lr.burn_in_file!r}")
+# ------------------------------------------------------------------------------------------ agent hyperparameters
 
 
-def _check_agent_params(agent: str, params: Mapping[str, Any], source: str) -> None:
-    from kuka_rl.agents import AGENTS
+def _check_agent_params(agent: str, params: Mapping[str, Any]) -> None:
+    """Each ``agent_params`` entry against the agent's Config dataclass: name, type, and the ranges the
+    names imply (learning rates and sigmas > 0, gamma and tau in [0, 1])."""
+    from kuka_rl.agents import AGENTS, make_config
 
     cls = AGENTS[agent].Config
-    fields = {f.name: f for f in dataclasses.fields(cls)}
     hints = typing.get_type_hints(cls)
     for key, value in params.items():
         name = f"learner_node.agent_params.{key}"
-        _require(key in fields, source, name, f"is not a {agent} hyperparameter; valid: {', '.join(fields)}")
-        hint = hints[key]
-        if typing.get_origin(hint) is tuple:
-            ok = isinstance(value, list | tuple) and len(value) > 0 and all(
-                isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value
-            )
-            _require(ok, source, name, f"must be a non-empty list of positive integers, got {value!r}")
-        else:
-            _check_type(name, value, hint, source)
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            _require(math.isfinite(value), source, name, f"must be finite, got {value!r}")
-            if key.endswith(("_lr", "learning_rate", "sigma")) and key != "noise_sigma":
-                _require(value > 0, source, name, f"must be > 0, got {value!r}")
-            if key in ("gamma", "tau"):
-                _require(0.0 <= value <= 1.0, source, name, f"must lie in [0, 1], got {value!r}")
-            if key == "noise_sigma":
-                _require(value >= 0, source, name, f"must be >= 0, got {value!r}")
-    from kuka_rl.agents import make_config
-
+        if key not in hints:
+            valid = ", ".join(f.name for f in dataclasses.fields(cls))
+            _inconsistent(name, f"is not a {agent} hyperparameter; valid: {valid}")
+        _check_agent_value(name, key, value, hints[key])
     try:
         make_config(agent, **params)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"{source}: key 'learner_node.agent_params': {error}") from None
+        _inconsistent("learner_node.agent_params", f"is invalid: {error}")
+
+
+def _check_agent_value(name: str, key: str, value: Any, hint: Any) -> None:
+    if typing.get_origin(hint) is tuple:
+        if not (isinstance(value, list | tuple) and value and all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)):
+            _inconsistent(name, f"must be a non-empty list of positive integers, got {value!r}")
+        return
+    try:
+        TypeAdapter(hint).validate_python(value, strict=True)
+    except ValidationError:
+        _inconsistent(name, f"must be of type {getattr(hint, '__name__', str(hint))}, got {value!r}")
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            _inconsistent(name, f"must be finite, got {value!r}")
+        if key.endswith(("_lr", "learning_rate", "sigma")) and key != "noise_sigma" and not value > 0:
+            _inconsistent(name, f"must be > 0, got {value!r}")
+        if key in ("gamma", "tau") and not 0.0 <= value <= 1.0:
+            _inconsistent(name, f"must lie in [0, 1], got {value!r}")
+        if key == "noise_sigma" and value < 0:
+            _inconsistent(name, f"must be >= 0, got {value!r}")
 
 
 def agent_kwargs(config: Config) -> dict[str, Any]:
@@ -343,11 +473,8 @@ def agent_kwargs(config: Config) -> dict[str, Any]:
     return {k: tuple(v) if isinstance(v, list) else v for k, v in config.learner.agent_params.items()}
 
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
-
-
 def method_config_path(method: str) -> Path:
-    """``config/<method>.yaml`` in the source tree."""
+    """``config/<method>.yaml`` in the source tree (read on ``config/base.yaml``, see ``config_layers``)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
     return CONFIG_DIR / f"{method}.yaml"

@@ -1,8 +1,24 @@
 """Config files: every method loads; bad values fail before training with the key named."""
 
-import pytest
+import typing
 
-from kuka_rl.config import METHODS, Config, config_from_dict, load_config, method_config_path
+import numpy as np
+import pytest
+import yaml
+
+from kuka_rl.config import (
+    CONFIG_DIR,
+    METHODS,
+    NODE_PARAMS,
+    SECTIONS,
+    Config,
+    SimConfig,
+    config_from_dict,
+    config_layers,
+    load_config,
+    method_config_path,
+    validate_node_params,
+)
 
 
 @pytest.mark.parametrize("method", list(METHODS))
@@ -16,7 +32,7 @@ def test_report_defaults():
     ddpg = load_config(method_config_path("ddpg_per_ger"))
     assert ddpg.learner.agent_params["hidden_sizes"] == [400, 300]
     assert ddpg.learner.agent_params["noise_sigma"] == 1.0
-    assert ddpg.learner.per_alpha == 0.4 and ddpg.per_error_bound == 2.0
+    assert ddpg.per_alpha == 0.4 and ddpg.per_error_bound == 2.0
     assert ddpg.learner.burn_in_transitions == 10_000
     assert load_config(method_config_path("ddpg_per")).per_error_bound == 1.0
     assert load_config(method_config_path("ddpg_her")).learner.her_strategy == "final"
@@ -67,3 +83,185 @@ def test_missing_and_invalid_files(tmp_path):
     empty = tmp_path / "empty.yaml"
     empty.write_text("")
     assert load_config(empty) == Config()
+
+
+# ---------------------------------------------------------------------------- base + overlay layering
+
+# What the full method files held before they became config/base.yaml + overlays (commit 0ea181f). Every
+# file shared these values (and per_alpha 0.4, now the report scheme's own, checked below) ...
+FORMER_SHARED = {
+    "sim_node.objects": "default", "sim_node.num_objects": 1,
+    "actor_node.explore": True, "actor_node.sim_timeout_s": 5.0,
+    "learner_node.seed": 0, "learner_node.episodes": 50_000, "learner_node.batch_size": 64,
+    "learner_node.buffer_capacity": 100_000, "learner_node.warmup_steps": 1_000, "learner_node.updates_per_step": 1.0,
+    "learner_node.per_scheme": "report", "learner_node.per_error_bound": 0.0, "learner_node.her_strategy": "final",
+    "learner_node.her_k": 4, "learner_node.ger_min_successes": 5, "learner_node.ger_refit_every": 100,
+    "learner_node.burn_in_file": "", "learner_node.burn_in_transitions": 10_000,
+    "learner_node.checkpoint_every": 1_000, "learner_node.tensorboard": True,
+    # ... and these were absent from every file (schema defaults then and now):
+    "learner_node.her_only_failed": True, "learner_node.her_tolerance": 0.01,
+    "learner_node.ger_burn_in_max_episodes": 2_000, "learner_node.torch_threads": 1,
+}
+_HIDDEN = {"hidden_sizes": [400, 300]}
+_DDPG = {**_HIDDEN, "noise": "gaussian", "noise_sigma": 1.0}
+# ... and differed in: action_type, height_hack, include_object_yaw, agent, agent_params, replay, her, ger_mode, ger_dim
+FORMER_SPECIFIC = {
+    "ddqn": ("discrete", True, False, "ddqn", _HIDDEN, "uniform", False, "none", 2),
+    "ddqn_per": ("discrete", True, False, "ddqn", _HIDDEN, "per", False, "none", 2),
+    "ddpg": ("continuous", True, False, "ddpg", _DDPG, "uniform", False, "none", 2),
+    "ddpg_per": ("continuous", True, False, "ddpg", _DDPG, "per", False, "none", 2),
+    "ddpg_her": ("continuous", True, False, "ddpg", _DDPG, "uniform", True, "none", 2),
+    "ddpg_per_ger": ("continuous", True, False, "ddpg", _DDPG, "per", False, "prior", 2),
+    "td3": ("continuous", True, False, "td3", {**_HIDDEN, "noise_sigma": 0.1}, "uniform", False, "none", 2),
+    "sac": ("continuous", True, False, "sac", _HIDDEN, "uniform", False, "none", 2),
+    "ddpg_per_ger_scratch": ("continuous", True, False, "ddpg", _DDPG, "per", False, "from_scratch", 2),
+    "ddpg_per_ger_potential": ("continuous", True, False, "ddpg", _DDPG, "per", False, "potential", 2),
+    "ddpg_per_ger_yaw": ("continuous", True, True, "ddpg", _DDPG, "per", False, "prior", 2),
+    "ddpg_per_ger_3d": ("continuous", False, False, "ddpg", _DDPG, "per", False, "prior", 3),
+}
+
+
+def flat(config) -> dict:
+    return {f"{section}.{key}": value for section, node in config.to_dict().items()
+            for key, value in node["ros__parameters"].items()}
+
+
+def former_values(method: str) -> dict:
+    action, hack, yaw, agent, agent_params, replay, her, ger_mode, ger_dim = FORMER_SPECIFIC[method]
+    return {**FORMER_SHARED, "sim_node.action_type": action, "sim_node.height_hack": hack,
+            "sim_node.include_object_yaw": yaw, "learner_node.method": method, "learner_node.agent": agent,
+            "learner_node.agent_params": agent_params, "learner_node.replay": replay, "learner_node.her": her,
+            "learner_node.ger_mode": ger_mode, "learner_node.ger_dim": ger_dim}
+
+
+def test_former_table_covers_every_method():
+    assert set(FORMER_SPECIFIC) == set(METHODS)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_layered_method_file_gives_the_former_full_file(method):
+    config = load_config(method_config_path(method))
+    values = flat(config)
+    new_keys = {"sim_node.physics": "exact", "learner_node.ger_min_sigma": 1e-3, "learner_node.per_alpha": 0.0}
+    assert values == {**former_values(method), **new_keys}
+    assert config.per_alpha == 0.4  # the former files' explicit 0.4 is the report scheme's own
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_method_files_hold_only_what_differs_from_the_base(method):
+    base = yaml.safe_load((CONFIG_DIR / "base.yaml").read_text())
+    overlay = yaml.safe_load(method_config_path(method).read_text())
+    for section, node in overlay.items():
+        shared = base.get(section, {}).get("ros__parameters", {})
+        for key, value in node["ros__parameters"].items():
+            assert shared.get(key) != value, f"{method}: {section}.{key} repeats config/base.yaml"
+    assert config_layers(method_config_path(method)) == [CONFIG_DIR / "base.yaml", method_config_path(method)]
+
+
+def test_base_file_is_read_under_a_file_beside_it_and_merges_nested_keys(tmp_path):
+    (tmp_path / "base.yaml").write_text("learner_node:\n  ros__parameters:\n    batch_size: 16\n"
+                                        "    agent_params: {hidden_sizes: [8, 8]}\n")
+    overlay = tmp_path / "mine.yaml"
+    overlay.write_text("learner_node:\n  ros__parameters:\n    agent_params: {noise_sigma: 0.5}\n")
+    config = load_config(overlay)
+    assert config.learner.batch_size == 16
+    assert config.learner.agent_params == {"hidden_sizes": [8, 8], "noise_sigma": 0.5}
+    assert config_layers(tmp_path / "base.yaml") == [tmp_path / "base.yaml"]
+    alone = tmp_path / "elsewhere" / "mine.yaml"
+    alone.parent.mkdir()
+    alone.write_text(overlay.read_text())
+    assert load_config(alone).learner.batch_size == Config().learner.batch_size  # no base beside it
+
+
+# ---------------------------------------------------------------------------- scheme-dependent defaults
+
+
+def test_schaul_scheme_runs_with_its_own_alpha_and_beta_annealing():
+    from kuka_rl.training.learning import make_buffer
+
+    schaul = load_config(method_config_path("ddpg_per"), {"learner_node.per_scheme": "schaul"})
+    assert schaul.per_alpha == 0.6
+    buffer = make_buffer(schaul, 4, (3,), np.float32)
+    assert (buffer.scheme, buffer.alpha, buffer.beta0) == ("schaul", 0.6, 0.4)
+    buffer._num_samples = buffer.beta_steps  # the end of the schedule
+    assert buffer.beta == 1.0
+    report = make_buffer(load_config(method_config_path("ddpg_per")), 4, (3,), np.float32)
+    assert (report.scheme, report.alpha) == ("report", 0.4)
+    explicit = load_config(method_config_path("ddpg_per"), {"learner_node.per_scheme": "schaul",
+                                                            "learner_node.per_alpha": 0.5})
+    assert explicit.per_alpha == 0.5
+
+
+def test_ger_min_sigma_reaches_the_ger():
+    from kuka_rl.rewards import DEFAULT_MIN_SIGMA
+    from kuka_rl.training.learning import make_ger
+
+    assert make_ger(load_config(method_config_path("ddpg_per_ger"))).min_sigma == DEFAULT_MIN_SIGMA
+    wide = load_config(method_config_path("ddpg_per_ger_3d"), {"learner_node.ger_min_sigma": 0.05})
+    assert make_ger(wide).min_sigma == 0.05
+
+
+# ---------------------------------------------------------------------------- the schema itself
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ({"learner_node.batch_size": 0}, "learner_node.batch_size must be >= 1, got 0"),
+        ({"learner_node.her": 1}, "learner_node.her must be true or false, got 1"),
+        ({"learner_node.ger_min_sigma": 0.0}, "learner_node.ger_min_sigma must be > 0"),
+        ({"learner_node.per_error_bound": 0.001}, "learner_node.per_error_bound must be 0 (auto) or >= 0.01"),
+        ({"learner_node.updates_per_step": float("nan")}, "learner_node.updates_per_step must be finite"),
+        ({"sim_node.physics": "quick"}, "sim_node.physics must be one of 'exact' or 'fast', got 'quick'"),
+        ({"learner_node.batch_sise": 3}, "learner_node.batch_sise is an unknown key; valid: method, "),
+    ],
+)
+def test_messages_name_the_dotted_key(override, message):
+    with pytest.raises(ValueError) as error:
+        load_config(method_config_path("ddpg"), override)
+    assert message in str(error.value)
+
+
+def test_float_keys_take_ints_and_int_keys_refuse_bools_and_floats():
+    config = load_config(method_config_path("ddpg"), {"actor_node.sim_timeout_s": 3, "learner_node.per_alpha": 1})
+    assert config.actor.sim_timeout_s == 3.0 and isinstance(config.actor.sim_timeout_s, float)
+    for value in (True, 64.0):
+        with pytest.raises(ValueError, match="learner_node.batch_size must be an integer"):
+            load_config(method_config_path("ddpg"), {"learner_node.batch_size": value})
+
+
+def test_physics_key_defaults_to_exact_and_takes_fast():
+    assert load_config(method_config_path("ddpg")).sim.physics == "exact"
+    assert load_config(method_config_path("ddpg"), {"sim_node.physics": "fast"}).sim.physics == "fast"
+
+
+def test_allowed_object_sets_are_the_envs():
+    from kuka_rl.envs.objects import OBJECT_SETS
+
+    assert typing.get_args(SimConfig.model_fields["objects"].annotation) == OBJECT_SETS
+
+
+def test_node_params_validate_and_do_not_shadow_run_keys():
+    for section, model in NODE_PARAMS.items():
+        assert not set(model.model_fields) & set(SECTIONS[section].model_fields), section
+    actor = validate_node_params("actor_node", {"actor_id": "arm0", "status_period_s": 2})
+    assert (actor.actor_id, actor.seed, actor.episodes, actor.status_period_s) == ("arm0", -1, 0, 2.0)
+    learner = validate_node_params("learner_node", {})
+    assert (learner.out, learner.resume, learner.weights_every, learner.metrics_period_s) == (
+        "runs/learner", False, 50, 1.0)
+    for section, values, message in (
+            ("actor_node", {"actor_id": "a b"}, "actor_node.actor_id must match"),
+            ("actor_node", {"seed": -2}, "actor_node.seed must be >= -1, got -2"),
+            ("learner_node", {"weights_every": 0}, "learner_node.weights_every must be >= 1, got 0"),
+            ("sim_node", {"joint_names": ["J0", ""]}, "sim_node.joint_names must not hold an empty name"),
+            ("sim_node", {"sead": 1}, "sim_node.sead is an unknown key")):
+        with pytest.raises(ValueError) as error:
+            validate_node_params(section, values)
+        assert message in str(error.value)
+
+
+def test_descriptions_cite_sources_the_repository_ships():
+    for model in [*SECTIONS.values(), *NODE_PARAMS.values()]:
+        for name, field in model.model_fields.items():
+            assert field.description, name
+            assert "DESIGN" not in field.description, name

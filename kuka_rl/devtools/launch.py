@@ -50,20 +50,23 @@ def namespaced_params_file(config_path: str | Path, out_dir: str | Path) -> Path
     return path
 
 
-def graph_specs(params_file: str | Path, actors: int, episodes: int | None = None,
+def graph_specs(params_file: str | Path | list[str | Path], actors: int, episodes: int | None = None,
                 python: str = sys.executable, config: str | Path | None = None,
                 run_dir: str | Path | None = None, seed: int = 0) -> list[ProcessSpec]:
     """One learner_node (required: its exit ends the launch) and ``actors`` sim_node/actor_node pairs,
     pair k in namespace ``/arm<k>``, each started as ``python -m kuka_rl.cli run <node> --ros-args ...``
-    with ``--params-file params_file`` and, given ``config`` (the run's YAML, which the nodes read whole:
-    kuka_rl.ros.params), ``-p config:=<config>``. ``/clock`` is global, so only arm0's sim publishes it;
-    ``run_dir`` becomes the learner's ``out`` (checkpoint, progress.csv, summary.json). Sim k gets the
-    episode seed ``100 * seed + k``: with one seed for all, every pair would replay the same episodes."""
+    with ``--params-file`` for each of ``params_file`` (one file, or the config's layers: base, then the
+    method; ROS merges them in order, as ``kuka_rl.config.config_layers``) and, given ``config`` (the
+    run's YAML, which the nodes read whole: kuka_rl.ros.params), ``-p config:=<config>``. ``/clock`` is
+    global, so only arm0's sim publishes it; ``run_dir`` becomes the learner's ``out`` (checkpoint,
+    progress.csv, summary.json). Sim k gets the episode seed ``100 * seed + k``: with one seed for all,
+    every pair would replay the same episodes."""
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
     if episodes is not None and episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
-    params = ["--params-file", str(params_file)]
+    files = [params_file] if isinstance(params_file, str | Path) else params_file
+    params = [arg for file in files for arg in ("--params-file", str(file))]
     if config is not None:
         params += ["-p", f"config:={config}"]
 
@@ -87,7 +90,7 @@ def graph_specs(params_file: str | Path, actors: int, episodes: int | None = Non
 def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None = None, dry_run: bool = False,
                  out: TextIO | None = None, run_dir: str | Path | None = None, **launcher_kwargs: Any) -> int:
     """``kuka_rl launch``: validates the flags and the config, then runs the graph until the learner exits."""
-    from kuka_rl.config import load_config
+    from kuka_rl.config import config_layers, load_config
 
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
@@ -97,7 +100,8 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
     config = load_config(config_path, overrides)  # a bad file fails here, naming the key, before anything starts
     tmp = tempfile.mkdtemp(prefix="kuka_rl_launch_")
     try:
-        specs = graph_specs(namespaced_params_file(config_path, tmp), actors, episodes,
+        specs = graph_specs([namespaced_params_file(layer, tmp) for layer in config_layers(config_path)], actors,
+                            episodes,
                             config=Path(config_path).resolve(),
                             run_dir=None if run_dir is None else Path(run_dir).resolve(),
                             seed=config.learner.seed)

@@ -100,6 +100,7 @@ def test_sim_and_actor_own_parameters_from_parameter_overrides():
 
 @pytest.mark.parametrize("section, args, message", [
     ("learner_node", ["-p", "batch_size:=0"], "learner_node.batch_size must be >= 1, got 0"),
+    ("learner_node", ["-p", "batch_size:=3.0"], "learner_node.batch_size must be an integer, got 3.0"),
     ("learner_node", ["-p", "weights_every:=0"], "learner_node.weights_every must be >= 1, got 0"),
     ("learner_node", ["-p", "batch_sise:=3"], "learner_node has no parameter 'batch_sise'"),
     ("learner_node", ["-p", "agent_params.gama:=0.9"], "learner_node.agent_params.gama is not a ddpg hyperparameter"),

@@ -44,7 +44,7 @@ from kuka_rl.config import agent_kwargs
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import MessageRejected, decode_policy, episode_msg, status_msg, weights_from_msg
 from kuka_rl.ros.node_main import run_node
-from kuka_rl.ros.params import ParameterError, declare, declare_config
+from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.ros.remote_arm import ArmResetFailed, ArmStopped, ArmTimeout, RemoteArm
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode, rollout
@@ -58,22 +58,13 @@ _ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
 class ActorNode(Node):
     def __init__(self) -> None:
         super().__init__("actor_node")
-        self.config = config = declare_config(self, "actor_node", require_file=True)
-        lc = config.learner
-        default_id = self.get_namespace().strip("/").replace("/", ".") or "actor"
-        self.actor_id = declare(self, "actor_id", default_id, "id in episode messages (default: the namespace)")
-        if not isinstance(self.actor_id, str) or not _ID_RE.match(self.actor_id):
-            raise ParameterError(f"parameter 'actor_id' must match {_ID_RE.pattern}, got {self.actor_id!r}")
-        seed = declare(self, "seed", -1, "exploration seed; -1 = derived from learner_node.seed and actor_id")
-        self.max_episodes = declare(self, "episodes", 0, "stop acting after this many episodes (0 = no limit)")
-        status_period = declare(self, "status_period_s", 1.0, "period of actor_status (s)")
-        for name, value, ok in (("seed", seed, isinstance(seed, int) and seed >= -1),
-                                ("episodes", self.max_episodes, isinstance(self.max_episodes, int)
-                                 and self.max_episodes >= 0),
-                                ("status_period_s", status_period, isinstance(status_period, int | float)
-                                 and status_period > 0)):
-            if isinstance(value, bool) or not ok:
-                raise ParameterError(f"parameter {name!r} has an invalid value {value!r}")
+        self.config, own = declare_node(self, "actor_node", require_file=True)
+        config, lc = self.config, self.config.learner
+        self.actor_id = own.actor_id or self.get_namespace().strip("/").replace("/", ".") or "actor"
+        if not _ID_RE.match(self.actor_id):
+            raise ParameterError(f"the namespace gives actor id {self.actor_id!r}, which does not match "
+                                 f"{_ID_RE.pattern}: set parameter 'actor_id'")
+        seed, self.max_episodes, status_period = own.seed, own.episodes, own.status_period_s
         if seed == -1:
             seed = (lc.seed * 1_000_003 + zlib.crc32(self.actor_id.encode())) % 2**31
         torch.set_num_threads(1)

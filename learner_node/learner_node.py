@@ -43,7 +43,7 @@ from kuka_rl.ros.messages import (
     weights_msg,
 )
 from kuka_rl.ros.node_main import run_node
-from kuka_rl.ros.params import ParameterError, declare, declare_config
+from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.training.episode import Episode
 from kuka_rl.training.learner import Learner, ResumeError
 
@@ -86,19 +86,10 @@ class EpisodeStreams:
 class LearnerNode(Node):
     def __init__(self) -> None:
         super().__init__("learner_node")
-        self.config = config = declare_config(self, "learner_node")
-        self.out = Path(declare(self, "out", "runs/learner", "run directory: checkpoint/, progress.csv, summary.json"))
-        resume = declare(self, "resume", False, "continue from <out>/checkpoint")
-        self.weights_every = declare(self, "weights_every", 50, "publish policy weights every K gradient updates")
-        metrics_period = declare(self, "metrics_period_s", 1.0, "period of /learner/metrics (s)")
-        checks = (("resume", isinstance(resume, bool)),
-                  ("weights_every", _int(self.weights_every) and self.weights_every >= 1),
-                  ("metrics_period_s", isinstance(metrics_period, int | float) and not isinstance(metrics_period, bool)
-                   and metrics_period > 0))
-        for name, ok in checks:
-            if not ok:
-                raise ParameterError(f"parameter {name!r} has an invalid value {self.get_parameter(name).value!r}")
-
+        self.config, own = declare_node(self, "learner_node")
+        config = self.config
+        self.out, resume = Path(own.out), own.resume
+        self.weights_every, metrics_period = own.weights_every, own.metrics_period_s
         try:
             self.learner = Learner(config, self.out, resume=resume, log=self.get_logger().info)
         except ResumeError as error:
@@ -262,10 +253,6 @@ class LearnerNode(Node):
             self.thread.join(timeout=30.0)
         self.learner.close()
         super().destroy_node()
-
-
-def _int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -47,7 +47,7 @@ from kuka_rl.ros.messages import (
     twist_to_action,
 )
 from kuka_rl.ros.node_main import run_node
-from kuka_rl.ros.params import ParameterError, declare, declare_config
+from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.training.common import episode_seed
 
 PHYSICS_STEPS_PER_S = 240  # sim time = physics steps / 240 s
@@ -56,31 +56,23 @@ PHYSICS_STEPS_PER_S = 240  # sim time = physics steps / 240 s
 class SimNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_node")
-        self.config = declare_config(self, "sim_node")
+        self.config, own = declare_node(self, "sim_node")
         s = self.config.sim
-        self.seed = declare(self, "seed", 0, "run seed: episode k uses the env seed the in-process trainer uses")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ParameterError(f"parameter 'seed' must be an integer >= 0, got {self.seed!r}")
+        self.seed = own.seed
         # The env computes dv * action in the action's dtype (as the stock env): feed it what the in-process
         # trainer feeds it, float32 for a continuous agent, float64 for a discrete config (the exact
         # equivalent of the discrete table's moves).
         self.action_dtype = np.float64 if s.action_type == "discrete" else np.float32
         self.env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
-                                num_objects=s.num_objects, include_object_yaw=s.include_object_yaw)
+                                num_objects=s.num_objects, include_object_yaw=s.include_object_yaw, physics=s.physics)
         default_names = list(self.env.arm.joint_names)
-        names = declare(self, "joint_names", default_names,
-                        f"names published in joint_states, one per joint ({len(default_names)}: iiwa + gripper)")
-        if not isinstance(names, list) or len(names) != len(default_names) or not all(
-                isinstance(n, str) and n for n in names):
+        names = own.joint_names or default_names
+        if len(names) != len(default_names):
             self.env.close()
-            raise ParameterError(f"parameter 'joint_names' must list {len(default_names)} non-empty names, "
-                                 f"got {names!r}")
+            raise ParameterError(f"parameter 'joint_names' must list {len(default_names)} names (iiwa + gripper), "
+                                 f"got {len(names)}")
         self.joint_names = names
-        self.publish_clock = declare(self, "publish_clock", True,
-                                     "publish sim time on /clock (one sim per graph should: /clock is global)")
-        if not isinstance(self.publish_clock, bool):
-            self.env.close()
-            raise ParameterError(f"parameter 'publish_clock' must be a boolean, got {self.publish_clock!r}")
+        self.publish_clock = own.publish_clock
 
         self.pub_joints = self.create_publisher(JointState, contract.JOINT_STATES, qos.STATE)
         self.pub_gripper = self.create_publisher(PoseStamped, contract.GRIPPER_POSE, qos.STATE)

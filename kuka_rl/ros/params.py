@@ -157,16 +157,9 @@ def declare_node(node: Any, section: str, *, require_file: bool = False) -> tupl
 
 
 def declare_config(node: Any, section: str, *, require_file: bool = False) -> Config:
-    """``config`` and the section's run keys only (the nodes' interface before ``declare_node``; the node
-    declares its own keys itself). Prefer ``declare_node``."""
+    """``config`` and the section's run keys only, for a node with its own other parameters (an arm driver
+    reading the run's sim_node section). kuka_rl's nodes call ``declare_node``."""
     return _declare_run(node, section, _given(node), require_file)
-
-
-def declare(node: Any, name: str, default: Any, description: str, *, read_only: bool = True) -> Any:
-    """One dynamically typed parameter, validated by the caller. Legacy: for the nodes' own keys until they
-    call ``declare_node``, which declares those typed from ``kuka_rl.config.NODE_PARAMS``."""
-    descriptor = ParameterDescriptor(description=description, read_only=read_only, dynamic_typing=True)
-    return _python(node.declare_parameter(name, default, descriptor).value)
 
 
 def _declare_run(node: Any, section: str, given: dict[str, Any], require_file: bool) -> Config:

@@ -20,8 +20,9 @@ BURN_IN_FORMAT = "kuka_rl.burn_in"
 TRANSITION_KEYS = ("obs", "action", "reward", "next_obs", "done", "object_id")
 
 
-def make_env(config: Config, objects: str | None = None) -> Any:
-    """The ``KukaGraspEnv`` a config describes; ``objects`` overrides the object set (evaluation splits)."""
+def make_env(config: Config, objects: str | None = None, physics: str | None = None) -> Any:
+    """The ``KukaGraspEnv`` a config describes; ``objects`` and ``physics`` override the config's
+    (evaluation: a split's objects, always the exact physics)."""
     from kuka_rl.envs.kuka_grasp_env import KukaGraspEnv  # the simulator only where an env is made
 
     s = config.sim
@@ -31,6 +32,7 @@ def make_env(config: Config, objects: str | None = None) -> Any:
         objects=s.objects if objects is None else objects,
         num_objects=s.num_objects,
         include_object_yaw=s.include_object_yaw,
+        physics=s.physics if physics is None else physics,
     )
 
 

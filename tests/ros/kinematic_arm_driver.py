@@ -37,6 +37,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -56,7 +57,7 @@ from kuka_rl.ros.messages import (
     status_msg,
     twist_to_action,
 )
-from kuka_rl.ros.params import ParameterError, declare, declare_config
+from kuka_rl.ros.params import ParameterError, declare_config
 
 NODE_NAME = "kinematic_arm_driver"
 #: lbr_fri_ros2_stack's names (robot_name "lbr") and two gripper finger joints.
@@ -100,6 +101,11 @@ def joint_positions(ee: np.ndarray, wrist_yaw: float, finger: float) -> list[flo
 
 
 class KinematicArmDriver(Node):
+    def _declare(self, name: str, default, description: str):
+        """A read-only parameter typed by its default (rclpy's own typing)."""
+        value = self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True))
+        return list(value.value) if isinstance(default, list) else value.value
+
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         # the same sim_node section of the run's params file as sim_node reads (height_hack, objects, ...)
@@ -107,17 +113,17 @@ class KinematicArmDriver(Node):
         s = self.config.sim
         self.height_hack = s.height_hack
         self.object_ids = resolve_object_ids(s.objects)
-        seed = declare(self, "seed", 0, "seed of the fake object placement")
-        self.joint_names = declare(self, "joint_names", DEFAULT_JOINT_NAMES, "names published in joint_states")
-        self.grasp_tolerance = declare(self, "grasp_tolerance_m", 0.03,
+        seed = self._declare("seed", 0, "seed of the fake object placement")
+        self.joint_names = self._declare("joint_names", DEFAULT_JOINT_NAMES, "names published in joint_states")
+        self.grasp_tolerance = self._declare("grasp_tolerance_m", 0.03,
                                        "grasp succeeds within this x and y distance of the object (m)")
-        self.z_min = declare(self, "z_min", 0.05, "lowest end-effector height (m): workspace floor")
-        self.z_max = declare(self, "z_max", 0.6, "highest end-effector height (m)")
-        self.motion_time_s = declare(self, "motion_time_s", 0.0,
+        self.z_min = self._declare("z_min", 0.05, "lowest end-effector height (m): workspace floor")
+        self.z_max = self._declare("z_max", 0.6, "highest end-effector height (m)")
+        self.motion_time_s = self._declare("motion_time_s", 0.0,
                                      "wall time one action takes before the answer (0: at once)")
-        self.max_command_age_s = declare(self, "max_command_age_s", 0.0,
+        self.max_command_age_s = self._declare("max_command_age_s", 0.0,
                                          "refuse commands stamped longer ago than this (0: no check)")
-        self.publish_clock = declare(self, "publish_clock", False,
+        self.publish_clock = self._declare("publish_clock", False,
                                      "publish /clock (a real cell runs on wall time: off by default)")
         if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
             raise ParameterError(f"parameter 'seed' must be an integer >= 0, got {seed!r}")

@@ -21,6 +21,10 @@ What this env does instead of the stock env's work (docs/environment.md has the 
   within reach of the gripper, and the rest of the lift once no object can end above 0.2 m.
   `tests/envs/test_speedups.py` shows rewards and observations are identical with and without.
 
+`physics="fast"` trades that equality for speed while training: fewer solver iterations and
+shorter settling, closing and lifting (`kuka_rl/envs/physics.py`); its success rates match "exact"
+within sampling error on the same scenes (`bench/physics_fidelity.py`). Evaluate under "exact".
+
 The observation at the terminal step is taken when the grasp triggers (before the scripted
 close and lift): it is where the policy chose to grasp, what GER and HER use as the final state,
 and it does not depend on whether the futile grasp steps were skipped.
@@ -42,6 +46,7 @@ from kuka_rl.envs import arm as arm_model
 from kuka_rl.envs.arm import KukaArm
 from kuka_rl.envs.features import compose_features, feature_names
 from kuka_rl.envs.objects import object_urdf_path, resolve_object_ids
+from kuka_rl.envs.physics import PhysicsProfile, resolve_physics
 
 TIME_STEP = 1.0 / 240.0
 SOLVER_ITERATIONS = 150
@@ -89,6 +94,9 @@ class KukaGraspEnv(gym.Env):
             report's per-object statistics use 1). Features describe the first one.
         include_object_yaw: add sin/cos of the object yaw relative to the gripper.
         skip_futile_grasp: skip grasp steps that cannot change the outcome (see module doc).
+        physics: "exact" (the stock env's physics, bit for bit) or "fast" (a cheaper training
+            profile, statistically equal; `kuka_rl.envs.physics.PROFILES`). A `PhysicsProfile`
+            is accepted too, for benchmarks that try candidate settings.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 3}
@@ -103,8 +111,10 @@ class KukaGraspEnv(gym.Env):
         num_objects: int = 1,
         include_object_yaw: bool = False,
         skip_futile_grasp: bool = True,
+        physics: str | PhysicsProfile = "exact",
         render_mode: str | None = None,
     ) -> None:
+        self.physics = resolve_physics(physics)
         if action_type not in ACTION_TYPES:
             raise ValueError(f"unknown action_type {action_type!r}: expected one of {ACTION_TYPES}")
         if observation not in OBSERVATION_TYPES:
@@ -150,7 +160,7 @@ class KukaGraspEnv(gym.Env):
 
     # ----------------------------------------------------------------------------------- world
     def _configure(self, client: int) -> None:
-        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS,
+        p.setPhysicsEngineParameter(numSolverIterations=self.physics.solver_iterations,
                                     physicsClientId=client)
         p.setTimeStep(TIME_STEP, physicsClientId=client)
         p.loadURDF(f"{self._data_path}/plane.urdf", [0, 0, -1], physicsClientId=client)
@@ -220,7 +230,7 @@ class KukaGraspEnv(gym.Env):
         for object_id, position, orientation in drops:
             uid = p.loadURDF(object_urdf_path(object_id, self._data_path), position, orientation, physicsClientId=c)
             self._object_uids.append(uid)
-            for _ in range(SETTLE_STEPS):
+            for _ in range(self.physics.settle_steps):
                 p.stepSimulation(physicsClientId=c)
 
     def step(self, action):
@@ -280,17 +290,20 @@ class KukaGraspEnv(gym.Env):
         return DV * a[0], DV * a[1], DV * a[2], DA * a[3]
 
     def _grasp(self) -> None:
-        """The stock scripted grasp: close for 500 steps, then lift for 500 (or skip futile parts)."""
+        """The stock scripted grasp: close for 500 steps, then lift for 500 (or skip futile parts).
+
+        The "fast" profile shortens both phases (`PhysicsProfile.grasp_close_steps` and `grasp_lift_steps`).
+        """
         self.stats["grasps"] += 1
         if self.skip_futile_grasp and not self._object_within_reach():
             self.stats["closes_skipped"] += 1
             return
         finger_angle = FINGER_OPEN
-        for _ in range(GRASP_CLOSE_STEPS):
+        for _ in range(self.physics.grasp_close_steps):
             self.arm.apply_action(0, 0, 0, 0, finger_angle)
             p.stepSimulation(physicsClientId=self._client)
             finger_angle = max(finger_angle - FINGER_OPEN / 100.0, 0.0)
-        for step in range(GRASP_LIFT_STEPS):
+        for step in range(self.physics.grasp_lift_steps):
             if self.skip_futile_grasp and step % LIFT_CHECK_EVERY == 0 and self._lift_cannot_succeed():
                 self.stats["lifts_skipped"] += 1
                 return

@@ -48,6 +48,7 @@ from kuka_rl.training.episode import Episode
 from kuka_rl.training.learner import Learner, ResumeError
 
 PROGRESS_PERIOD_S = 10.0  # seconds between progress lines in the log
+MAX_TRAINING_ERRORS = 100  # failed gradient steps in a row before the node gives up
 
 
 class EpisodeStreams:
@@ -101,6 +102,7 @@ class LearnerNode(Node):
         self.streams = EpisodeStreams(extra.get("actors"))
         self.rejected: dict[str, int] = dict(extra.get("rejected", {}))
         self.weights_version = int(extra.get("weights_version", 0)) or (1 if self.learner.updates else 0)
+        self.training_errors = self.consecutive_errors = self.exit_code = 0
         self.lock = threading.Lock()
         self.wake = threading.Event()
         self.stop = threading.Event()
@@ -136,7 +138,8 @@ class LearnerNode(Node):
             return
         try:
             episode = episode_from_msg(msg, self.episode_layout, self.known_objects,
-                                       discrete_actions=self.learner.layout.action_dim if self.config.discrete else 0)
+                                       discrete_actions=self.learner.layout.action_dim if self.config.discrete else 0,
+                                       feature_names=self.learner.layout.feature_names)
         except MessageRejected as error:
             self._reject(error.reason, error.detail)
             return
@@ -163,7 +166,7 @@ class LearnerNode(Node):
             payload = None
             with self.lock:
                 owed = self.learner.updates_owed() > 0
-                if owed and self.learner.train(1) and self.learner.updates % self.weights_every == 0:
+                if owed and self._train_step() and self.learner.updates % self.weights_every == 0:
                     self.weights_version += 1
                     payload = self._weights_payload()
             if payload is not None:
@@ -176,6 +179,24 @@ class LearnerNode(Node):
             if not owed:
                 self.wake.wait(0.05)
                 self.wake.clear()
+
+    def _train_step(self) -> bool:
+        """One owed gradient step. A failing batch is dropped and counted; after MAX_TRAINING_ERRORS in a row
+        the node stops with exit code 1 (the launcher then stops or restarts it): never a silent dead thread."""
+        try:
+            made = self.learner.train(1) > 0
+        except Exception as error:
+            self.training_errors += 1
+            self.consecutive_errors += 1
+            self.get_logger().error(f"gradient step failed ({type(error).__name__}: {error}); batch dropped, "
+                                    f"{self.training_errors} training errors", throttle_duration_sec=2.0)
+            if self.consecutive_errors >= MAX_TRAINING_ERRORS:
+                self.get_logger().fatal(f"{self.consecutive_errors} gradient steps in a row failed: stopping")
+                self.exit_code, self.finished = 1, True
+                self.stop.set()
+            return False
+        self.consecutive_errors = 0
+        return made
 
     def _weights_payload(self) -> bytes:
         return encode_policy(self.learner.agent.policy_state_dict(), self.weights_version, self.config.learner.agent)
@@ -193,7 +214,7 @@ class LearnerNode(Node):
             "success_rate": m["success_rate"], "buffer_size": m["buffer_size"], "env_steps": m["env_steps"],
             "updates": m["updates"], "updates_per_s": round(self.updates_per_s, 2),
             "critic_loss": m["critic_loss"], "actor_loss": m["actor_loss"], "weights_version": self.weights_version,
-            "actors": self.streams.summary(),
+            "actors": self.streams.summary(), "training_errors": self.training_errors,
         }
 
     def _publish_metrics(self) -> None:
@@ -256,7 +277,8 @@ class LearnerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(LearnerNode, "learner_node", args, done=lambda node: node.finished)
+    return run_node(LearnerNode, "learner_node", args, done=lambda node: node.finished,
+                    exit_code=lambda node: node.exit_code)
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ EPISODE_STATUS_KEYS = (
 LEARNER_METRICS_KEYS = (
     "episodes_received", "episodes_rejected", "rejected_by_reason", "episodes_missing", "success_rate",
     "buffer_size", "env_steps", "updates", "updates_per_s", "critic_loss", "actor_loss", "weights_version",
-    "actors",
+    "actors", "training_errors",
 )
 #: Keys of ``actor_status``.
 ACTOR_STATUS_KEYS = (

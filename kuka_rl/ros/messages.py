@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt8MultiArray
 
 from kuka_rl.ros import contract
+from kuka_rl.task import feature_bounds, relative_columns
 from kuka_rl.training.episode import Episode
 
 EPISODE_EXTRA_FIELDS = 6  # reward, done, object_id, final_rel_x/y/z
@@ -266,8 +267,13 @@ def episode_from_msg(
     *,
     discrete_actions: int = 0,
     max_steps: int = contract.MAX_EPISODE_STEPS,
+    feature_names: Sequence[str] | None = None,
 ) -> Episode:
-    """Validates and decodes an episode; ``discrete_actions`` > 0: the action is an index below it."""
+    """Validates and decodes an episode; ``discrete_actions`` > 0: the action is an index below it.
+
+    With ``feature_names`` it must also be plausible (``check_plausible``): finite is not enough, one
+    episode of 3e38s would poison the learner's networks.
+    """
     dims = list(msg.layout.dim)
     if len(dims) != 2 or msg.layout.data_offset != 0:
         raise MessageRejected("layout", f"expected 2 dims and data_offset 0, got {len(dims)} dims")
@@ -309,9 +315,39 @@ def episode_from_msg(
             raise MessageRejected("action", f"discrete actions must be integers in 0..{discrete_actions - 1}")
     elif np.any(np.abs(action) > 1.0 + 1e-6):
         raise MessageRejected("action", "continuous actions must lie in [-1, 1]")
-    return Episode(obs=obs.copy(), action=action.copy(), reward=reward.copy(), next_obs=next_obs.copy(),
-                   done=done.copy(), object_id=object_id, final_rel=final_rel[0].astype(np.float64),
-                   actor_id=actor_id, seq=seq, session=session)
+    episode = Episode(obs=obs.copy(), action=action.copy(), reward=reward.copy(), next_obs=next_obs.copy(),
+                      done=done.copy(), object_id=object_id, final_rel=final_rel[0].astype(np.float64),
+                      actor_id=actor_id, seq=seq, session=session)
+    if feature_names is not None:
+        check_plausible(episode, feature_names)
+    return episode
+
+
+#: Slack on the task's feature bounds (float32 rounding of yaw = pi, sin/cos = 1).
+FEATURE_MARGIN = 1e-3
+#: The relative object position an arm over the tray can see, in metres (the tray spans 0.3 m).
+MAX_RELATIVE_DISTANCE = 1.5
+
+
+def check_plausible(episode: Episode, feature_names: Sequence[str]) -> None:
+    """Features inside the task's observation bounds, grasp rewards 0/1 with only the last one possibly 1,
+    ``final_rel`` inside the workspace and equal to the last observation's (the one way it is derived)."""
+    low, high = feature_bounds(feature_names)
+    for name, rows in (("obs", episode.obs), ("next_obs", episode.next_obs)):
+        outside = (rows < low - FEATURE_MARGIN) | (rows > high + FEATURE_MARGIN)
+        if np.any(outside):
+            column = int(np.argwhere(outside)[0][1])
+            raise MessageRejected("implausible", f"{name} feature {feature_names[column]!r} outside "
+                                  f"[{low[column]}, {high[column]}]")
+    if np.any((episode.reward != 0) & (episode.reward != 1)) or np.any(episode.reward[:-1] != 0):
+        raise MessageRejected("implausible", "rewards must be 0/1 grasp rewards, only the last one possibly 1")
+    relative = np.asarray(episode.next_obs[-1, relative_columns(feature_names)], dtype=np.float64)
+    if np.any(np.abs(episode.final_rel) > MAX_RELATIVE_DISTANCE):
+        raise MessageRejected("implausible", f"final_rel {episode.final_rel.tolist()} outside the workspace")
+    if not np.allclose(episode.final_rel, relative, atol=1e-6):
+        raise MessageRejected("implausible", "final_rel differs from the last observation's object_dx/dy/dz")
+    if np.any(np.abs(episode.obs[:, relative_columns(feature_names)]) > MAX_RELATIVE_DISTANCE):
+        raise MessageRejected("implausible", "object position relative to the gripper outside the workspace")
 
 
 # ------------------------------------------------------------------------------------------ weights

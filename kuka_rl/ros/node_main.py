@@ -13,8 +13,9 @@ from kuka_rl.ros.params import ParameterError
 
 
 def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
-             done: Callable[[Node], bool] | None = None) -> int:
-    """Spin `make_node()` until Ctrl-C / SIGTERM (or until `done(node)`); 2 for invalid parameters.
+             done: Callable[[Node], bool] | None = None, exit_code: Callable[[Node], int] | None = None) -> int:
+    """Spin `make_node()` until Ctrl-C / SIGTERM (or until `done(node)`); 2 for invalid parameters,
+    else `exit_code(node)` (0 by default).
 
     One executor for the node's life: `rclpy.spin_once(node)` would build a new one each call.
     """
@@ -30,6 +31,8 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
         else:
             while rclpy.ok() and not done(node):
                 executor.spin_once(timeout_sec=0.1)
+        if exit_code is not None:
+            code = exit_code(node)
     except ParameterError as error:
         print(f"{name}: invalid parameters: {error}", file=sys.stderr)
         code = 2

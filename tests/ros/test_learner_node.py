@@ -20,10 +20,10 @@ def _episode(seq: int, object_id: int = DEFAULT_OBJECT_IDS[0], obs_dim: int = 8,
     t = 4
     done = np.zeros(t, dtype=np.float32)
     done[-1] = 1
-    return Episode(obs=rng.normal(size=(t, obs_dim)).astype(np.float32),
-                   action=rng.uniform(-1, 1, (t, 3)).astype(np.float32), reward=np.zeros(t, dtype=np.float32),
-                   next_obs=rng.normal(size=(t, obs_dim)).astype(np.float32), done=done, object_id=object_id,
-                   final_rel=np.array([0.01, 0.02, 0.03]), actor_id="fake0", seq=seq, session=session)
+    obs, next_obs = (rng.uniform(0.0, 0.1, (t, obs_dim)).astype(np.float32) for _ in range(2))  # plausible
+    return Episode(obs=obs, action=rng.uniform(-1, 1, (t, 3)).astype(np.float32), reward=np.zeros(t, dtype=np.float32),
+                   next_obs=next_obs, done=done, object_id=object_id, final_rel=next_obs[-1, 4:7].astype(np.float64),
+                   actor_id="fake0", seq=seq, session=session)
 
 
 class _Learner:

@@ -136,6 +136,37 @@ def test_episode_message_round_trip_and_rejects():
     assert reason(episode_msg(ep), discrete_actions=7) == "action"
 
 
+def test_implausible_episodes_are_rejected():
+    """Finite is not enough: features outside the task's bounds, non-grasp rewards or a final_rel that is not the
+    last observation's would poison the learner (one episode of 3e38s did)."""
+    from kuka_rl.envs.scripted import scripted_action
+    from kuka_rl.ros.messages import check_plausible
+    from kuka_rl.task import feature_names
+    from kuka_rl.training.episode import rollout
+
+    env = KukaGraspEnv()
+    try:
+        ep, _ = rollout(env, lambda obs: scripted_action(obs, True), seed=3)
+    finally:
+        env.close()
+    names = feature_names()
+    check_plausible(ep, names)  # a real episode passes
+
+    def rejected(**change) -> str:
+        bad = Episode(**{**ep.__dict__, **{k: v.copy() if isinstance(v, np.ndarray) else v for k, v in
+                                           ep.__dict__.items()}})
+        for key, edit in change.items():
+            edit(getattr(bad, key))
+        with pytest.raises(MessageRejected) as error:
+            check_plausible(bad, names)
+        return error.value.reason
+
+    assert rejected(obs=lambda a: a.__setitem__((0, 0), 3e38)) == "implausible"
+    assert rejected(next_obs=lambda a: a.__setitem__((0, 7), 2.0)) == "implausible"  # steps_left above 1
+    assert rejected(reward=lambda a: a.__setitem__(0, 0.5)) == "implausible"
+    assert rejected(final_rel=lambda a: a.__setitem__(0, a[0] + 0.01)) == "implausible"
+
+
 def test_status_and_weights_messages():
     values = {"episode": 2, "step": 3, "reward": 0.0, "done": False, "grasp_success": False, "object_id": 4}
     status = episode_status_from_msg(status_msg(contract.EPISODE_STATUS_NAME, values, STAMP))

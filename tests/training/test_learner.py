@@ -133,3 +133,41 @@ def test_trainer_and_learner_node_store_and_log_the_same_episodes(tmp_path, monk
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_learner_node_counts_failing_gradient_steps_and_stops_after_too_many(tmp_path, monkeypatch):
+    """The training thread never dies silently: a failing batch is dropped and counted in the metrics;
+    MAX_TRAINING_ERRORS in a row stop the node with exit code 1."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    import learner_node.learner_node as node_module
+    from tests.ros.graph import new_domain_id
+
+    config_file = tmp_path / "run.yaml"
+    _config(tmp_path).save(config_file)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setattr(node_module, "MAX_TRAINING_ERRORS", 3)
+    rclpy.init(domain_id=new_domain_id(), signal_handler_options=SignalHandlerOptions.NO,
+               args=["x", "--ros-args", "-p", f"config:={config_file}", "-p", f"out:={tmp_path / 'node'}"])
+    try:
+        node = node_module.LearnerNode()
+        node.stop.set()  # drive the steps by hand
+        node.thread.join(timeout=10)
+        calls = []
+
+        def failing(max_updates=None):
+            calls.append(max_updates)
+            if len(calls) in (1, 3, 4, 5):
+                raise ValueError("TD errors contain NaN or inf")
+            return 1
+
+        monkeypatch.setattr(node.learner, "train", failing)
+        assert node._train_step() is False and node.metrics()["training_errors"] == 1 and not node.finished
+        assert node._train_step() is True and node.consecutive_errors == 0
+        for _ in range(3):
+            node._train_step()
+        assert node.metrics()["training_errors"] == 4 and node.finished and node.exit_code == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -33,7 +33,7 @@ and it does not depend on whether the futile grasp steps were skipped.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -157,6 +157,9 @@ class KukaGraspEnv(gym.Env):
         self._view_matrix = p.computeViewMatrixFromYawPitchRoll([0.23, 0.2, 0.54], 1.0, 245, -56, 0, 2)
         self._projection_matrix = p.computeProjectionMatrixFOV(20.0, 1.0, 0.01, 10.0)
         self.stats = {"grasps": 0, "closes_skipped": 0, "lifts_skipped": 0}
+        #: Called after every physics step of `step()` and the grasp (kuka_rl.video renders frames there);
+        #: it must not step the simulation.
+        self.frame_hook: Callable[[], None] | None = None
 
     # ----------------------------------------------------------------------------------- world
     def _configure(self, client: int) -> None:
@@ -238,7 +241,7 @@ class KukaGraspEnv(gym.Env):
         self._env_step += 1
         self.arm.apply_action(dx, dy, dz, da, FINGER_OPEN)
         for _ in range(ACTION_REPEAT):
-            p.stepSimulation(physicsClientId=self._client)
+            self._step_physics()
             if self._env_step >= MAX_STEPS:  # the stock loop breaks on termination
                 break
         features = self._features()
@@ -255,6 +258,11 @@ class KukaGraspEnv(gym.Env):
             return self._camera_image()
         return None
 
+    @property
+    def physics_client(self) -> int:
+        """The PyBullet client id of this env's world (kuka_rl.video renders it)."""
+        return self._client
+
     def close(self) -> None:
         client = getattr(self, "_client", None)
         if client is not None and p.isConnected(client):
@@ -262,6 +270,11 @@ class KukaGraspEnv(gym.Env):
         self._client = None
 
     # ---------------------------------------------------------------------------- internals
+    def _step_physics(self) -> None:
+        p.stepSimulation(physicsClientId=self._client)
+        if self.frame_hook is not None:
+            self.frame_hook()
+
     def _decode_action(self, action) -> tuple[float, float, float, float]:
         if self.action_type == "discrete":
             if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
@@ -301,14 +314,14 @@ class KukaGraspEnv(gym.Env):
         finger_angle = FINGER_OPEN
         for _ in range(self.physics.grasp_close_steps):
             self.arm.apply_action(0, 0, 0, 0, finger_angle)
-            p.stepSimulation(physicsClientId=self._client)
+            self._step_physics()
             finger_angle = max(finger_angle - FINGER_OPEN / 100.0, 0.0)
         for step in range(self.physics.grasp_lift_steps):
             if self.skip_futile_grasp and step % LIFT_CHECK_EVERY == 0 and self._lift_cannot_succeed():
                 self.stats["lifts_skipped"] += 1
                 return
             self.arm.apply_action(0, 0, 0.001, 0, finger_angle)
-            p.stepSimulation(physicsClientId=self._client)
+            self._step_physics()
             finger_angle = max(finger_angle - FINGER_OPEN / 100.0, 0.0)
 
     def _gripper_box(self) -> tuple[np.ndarray, np.ndarray]:

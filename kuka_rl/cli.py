@@ -10,8 +10,12 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from kuka_rl.video import VideoRecorder
 
 
 def _positive_int(text: str) -> int:
@@ -32,22 +36,81 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from kuka_rl.envs.scripted import scripted_action
     from kuka_rl.training.episode import rollout
 
+    recorder = _video_recorder(args)  # checked before any episode runs
     env = KukaGraspEnv(objects=args.objects, num_objects=args.num_objects)
     rng = np.random.default_rng(args.seed)
     policies = {"scripted": scripted_action, "random": lambda obs: rng.uniform(-1.0, 1.0, 3)}
     results = {}
     for name, policy in policies.items():
+        run = recorder.rollout if recorder is not None and name == "scripted" else rollout
         successes, start = 0, time.perf_counter()
         bar = tqdm(range(args.episodes), desc=f"{name:>8}", unit="ep", file=sys.stdout)
         for episode in bar:
-            successes += int(rollout(env, policy, seed=args.seed + episode)[0].success)
+            successes += int(run(env, policy, seed=args.seed + episode)[0].success)
             bar.set_postfix(success=f"{successes / (episode + 1):.2f}")
         results[name] = (successes / args.episodes, args.episodes / (time.perf_counter() - start))
     env.close()
     print()
     for name, (rate, speed) in results.items():
         print(f"{name:>8} policy: success {rate:.2f} over {args.episodes} episodes ({speed:.2f} episodes/s)")
+    _save_video(recorder)
     return 0
+
+
+def _video_recorder(args: argparse.Namespace) -> VideoRecorder | None:
+    """The ``--video`` recorder (None without it); a bad FILE or option fails here, before any episode."""
+    options = {"--video-episodes": args.video_episodes, "--video-size": args.video_size,
+               "--frames-per-action": args.frames_per_action, "--video-fps": args.video_fps}
+    if args.video is None:
+        given = [flag for flag, value in options.items() if value is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)} needs --video FILE")
+        return None
+    from dataclasses import replace
+
+    from kuka_rl.video import VideoRecorder, VideoSettings
+
+    chosen = {"episodes": args.video_episodes, "size": args.video_size,
+              "frames_per_action": args.frames_per_action, "fps": args.video_fps}
+    settings = VideoSettings(**{key: value for key, value in chosen.items() if value is not None})
+    if args.video_episodes is None:
+        settings = replace(settings, episodes=min(settings.episodes, args.episodes))
+    elif args.video_episodes > args.episodes:
+        raise ValueError(f"--video-episodes {args.video_episodes} is more than --episodes {args.episodes}")
+    return VideoRecorder(args.video, settings)
+
+
+def _save_video(recorder: VideoRecorder | None) -> None:
+    if recorder is not None:
+        path = recorder.save()
+        episodes = recorder.episodes_recorded
+        print(f"wrote {path} ({episodes} episode{'s' * (episodes != 1)}, {len(recorder.frames)} frames, "
+              f"{path.stat().st_size / 1e3:.0f} kB)")
+
+
+def _frame_size(text: str) -> tuple[int, int]:
+    from kuka_rl.video import VideoError, VideoSettings, parse_frame_size
+
+    try:
+        size = parse_frame_size(text)
+        VideoSettings(size=size)
+    except VideoError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    return size
+
+
+def _add_video_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument("--video", default=None, metavar="FILE",
+                        help=f"also record {what} to FILE (.gif or .mp4), rendered headless on the CPU")
+    parser.add_argument("--video-episodes", type=_positive_int, default=None, metavar="N",
+                        help="episodes recorded, the first N (default 3, or all if fewer)")
+    parser.add_argument("--video-size", type=_frame_size, default=None, metavar="WxH",
+                        help="frame size in pixels (default 320x240)")
+    parser.add_argument("--frames-per-action", type=_positive_int, default=None, metavar="K",
+                        help="frames while each action's 80 physics steps run, and as often during the grasp "
+                             "(1-80, default 2)")
+    parser.add_argument("--video-fps", type=_positive_int, default=None, metavar="FPS",
+                        help="frames per second of the file (default 10)")
 
 
 def _config_overrides(args: argparse.Namespace) -> dict:
@@ -110,12 +173,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from kuka_rl.training import evaluate
 
     checkpoint = SHIPPED_POLICY if args.checkpoint == "shipped" else args.checkpoint
-    result = evaluate(checkpoint, split=args.split, episodes=args.episodes, seed=args.seed)
+    recorder = _video_recorder(args)  # checked before any episode runs
+    result = evaluate(checkpoint, split=args.split, episodes=args.episodes, seed=args.seed, recorder=recorder)
     print(result.report())
     if args.json:
         record = {"checkpoint": str(checkpoint), "split": args.split, "seed": args.seed, **result.to_dict()}
         atomic_write_bytes(args.json, (json.dumps(record, indent=1) + "\n").encode())
         print(f"wrote {args.json}")
+    _save_video(recorder)
     return 0
 
 
@@ -346,6 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--objects", default="default", help="default | train | test")
     demo.add_argument("--num-objects", type=_positive_int, default=1)
+    _add_video_arguments(demo, "the scripted policy's first episodes")
     demo.set_defaults(func=cmd_demo)
 
     tr = sub.add_parser("train", help="train a method from config/<method>.yaml")
@@ -373,6 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON to FILE")
+    _add_video_arguments(ev, "the first episodes")
     ev.set_defaults(func=cmd_evaluate)
 
     xp = sub.add_parser("export", help="write a checkpoint's policy alone (small safetensors + JSON sidecar)")

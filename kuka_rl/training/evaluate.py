@@ -8,7 +8,7 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from kuka_rl.training.common import (
     wilson_interval,
 )
 from kuka_rl.training.episode import rollout
+
+if TYPE_CHECKING:
+    from kuka_rl.video import VideoRecorder
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation episodes never reuse training episodes' seeds
 
@@ -82,8 +85,12 @@ def _load(checkpoint_path: str | Path) -> tuple[Any, Any, int | None]:
     return config, restore_agent(ckpt), ckpt.counters.get("episode")
 
 
-def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 100, seed: int = 0) -> EvalResult:
-    """Greedy policy (``explore=False``) on the ``split`` objects ("train", "test", "default")."""
+def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 100, seed: int = 0,
+             recorder: VideoRecorder | None = None) -> EvalResult:
+    """Greedy policy (``explore=False``) on the ``split`` objects ("train", "test", "default").
+
+    ``recorder`` (``kuka_rl.video.VideoRecorder``) runs the episodes it records; results are the same.
+    """
     config, agent, trained_episodes = _load(checkpoint_path)
     env = make_env(config, objects=split)
     goal_dim = len(goal_feature_names(env.height_hack))
@@ -93,9 +100,10 @@ def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 1
     def greedy(obs: np.ndarray) -> np.ndarray:
         return agent.act(agent_obs(config, obs, goal_dim), explore=False)
 
+    run = recorder.rollout if recorder is not None else rollout
     try:
         for episode in range(episodes):
-            ep, _ = rollout(env, greedy, seed=episode_seed(seed + EVAL_SEED_OFFSET, episode), reset_policy=agent.reset)
+            ep, _ = run(env, greedy, seed=episode_seed(seed + EVAL_SEED_OFFSET, episode), reset_policy=agent.reset)
             successes += int(ep.success)
             counts[ep.object_id][0] += int(ep.success)
             counts[ep.object_id][1] += 1

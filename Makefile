@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test lint bench install clean results figures
+.PHONY: run demo test lint bench install clean results figures video
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -47,6 +47,7 @@ results: $(STAMP) $(SHIPPED_BURN_IN) $(GER3D_BURN_IN)
 	$(KUKA) export $(foreach s,0 1,--checkpoint $(SHIPPED)/ddpg_per_ger/seed$(s)) --select-by default \
 		--out kuka_rl/assets/shipped_policy --note "config/experiments/shipped.yaml via make results"
 	$(MAKE) figures
+	$(MAKE) video
 	$(KUKA) evaluate --checkpoint shipped --split test --episodes 200
 
 figures: $(STAMP)
@@ -62,6 +63,16 @@ figures: $(STAMP)
 	$(KUKA) plot $(STUDY)/ddpg_per_ger_3d/seed*/ $(GER3D)/ddpg_per_ger_3d/seed*/ --group --figures curves --prefix ger3d_ \
 		--out docs/figures
 	$(KUKA) plot $(SHIPPED)/ddpg_per_ger/seed*/ --figures curves,objects --prefix shipped_ --out docs/figures
+
+# The README's clip: the shipped policy's first evaluation episodes on held-out objects, rendered on the
+# CPU (kuka_rl/video.py), kept under 2 MB.
+VIDEO_EPISODES ?= 4
+video: $(STAMP)
+	$(KUKA) evaluate --checkpoint shipped --split test --episodes $(VIDEO_EPISODES) \
+		--video docs/figures/shipped_grasps.gif --video-episodes $(VIDEO_EPISODES) --video-size 320x240 \
+		--frames-per-action 3 --video-fps 10
+	@size=$$(stat -c %s docs/figures/shipped_grasps.gif); test $$size -lt 2000000 \
+		|| { echo "docs/figures/shipped_grasps.gif is $$size bytes, over 2 MB"; exit 1; }
 
 demo: $(STAMP)
 	$(VENV)/bin/kuka_rl demo

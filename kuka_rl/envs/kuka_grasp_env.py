@@ -44,24 +44,32 @@ from gymnasium import spaces
 
 from kuka_rl.envs import arm as arm_model
 from kuka_rl.envs.arm import KukaArm
-from kuka_rl.envs.features import compose_features, feature_names
 from kuka_rl.envs.objects import object_urdf_path, resolve_object_ids
 from kuka_rl.envs.physics import PhysicsProfile, resolve_physics
+from kuka_rl.task import (  # the task spec: control, action tables, features (pybullet-free)
+    ACTION_REPEAT,
+    DA,
+    DV,
+    GRASP_HEIGHT,
+    LIFT_SUCCESS_HEIGHT,
+    MAX_STEPS,
+    TIME_STEP,
+    compose_features,
+    continuous_action_dim,
+    discrete_actions,
+    feature_bounds,
+    feature_names,
+    relative_columns,
+)
+from kuka_rl.task import DROP_SPREAD as BLOCK_RANDOM
 
-TIME_STEP = 1.0 / 240.0
+# Physics of the "exact" profile (the stock env's); kuka_rl/envs/physics.py holds both profiles.
 SOLVER_ITERATIONS = 150
 GRAVITY = -10.0
-ACTION_REPEAT = 80
-MAX_STEPS = 8
-DV = 0.06
-DA = 0.25  # wrist rotation per unit action, rad
-BLOCK_RANDOM = 0.3
 DROP_HEIGHT = 0.15
 SETTLE_STEPS = 500
-GRASP_HEIGHT = 0.1
 GRASP_CLOSE_STEPS = 500
 GRASP_LIFT_STEPS = 500
-LIFT_SUCCESS_HEIGHT = 0.2
 FINGER_OPEN = 0.3
 #: Extra clearance around the gripper when deciding that a grasp cannot touch any object.
 REACH_MARGIN = 0.03
@@ -72,12 +80,6 @@ IMAGE_SIZE = 48
 ACTION_TYPES = ("continuous", "discrete")
 OBSERVATION_TYPES = ("features", "image")
 
-# Discrete actions of the stock env: (dx, dy, dz, da) in units of dv and DA.
-_DISCRETE_HACK = ((0, 0, 0), (-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, -1), (0, 0, 1))
-_DISCRETE_NO_HACK = (
-    (0, 0, 0, 0), (-1, 0, 0, 0), (1, 0, 0, 0), (0, -1, 0, 0), (0, 1, 0, 0),
-    (0, 0, -1, 0), (0, 0, 1, 0), (0, 0, 0, -1), (0, 0, 0, 1),
-)
 
 
 class KukaGraspEnv(gym.Env):
@@ -132,17 +134,18 @@ class KukaGraspEnv(gym.Env):
         self.skip_futile_grasp = bool(skip_futile_grasp)
         self.render_mode = render_mode
         self.feature_names = feature_names(self.include_object_yaw)
-        self._relative_columns = [self.feature_names.index(n) for n in ("object_dx", "object_dy", "object_dz")]
+        self._relative_columns = relative_columns(self.feature_names)
 
         if action_type == "discrete":
-            self._discrete_table = _DISCRETE_HACK if self.height_hack else _DISCRETE_NO_HACK
+            self._discrete_table = discrete_actions(self.height_hack)
             self.action_space = spaces.Discrete(len(self._discrete_table))
         else:
-            self.action_space = spaces.Box(-1.0, 1.0, shape=(3 if self.height_hack else 4,), dtype=np.float32)
+            shape = (continuous_action_dim(self.height_hack),)
+            self.action_space = spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)
         if observation == "image":
             self.observation_space = spaces.Box(0, 255, shape=(IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8)
         else:
-            low, high = self._feature_bounds()
+            low, high = feature_bounds(self.feature_names)
             self.observation_space = spaces.Box(low, high, dtype=np.float32)
 
         self._data_path = pybullet_data.getDataPath()
@@ -425,12 +428,3 @@ class KukaGraspEnv(gym.Env):
             "features": features,
             "step": self._env_step,
         }
-
-    def _feature_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        bounds = {
-            "gripper_yaw": (-math.pi, math.pi), "object_yaw_sin": (-1.0, 1.0), "object_yaw_cos": (-1.0, 1.0),
-            "steps_left": (0.0, 1.0),
-        }
-        low = np.array([bounds.get(n, (-5.0, 5.0))[0] for n in self.feature_names], dtype=np.float32)
-        high = np.array([bounds.get(n, (-5.0, 5.0))[1] for n in self.feature_names], dtype=np.float32)
-        return low, high

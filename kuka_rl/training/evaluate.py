@@ -92,7 +92,7 @@ def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 1
     ``recorder`` (``kuka_rl.video.VideoRecorder``) runs the episodes it records; results are the same.
     """
     config, agent, trained_episodes = _load(checkpoint_path)
-    env = make_env(config, objects=split)
+    env = make_env(config, objects=split, physics="exact")  # numbers are always of the exact physics
     goal_dim = len(goal_feature_names(env.height_hack))
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
     successes = 0

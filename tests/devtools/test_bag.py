@@ -1,0 +1,179 @@
+"""Bags without a ROS graph: rosbag2's message-definition and metadata.yaml formats, the MCAP file read back
+with the MCAP project's own reader and ROS 2 decoder, a truncated file, and the CLI's errors."""
+
+from __future__ import annotations
+
+import re
+import shutil
+
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension, MultiArrayLayout
+
+from kuka_rl.cli import main as cli_main
+from kuka_rl.devtools import bag
+
+EPISODES_TYPE = "std_msgs/msg/Float32MultiArray"
+STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+
+
+def _episode(seq: int) -> Float32MultiArray:
+    label = f"transitions actor=arm0 session=ab12 seq={seq}"
+    return Float32MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=2, stride=6)]),
+                             data=[0.5 * seq, 1.0, -2.0, 3.25, 4.0, 5.0])
+
+
+def _status(k: int) -> DiagnosticArray:
+    return DiagnosticArray(status=[DiagnosticStatus(name="actor", values=[KeyValue(key="episodes", value=str(k))])])
+
+
+def _write_bag(directory, episodes: int = 3, statuses: int = 2) -> bag.BagWriter:
+    qos = bag.qos_dict(QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    writer = bag.BagWriter(directory)
+    writer.add_topic("/episodes", EPISODES_TYPE, [qos])
+    writer.add_topic("/arm0/actor_status", STATUS_TYPE)
+    t0 = 1_700_000_000_000_000_000
+    for k in range(episodes):
+        writer.write("/episodes", _episode(k), log_time_ns=t0 + k * 1_000_000)
+    for k in range(statuses):
+        writer.write("/arm0/actor_status", _status(k), log_time_ns=t0 + 500_000 + k * 10_000_000)
+    return writer
+
+
+def _msg_lines(text: str) -> list[str]:
+    return re.findall(r"^MSG: (\S+)$", text, re.M)
+
+
+def test_message_definitions_follow_rosbag2s_concatenated_format():
+    text = bag.message_definition(EPISODES_TYPE)
+    own = (bag._interface_file(EPISODES_TYPE, ".msg")).read_text()
+    assert text.startswith(own)  # the type's own .msg first, with no delimiter
+    assert _msg_lines(text) == ["std_msgs/MultiArrayLayout", "std_msgs/MultiArrayDimension"]
+    assert f"\n{'=' * 80}\nMSG: std_msgs/MultiArrayLayout\n" in text
+    # nested types once each, depth first in sorted order (rosbag2's LocalMessageDefinitionSource)
+    assert _msg_lines(bag.message_definition(STATUS_TYPE)) == [
+        "diagnostic_msgs/DiagnosticStatus", "diagnostic_msgs/KeyValue", "std_msgs/Header", "builtin_interfaces/Time"]
+    assert bag.type_hash(EPISODES_TYPE).startswith("RIHS01_") and len(bag.type_hash(EPISODES_TYPE)) == 71
+    with pytest.raises(bag.BagError, match="no_such_msgs"):
+        bag.message_definition("no_such_msgs/msg/Thing")
+    with pytest.raises(bag.BagError, match="invalid message type"):
+        bag.message_definition("not a type")
+
+
+def test_the_mcap_file_reads_back_with_the_mcap_ros2_decoder(tmp_path):
+    writer = _write_bag(tmp_path / "run_bag")
+    writer.close()
+    assert writer.path == tmp_path / "run_bag" / "run_bag_0.mcap"
+    with writer.path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        decoded = list(reader.iter_decoded_messages(log_time_order=True))
+        summary = reader.get_summary()
+    assert summary is not None and summary.statistics.message_count == 5  # a complete file: footer, summary
+    episodes = [(m, d) for s, c, m, d in decoded if c.topic == "/episodes"]
+    assert [d.layout.dim[0].label for _, d in episodes] == [
+        f"transitions actor=arm0 session=ab12 seq={k}" for k in range(3)]
+    assert list(episodes[2][1].data) == [1.0, 1.0, -2.0, 3.25, 4.0, 5.0]
+    assert [m.data for m, _ in episodes] == [serialize_message(_episode(k)) for k in range(3)]  # the CDR bytes
+    for schema, channel, _, _ in decoded:
+        assert (schema.encoding, channel.message_encoding) == ("ros2msg", "cdr")
+        assert schema.data.decode() == bag.message_definition(schema.name)
+        assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}
+    channels = {c.topic: c for _, c, _, _ in decoded}
+    offered = yaml.safe_load(channels["/episodes"].metadata["offered_qos_profiles"])
+    assert offered[0]["reliability"] == "reliable" and offered[0]["depth"] == 1000
+    assert channels["/episodes"].metadata["topic_type_hash"] == bag.type_hash(EPISODES_TYPE)
+
+
+def test_metadata_yaml_is_rosbag2s_version_9_and_matches_the_file(tmp_path):
+    writer = _write_bag(tmp_path / "b")
+    writer.close()
+    text = (tmp_path / "b" / "metadata.yaml").read_text()
+    info = yaml.safe_load(text)["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap" and info["ros_distro"] == "jazzy"
+    assert info["relative_file_paths"] == ["b_0.mcap"] and info["message_count"] == 5
+    t0 = 1_700_000_000_000_000_000
+    last = t0 + 500_000 + 10_000_000
+    assert info["starting_time"] == {"nanoseconds_since_epoch": t0}
+    assert info["duration"] == {"nanoseconds": last - t0}
+    assert info["files"] == [{"path": "b_0.mcap", "starting_time": {"nanoseconds_since_epoch": t0},
+                              "duration": {"nanoseconds": last - t0}, "message_count": 5}]
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    assert topics["/episodes"]["message_count"] == 3 and topics["/arm0/actor_status"]["message_count"] == 2
+    meta = topics["/episodes"]["topic_metadata"]
+    assert meta["type"] == EPISODES_TYPE and meta["serialization_format"] == "cdr"
+    assert meta["type_description_hash"] == bag.type_hash(EPISODES_TYPE)
+    assert meta["offered_qos_profiles"][0]["history"] == "keep_last"
+    with writer.path.open("rb") as f:  # the same metadata inside the MCAP file, as rosbag2's plugin writes it
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert records == {"rosbag2": {"serialized_metadata": text}}
+    assert bag.bag_info(tmp_path / "b").notes == []  # metadata.yaml and the file agree
+
+
+def test_bag_info_prints_topics_types_counts_and_duration(tmp_path, capsys):
+    _write_bag(tmp_path / "b").close()
+    assert cli_main(["bag", "info", str(tmp_path / "b")]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^Messages: +5$", out, re.M)
+    assert re.search(r"^Duration: +0\.010500000s$", out, re.M)
+    assert re.search(r"Topic: /episodes +\| Type: std_msgs/msg/Float32MultiArray \| Count: 3 \| "
+                     r"Serialization Format: cdr", out)
+    assert re.search(r"Topic: /arm0/actor_status \| Type: diagnostic_msgs/msg/DiagnosticArray \| Count: 2", out)
+    assert "Note:" not in out
+
+
+def test_a_file_left_without_its_summary_is_read_up_to_its_last_chunk(tmp_path):
+    writer = _write_bag(tmp_path / "b", episodes=4, statuses=0)
+    writer.flush()  # what the recorder does every FLUSH_PERIOD_S: the chunk so far is on disk
+    shutil.copy(writer.path, tmp_path / "copy.mcap")  # the file as a SIGKILL would leave it
+    writer.close()
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    shutil.copy(tmp_path / "copy.mcap", killed / "killed_0.mcap")
+    info = bag.bag_info(killed)
+    assert {t.name: (t.type, t.message_count) for t in info.topics} == {
+        "/episodes": (EPISODES_TYPE, 4), "/arm0/actor_status": (STATUS_TYPE, 0)}
+    assert any("no metadata.yaml" in n for n in info.notes) and any("truncated" in n for n in info.notes)
+    # with a metadata.yaml, the file is checked against it: what disagrees is reported, not trusted silently
+    meta = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text().replace("b_0.mcap", "killed_0.mcap"))
+    (killed / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    assert bag.bag_info(killed).notes == ["killed_0.mcap is truncated (no footer)"]  # the counts agree
+    meta["rosbag2_bagfile_information"]["topics_with_message_count"][0]["message_count"] = 5
+    (killed / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    assert bag.bag_info(killed).notes[1] == (f"/episodes: metadata.yaml says 5 x {EPISODES_TYPE}, "
+                                             f"the file holds 4 x {EPISODES_TYPE}")
+
+
+def test_qos_profiles_round_trip_through_the_metadata_form():
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    entry = bag.qos_dict(latched)
+    assert entry["durability"] == "transient_local" and entry["reliability"] == "reliable"
+    back = bag.qos_profile(entry)
+    assert (back.reliability, back.durability, back.depth) == (latched.reliability, latched.durability, 1)
+    plain = bag.qos_profile({"history": "unknown", "depth": 0, "reliability": "best_effort"})
+    assert plain.reliability == ReliabilityPolicy.BEST_EFFORT and plain.depth == bag.QUEUE_DEPTH
+
+
+def test_bad_arguments_fail_with_a_clear_message(tmp_path, capsys):
+    _write_bag(tmp_path / "b").close()
+    cases = [
+        (["bag", "record", "-o", str(tmp_path / "b"), "/episodes"], "already exists and is not empty"),
+        (["bag", "record", "-o", str(tmp_path / "new")], "name the topics to record, or --all"),
+        (["bag", "record", "-o", str(tmp_path / "new"), "--all", "/x"], "name the topics to record, or --all"),
+        (["bag", "record", "-o", str(tmp_path / "new"), "/x:not/a/type/at/all"], "invalid message type"),
+        (["bag", "info", str(tmp_path / "missing")], "is not a bag folder"),
+        (["bag", "info", str(tmp_path)], "is not a bag"),
+        (["bag", "play", str(tmp_path / "b"), "--topics", "/nope"], "/nope not in the bag"),
+    ]
+    for argv, fragment in cases:
+        with pytest.raises(SystemExit) as excinfo:
+            cli_main(argv)
+        assert excinfo.value.code == 2, argv
+        assert fragment in capsys.readouterr().err, argv
+    assert not (tmp_path / "new").exists()  # refused before anything was written

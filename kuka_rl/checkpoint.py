@@ -9,7 +9,9 @@ A checkpoint is a directory::
 Writes are atomic: each file goes to a temporary file in the same directory, is fsynced and moved into
 place with ``os.replace``. The data files carry a fresh tag and the sidecar is written last, so the
 sidecar is the commit point: a crash leaves either the old checkpoint or the new one, never a mix.
-Files no longer named by the sidecar are removed afterwards. ``load_checkpoint`` checks that every
+Files no longer named by the sidecar are removed afterwards, and so are temporary files that a killed
+writer left behind (``remove_stale_temp_files``: at every save, and when ``kuka_rl launch`` starts on a
+run directory). ``load_checkpoint`` checks that every
 named file exists, has the recorded size and SHA-256, and parses; errors say which file is wrong.
 """
 
@@ -19,6 +21,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import re
 import tempfile
 import time
 from collections.abc import Mapping
@@ -63,11 +66,18 @@ class Checkpoint:
 # --------------------------------------------------------------------------------- atomic writes
 
 
+#: ``.<name>.<writer pid>.<random>.tmp`` (older files: ``.<name>.<random>.tmp``), see ``atomic_write_bytes``
+_TEMP_FILE_RE = re.compile(r"^\.(?P<name>.+?)(?:\.(?P<pid>\d+))?\.[A-Za-z0-9_]+\.tmp$")
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same dir, fsync, os.replace, fsync dir)."""
+    """Write ``data`` to ``path`` atomically (temp file in the same dir, fsync, os.replace, fsync dir).
+
+    The temp file's name carries the writer's pid, so ``remove_stale_temp_files`` can tell one that a
+    killed process left behind from one that a live process is writing."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -78,6 +88,33 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         Path(tmp).unlink(missing_ok=True)
         raise
     _fsync_dir(path.parent)
+
+
+def remove_stale_temp_files(directory: str | Path) -> list[Path]:
+    """Removes the ``atomic_write_bytes`` temp files in ``directory`` whose writer is gone (killed during a
+    save: a replay buffer's can be tens of MB); returns them. Temp files of live processes (this one's
+    other threads included) are kept; so is everything else."""
+    removed = []
+    for path in Path(directory).glob(".*.tmp"):
+        match = _TEMP_FILE_RE.match(path.name)
+        if match is None or not path.is_file():
+            continue
+        pid = match.group("pid")
+        if pid is not None and (int(pid) == os.getpid() or _process_alive(int(pid))):
+            continue
+        path.unlink(missing_ok=True)
+        removed.append(path)
+    return removed
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -128,6 +165,7 @@ def save_checkpoint(
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    remove_stale_temp_files(directory)
     tag = f"{int(counters.get('episode', 0)):09d}-{time.time_ns() % 10**9:09d}"
     files: dict[str, dict[str, Any]] = {}
 

@@ -342,7 +342,46 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from kuka_rl.devtools.launch import launch_graph
 
     return launch_graph(args.config, actors=args.actors, episodes=args.episodes, dry_run=args.dry_run,
-                        sigint_timeout=args.sigint_timeout, run_dir=args.out)
+                        sigint_timeout=args.sigint_timeout, run_dir=args.out, record=args.record)
+
+
+def cmd_bag(args: argparse.Namespace) -> int:
+    """`kuka_rl bag record|info|play`: rosbag2-style bags (metadata.yaml + MCAP) on rclpy."""
+    from kuka_rl.devtools import bag
+
+    if args.subcommand == "record":
+        out = args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+        bag.record(out, args.topics, all_topics=args.all, include_hidden=args.include_hidden,
+                   compression=args.compression)
+    elif args.subcommand == "info":
+        print(bag.format_info(bag.bag_info(args.bag)))
+    else:
+        bag.play(args.bag, args.topics, rate=args.rate, wait_s=args.wait)
+    return 0
+
+
+def _add_bag_parser(sub) -> None:
+    bag = sub.add_parser("bag", help="record, inspect and play rosbag2-style bags (metadata.yaml + MCAP)")
+    bsub = bag.add_subparsers(dest="subcommand", required=True)
+    rec = bsub.add_parser("record", help="record topics into a bag folder until Ctrl-C (like ros2 bag record)")
+    rec.add_argument("topics", nargs="*", metavar="TOPIC",
+                     help="topics to record; TOPIC:TYPE (e.g. /episodes:std_msgs/msg/Float32MultiArray) "
+                          "subscribes at once, before the topic is on the graph")
+    rec.add_argument("-a", "--all", action="store_true", help="record every topic on the graph")
+    rec.add_argument("--include-hidden", action="store_true", help="with --all: hidden topics too")
+    rec.add_argument("-o", "--output", default=None, metavar="DIR",
+                     help="bag folder, must not exist or be empty (default rosbag2_<date>-<time>)")
+    rec.add_argument("--compression", default="zstd", choices=["zstd", "lz4", "none"],
+                     help="MCAP chunk compression (default %(default)s)")
+    info = bsub.add_parser("info", help="a bag's topics, types, message counts and duration")
+    info.add_argument("bag", metavar="DIR", help="bag folder")
+    play = bsub.add_parser("play", help="publish a bag's messages again, with their recorded timing")
+    play.add_argument("bag", metavar="DIR", help="bag folder")
+    play.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
+    play.add_argument("--rate", type=_positive_float, default=1.0, help="speed factor (default %(default)s)")
+    play.add_argument("--wait", type=_positive_float, default=10.0,
+                      help="seconds to wait for a subscriber on every played topic (default %(default)s)")
+    bag.set_defaults(func=cmd_bag)
 
 
 def _add_ros_parsers(sub) -> None:
@@ -399,6 +438,8 @@ def _add_ros_parsers(sub) -> None:
                     help="on Ctrl-C, seconds the nodes get to exit before SIGTERM (default %(default)s)")
     la.add_argument("--out", default=None,
                     help="the learner's run directory (checkpoint, progress.csv, summary.json; default runs/learner)")
+    la.add_argument("--record", action="store_true",
+                    help="also record /episodes, /learner/metrics and the arm topics into <out>/bag (kuka_rl bag)")
     la.add_argument("--dry-run", action="store_true", help="print the processes it would start, start none")
     la.set_defaults(func=cmd_launch)
 
@@ -477,6 +518,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_plot)
 
     _add_ros_parsers(sub)
+    _add_bag_parser(sub)
     return parser
 
 

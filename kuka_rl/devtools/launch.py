@@ -9,6 +9,7 @@ No rclpy import here: the launcher only manages processes.
 from __future__ import annotations
 
 import importlib
+import os
 import shutil
 import sys
 import tempfile
@@ -87,10 +88,53 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     return specs
 
 
+def check_run_dir(path: str | Path, create: bool = True) -> Path:
+    """``--out`` before any node starts: a directory this process can write in (created if missing, unless
+    ``create`` is false), else ``ValueError`` naming ``--out``, so a bad path fails at once, not in the learner."""
+    path = Path(path).absolute()
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {str(path)!r} is a file, not a directory")
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not existing.is_dir():
+        raise ValueError(f"--out {str(path)!r} is under {str(existing)!r}, which is a file")
+    if not create:
+        if not os.access(existing, os.W_OK | os.X_OK):
+            raise ValueError(f"--out {str(path)!r}: {str(existing)!r} is not writable")
+        return path
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError as error:
+        raise ValueError(f"--out {str(path)!r} cannot be written: {error.strerror or error}") from None
+    return path
+
+
+def record_topics(actors: int) -> list[str]:
+    """What ``launch --record`` records, as ``TOPIC:TYPE`` (the recorder subscribes at once, before the nodes
+    are up): ``/episodes``, ``/learner/metrics`` and every arm's topics; not the large ``/policy_weights``."""
+    from kuka_rl.ros.contract import CONTRACT, EPISODES, LEARNER_METRICS  # no ROS import
+
+    types = {e.name: e.type for e in CONTRACT if e.kind == "topic"}
+    arm_topics = [name for name in types if not name.startswith("/")]
+    topics = [(EPISODES, types[EPISODES]), (LEARNER_METRICS, types[LEARNER_METRICS])]
+    topics += [(f"/arm{k}/{name}", types[name]) for k in range(actors) for name in arm_topics]
+    return [f"{name}:{type_name}" for name, type_name in topics]
+
+
+def recorder_spec(bag_dir: str | Path, actors: int, python: str = sys.executable,
+                  env: dict[str, str] | None = None) -> ProcessSpec:
+    """``kuka_rl bag record`` of ``record_topics`` into ``bag_dir``: not respawned (a second recorder would
+    refuse the folder), stopped with the others (SIGINT: it closes the bag)."""
+    return ProcessSpec("bag_recorder", [python, "-m", "kuka_rl.cli", "bag", "record", "-o", str(bag_dir),
+                                        *record_topics(actors)], env=env)
+
+
 def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None = None, dry_run: bool = False,
-                 out: TextIO | None = None, run_dir: str | Path | None = None, **launcher_kwargs: Any) -> int:
-    """``kuka_rl launch``: validates the flags and the config, then runs the graph until the learner exits."""
-    from kuka_rl.config import config_layers, load_config
+                 out: TextIO | None = None, run_dir: str | Path | None = None, record: bool = False,
+                 **launcher_kwargs: Any) -> int:
+    """``kuka_rl launch``: validates the flags, the config and ``--out``, then runs the graph until the learner
+    exits; ``record``: a bag of the run in ``<out>/bag`` (``recorder_spec``), started first."""
+    from kuka_rl.config import NODE_PARAMS, config_layers, load_config
 
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
@@ -98,6 +142,16 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     overrides = {"learner_node.episodes": episodes} if episodes is not None else None
     config = load_config(config_path, overrides)  # a bad file fails here, naming the key, before anything starts
+    out_dir = check_run_dir(run_dir if run_dir is not None else NODE_PARAMS["learner_node"]().out,
+                            create=not dry_run)
+    bag_dir = out_dir / "bag"
+    if record and bag_dir.exists() and (not bag_dir.is_dir() or any(bag_dir.iterdir())):
+        raise ValueError(f"--record: {str(bag_dir)!r} already holds a bag; choose another --out or remove it")
+    if not dry_run:
+        from kuka_rl.checkpoint import remove_stale_temp_files  # what a learner killed while saving left
+
+        for directory in (out_dir, out_dir / "checkpoint"):
+            remove_stale_temp_files(directory)
     tmp = tempfile.mkdtemp(prefix="kuka_rl_launch_")
     try:
         specs = graph_specs([namespaced_params_file(layer, tmp) for layer in config_layers(config_path)], actors,
@@ -105,6 +159,8 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
                             config=Path(config_path).resolve(),
                             run_dir=None if run_dir is None else Path(run_dir).resolve(),
                             seed=config.learner.seed)
+        if record:
+            specs.insert(0, recorder_spec(bag_dir, actors, env=specs[0].env))  # in the learner's environment
         if dry_run:
             for spec in specs:
                 flags = " (required)" if spec.required else " (respawn)" if spec.respawn else ""

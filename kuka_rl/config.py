@@ -100,6 +100,9 @@ class SimConfig(Section):
     physics: Literal["exact", "fast"] = Field(
         "exact", description="'exact': the stock env's physics, bit for bit; 'fast': a cheaper training profile "
         "(kuka_rl/envs/physics.py); evaluate under 'exact'")
+    future_tolerance_s: float = Field(2.0, gt=0, description="sim_node refuses an ee_cmd stamped further ahead of "
+                                      "its clock than this (s): a forged future stamp would make every honest "
+                                      "command after it stale (ours; clock skew between hosts must stay below it)")
 
 
 class ActorConfig(Section):
@@ -108,6 +111,13 @@ class ActorConfig(Section):
     explore: bool = Field(True, description="exploration noise / epsilon during training episodes")
     sim_timeout_s: float = Field(5.0, gt=0, description="give up on a silent sim after this long (s) and drop the "
                                  "unfinished episode (ours)")
+    future_tolerance_s: float = Field(2.0, gt=0, description="refuse an answer, reset response or weights message "
+                                      "stamped further ahead of this node's clock than this (s) (ours)")
+    stall_timeout_s: float = Field(60.0, ge=0, description="the pair counts as stalled when no episode finished for "
+                                   "this long (s) since the last one (or the first reset); 0 = never (ours)")
+    weights_session_timeout_s: float = Field(30.0, gt=0, description="follow another learner session's weights only "
+                                             "after the followed one has been silent this long (s): a restarted "
+                                             "learner is followed, a forged session is not (ours)")
 
 
 class LearnerConfig(Section):
@@ -126,6 +136,9 @@ class LearnerConfig(Section):
                                  "CleanRL uses 1e6)")
     warmup_steps: int = Field(1_000, ge=0, description="random-action env steps before learning (SB3 "
                               "learning_starts); 0 with a burn-in file")
+    n_step: int = Field(1, ge=1, le=8, description="n-step returns (Sutton & Barto 2018 §7.1): each stored "
+                        "transition sums up to n discounted rewards and bootstraps with gamma^n; 8 = the whole "
+                        "episode (Monte Carlo). 1 = the one-step TD target of every paper here")
     updates_per_step: float = Field(1.0, ge=0, description="gradient steps per env step (update-to-data ratio; "
                                     "SB3 DDPG: 1)")
     replay: Literal["uniform", "per"] = Field("uniform", description="'uniform' or 'per' (prioritized, report §4.2)")
@@ -208,6 +221,10 @@ class ActorNodeParams(Section):
     seed: int = Field(-1, ge=-1, description="exploration seed; -1 = derived from learner_node.seed and actor_id")
     episodes: int = Field(0, ge=0, description="stop acting after this many episodes (0 = no limit)")
     status_period_s: float = Field(1.0, gt=0, description="period of actor_status (s)")
+    exit_on_stall: bool = Field(False, description="exit with code 75 when stalled (actor_node.stall_timeout_s), so "
+                                "the launcher restarts the sim/actor pair")
+    run_key_file: str = Field("", description="run key file (mode 0600): tag /episodes and accept only tagged "
+                              "/policy_weights (HMAC-SHA256); '' = no authentication")
 
 
 class LearnerNodeParams(Section):
@@ -218,6 +235,13 @@ class LearnerNodeParams(Section):
     resume: bool = Field(False, description="continue from <out>/checkpoint")
     weights_every: int = Field(50, ge=1, description="publish policy weights every K gradient updates")
     metrics_period_s: float = Field(1.0, gt=0, description="period of /learner/metrics (s)")
+    weights_refresh_s: float = Field(5.0, gt=0, description="republish the current weights (newly stamped) at "
+                                     "least this often (s): the actors' sign that this learner session is alive")
+    max_streams: int = Field(128, ge=1, description="episode streams (actor/session) tracked at once; a new one "
+                             "beyond it is refused unless the least recently active one is idle (stream_idle_s)")
+    stream_idle_s: float = Field(300.0, gt=0, description="a stream silent this long (s) may make room for a new one")
+    run_key_file: str = Field("", description="run key file (mode 0600): accept only tagged /episodes and tag "
+                              "/policy_weights (HMAC-SHA256); '' = no authentication")
 
 
 NodeParams = SimNodeParams | ActorNodeParams | LearnerNodeParams
@@ -247,6 +271,9 @@ class Config(BaseModel):
         if lr.her and self.ger_enabled:
             _inconsistent("learner_node.her", "cannot be combined with learner_node.ger_mode (HER changes the "
                           "observation the GER reads)")
+        if lr.n_step > 1 and (lr.her or self.ger_enabled):
+            _inconsistent("learner_node.n_step", "> 1 cannot be combined with HER or a GER (both rewrite one-step "
+                          "transitions after they are stored)")
         return self
 
     def to_dict(self) -> dict[str, Any]:

@@ -49,12 +49,13 @@ from kuka_rl.checkpoint import (
     set_torch_rng_state,
     torch_rng_state,
 )
-from kuka_rl.config import Config, agent_kwargs, config_from_dict
+from kuka_rl.config import Config, config_from_dict
 from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode
 from kuka_rl.training.learning import (
-    agent_gamma,
+    agent_hyperparams,
+    base_gamma,
     exploration_value,
     gradient_step,
     layout_from_config,
@@ -109,8 +110,8 @@ class Learner:
 
         self.layout = layout = layout_from_config(config)
         self.object_ids = resolve_object_ids(config.sim.objects)
-        self.agent = make_agent(lc.agent, layout.obs_dim, layout.action_dim, seed=lc.seed, **agent_kwargs(config))
-        self.gamma = agent_gamma(self.agent)
+        self.agent = make_agent(lc.agent, layout.obs_dim, layout.action_dim, seed=lc.seed, **agent_hyperparams(config))
+        self.gamma = base_gamma(config)
         self.buffer = make_buffer(config, layout.obs_dim, layout.action_shape, layout.action_dtype)
         self.ger = make_ger(config)
         self.success_log: list[tuple[int, list[float]]] = []  # (object id, final relative position)

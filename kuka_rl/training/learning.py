@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from kuka_rl.agents import Agent
+from kuka_rl.agents import Agent, make_config
 from kuka_rl.agents import Batch as AgentBatch
-from kuka_rl.config import Config
+from kuka_rl.config import Config, agent_kwargs
 from kuka_rl.replay import (
     PrioritizedReplayBuffer,
     ReplayBuffer,
@@ -24,6 +24,7 @@ from kuka_rl.replay import (
     goal_feature_names,
     relabel_episode,
 )
+from kuka_rl.replay.nstep import n_step_transitions
 from kuka_rl.rewards import GaussianExtrinsicReward
 from kuka_rl.task import continuous_action_dim, discrete_actions
 from kuka_rl.task import feature_names as env_feature_names
@@ -137,6 +138,8 @@ def store_episode(
     if ger is not None:
         arrays["extrinsic"] = extrinsic_terms(ger, arrays, goal_cols, gamma).astype(np.float32)
         extrinsic_sum = float(arrays["extrinsic"].sum())
+    if lc.n_step > 1:
+        arrays = n_step_transitions(arrays, lc.n_step, gamma)
     buffer.add_batch(arrays)  # PER "report": new transitions enter with priority 1.0
     return extrinsic_sum
 
@@ -214,8 +217,18 @@ def exploration_value(agent: Agent) -> float:
     return float(getattr(agent.config, "noise_sigma", math.nan))
 
 
-def agent_gamma(agent: Any) -> float:
-    return float(getattr(agent.config, "gamma", 0.99))
+def base_gamma(config: Config) -> float:
+    """The discount of the run's agent config (the agent itself bootstraps with gamma^n_step)."""
+    return float(make_config(config.learner.agent, **agent_kwargs(config)).gamma)
+
+
+def agent_hyperparams(config: Config) -> dict[str, Any]:
+    """``make_agent`` keyword arguments of the learning agent: with n-step returns (``n_step`` > 1) its
+    bootstrap discount is gamma^n (kuka_rl/replay/nstep.py); acting does not depend on it."""
+    params = agent_kwargs(config)
+    if config.learner.n_step > 1:
+        params["gamma"] = base_gamma(config) ** config.learner.n_step
+    return params
 
 
 def load_burn_in_buffer(
@@ -243,6 +256,8 @@ def load_burn_in_buffer(
     if lc.her:
         for key in ("obs", "next_obs"):
             arrays[key] = agent_obs(config, arrays[key], len(goal_cols))
+    if lc.n_step > 1:
+        arrays = n_step_transitions(arrays, lc.n_step, gamma)
     if isinstance(buffer, PrioritizedReplayBuffer):
         # priority = the transition's training reward (report §4.2); potential shaping can be < 0
         priority = arrays["reward"] + (arrays["extrinsic"] if "extrinsic" in arrays else 0.0)

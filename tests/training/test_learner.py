@@ -171,3 +171,14 @@ def test_learner_node_counts_failing_gradient_steps_and_stops_after_too_many(tmp
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_n_step_learner_stores_n_step_returns(tmp_path):
+    config = load_config(method_config_path("td3"), {**SETTINGS, "learner_node.n_step": 3})
+    learner = Learner(config, tmp_path)
+    assert learner.agent.config.gamma == pytest.approx(learner.gamma ** 3)
+    learner.add_episode(_fake_episode(np.random.default_rng(3), success=True, t=4))
+    stored = learner.buffer.as_dict()
+    np.testing.assert_allclose(stored["reward"], [0.0, learner.gamma ** 2, learner.gamma, 1.0], rtol=1e-6)
+    np.testing.assert_array_equal(stored["done"], [0, 1, 1, 1])
+    learner.close()

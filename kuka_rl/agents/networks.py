@@ -24,16 +24,19 @@ def mlp(
     out_dim: int | None,
     activation: type[nn.Module] = nn.ReLU,
     final_init: float | None = None,
+    layer_norm: bool = False,
 ) -> nn.Sequential:
     """Linear -> activation stack. ``out_dim=None`` ends with the last hidden activation (a trunk).
 
     ``final_init`` draws the last layer's weights and biases from U(-final_init, final_init), the
     initialisation Lillicrap et al. (2015, section 7) use so that initial outputs are near zero.
+    ``layer_norm``: Linear -> LayerNorm -> activation, the critic of DroQ (Hiraoka et al. 2022) and
+    Ball et al. (2023), which keeps Q estimates bounded at high update-to-data ratios.
     """
     layers: list[nn.Module] = []
     last = in_dim
     for size in hidden_sizes:
-        layers += [nn.Linear(last, size), activation()]
+        layers += [nn.Linear(last, size), *([nn.LayerNorm(size)] if layer_norm else []), activation()]
         last = size
     if out_dim is not None:
         head = nn.Linear(last, out_dim)
@@ -74,9 +77,10 @@ class QCritic(nn.Module):
         action_dim: int,
         hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
         final_init: float | None = None,
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
-        self.net = mlp(obs_dim + action_dim, hidden_sizes, 1, final_init=final_init)
+        self.net = mlp(obs_dim + action_dim, hidden_sizes, 1, final_init=final_init, layer_norm=layer_norm)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
@@ -85,10 +89,11 @@ class QCritic(nn.Module):
 class TwinQCritic(nn.Module):
     """Two independent Q networks (clipped double-Q of TD3 and SAC)."""
 
-    def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = DEFAULT_HIDDEN) -> None:
+    def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
+                 layer_norm: bool = False) -> None:
         super().__init__()
-        self.q1 = QCritic(obs_dim, action_dim, hidden_sizes)
-        self.q2 = QCritic(obs_dim, action_dim, hidden_sizes)
+        self.q1 = QCritic(obs_dim, action_dim, hidden_sizes, layer_norm=layer_norm)
+        self.q2 = QCritic(obs_dim, action_dim, hidden_sizes, layer_norm=layer_norm)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.q1(obs, action), self.q2(obs, action)

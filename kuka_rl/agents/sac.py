@@ -44,6 +44,7 @@ class SACConfig:
     target_entropy: float | None = None  # None = -act_dim (Haarnoja et al. 2018, section 5)
     log_std_min: float = -20.0  # the authors' code
     log_std_max: float = 2.0
+    critic_layer_norm: bool = False  # LayerNorm in the critics (DroQ, Hiraoka et al. 2022); off in Haarnoja et al.
 
 
 class SAC(Agent):
@@ -65,7 +66,7 @@ class SAC(Agent):
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
             self.actor = TanhGaussianActor(obs_dim, action_dim, cfg.hidden_sizes, cfg.log_std_min, cfg.log_std_max)
-            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes)
+            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm)
         self.actor.to(self.device)
         self.critic.to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)

@@ -41,6 +41,7 @@ class TD3Config:
     target_noise_clip: float = 0.5  # Fujimoto et al. 2018
     noise: str = "gaussian"  # exploration: "gaussian", "ou" or "none"
     noise_sigma: float = 0.1  # Fujimoto et al. 2018 (the report's DDPG used 1.0)
+    critic_layer_norm: bool = False  # LayerNorm in the critics (DroQ, Hiraoka et al. 2022); off in Fujimoto et al.
 
 
 class TD3(NoisyDeterministicAgent):
@@ -62,7 +63,7 @@ class TD3(NoisyDeterministicAgent):
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
             self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes)
-            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes)
+            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm)
         self.actor.to(self.device)
         self.critic.to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)

@@ -114,3 +114,21 @@ def test_learns_a_one_step_bandit(name, hyperparams):
     for _ in range(400):
         agent.update(one_step_batch(rng))
     assert abs(float(agent.act(np.ones(1, np.float32), explore=False)[0]) - 0.5) < 0.1
+
+
+@pytest.mark.parametrize("name", ["td3", "sac"])
+def test_critic_layer_norm_is_in_the_critics_only_and_survives_a_checkpoint(name):
+    agent = make_agent(name, 3, 2, seed=0, hidden_sizes=(16, 8), critic_layer_norm=True)
+    norms = [m for m in agent.critic.modules() if isinstance(m, torch.nn.LayerNorm)]
+    assert len(norms) == 4  # two critics x two hidden layers
+    assert not any(isinstance(m, torch.nn.LayerNorm) for m in agent.actor.modules())
+    agent.update(one_step_batch(np.random.default_rng(0)).__class__(
+        np.ones((32, 3), np.float32), np.zeros((32, 2), np.float32), np.ones(32, np.float32),
+        np.ones((32, 3), np.float32), np.ones(32, np.float32)))
+    again = make_agent(name, 3, 2, seed=1, hidden_sizes=(16, 8), critic_layer_norm=True)
+    again.load_state_dict(agent.state_dict())
+    obs = np.ones((5, 3), np.float32)
+    with torch.no_grad():
+        q = agent.critic.q1(torch.from_numpy(obs), torch.zeros(5, 2))
+        q_again = again.critic.q1(torch.from_numpy(obs), torch.zeros(5, 2))
+    assert torch.equal(q, q_again)

@@ -122,9 +122,8 @@ def test_critic_layer_norm_is_in_the_critics_only_and_survives_a_checkpoint(name
     norms = [m for m in agent.critic.modules() if isinstance(m, torch.nn.LayerNorm)]
     assert len(norms) == 4  # two critics x two hidden layers
     assert not any(isinstance(m, torch.nn.LayerNorm) for m in agent.actor.modules())
-    agent.update(one_step_batch(np.random.default_rng(0)).__class__(
-        np.ones((32, 3), np.float32), np.zeros((32, 2), np.float32), np.ones(32, np.float32),
-        np.ones((32, 3), np.float32), np.ones(32, np.float32)))
+    agent.update(Batch(np.ones((32, 3), np.float32), np.zeros((32, 2), np.float32), np.ones(32, np.float32),
+                       np.ones((32, 3), np.float32), np.ones(32, np.float32)))
     again = make_agent(name, 3, 2, seed=1, hidden_sizes=(16, 8), critic_layer_norm=True)
     again.load_state_dict(agent.state_dict())
     obs = np.ones((5, 3), np.float32)

@@ -384,6 +384,18 @@ def _add_bag_parser(sub) -> None:
     bag.set_defaults(func=cmd_bag)
 
 
+def cmd_check_driver(args: argparse.Namespace) -> int:
+    """`kuka_rl check-driver --ns /arm0`: the driver contract's rules, PASS/FAIL, against a live driver."""
+    from kuka_rl.devtools.check_driver import check_driver
+
+    objects = "default"
+    if args.config is not None:
+        from kuka_rl.config import load_config
+
+        objects = load_config(args.config).sim.objects
+    return _ros_tool(args, lambda: check_driver(args.ns, args.timeout, objects))
+
+
 def _add_ros_parsers(sub) -> None:
     from kuka_rl.devtools.launch import NODES  # no rclpy: the launcher only manages processes
     from kuka_rl.devtools.topic_tools import DEFAULT_TRUNCATE, DEFAULT_WAIT_S, LIST_WAIT_S
@@ -442,6 +454,15 @@ def _add_ros_parsers(sub) -> None:
                     help="also record /episodes, /learner/metrics and the arm topics into <out>/bag (kuka_rl bag)")
     la.add_argument("--dry-run", action="store_true", help="print the processes it would start, start none")
     la.set_defaults(func=cmd_launch)
+
+    cd = sub.add_parser("check-driver", help="probe a live arm driver against the driver contract (exit 1: a MUST "
+                        "failed; docs/real-robot.md)")
+    cd.add_argument("--ns", required=True, help="the driver's namespace, e.g. /arm0 (no actor_node running there)")
+    cd.add_argument("--timeout", type=_positive_float, default=10.0,
+                    help="seconds to wait for the driver, each reset and each answer (default %(default)s)")
+    cd.add_argument("--config", default=None,
+                    help="the run's params file: its sim_node.objects is the object set (default: 'default')")
+    cd.set_defaults(func=cmd_check_driver)
 
 
 def build_parser() -> argparse.ArgumentParser:

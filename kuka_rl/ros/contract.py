@@ -8,7 +8,13 @@ the docs can read it anywhere.
 Lock-step (sim_node <-> actor_node): every message sim_node publishes in answer to a command
 (``ee_cmd``) or a reset (``reset_episode``) carries ``header.stamp`` = that command's stamp (for a
 reset: the stamp the service response names). A command whose stamp is not newer than the last
-accepted one is refused (stale or duplicate) and counted in ``episode_status``.
+accepted one (or the episode's reset stamp) is refused (stale or duplicate), one stamped further
+ahead of the sim's clock than ``sim_node.future_tolerance_s`` too, both counted in
+``episode_status.commands_refused``: every stamp check has a lower and an upper bound.
+
+Size: every subscriber checks a message's serialized size before it deserializes or parses it
+(``MAX_BYTES`` for the fixed-size topics; ``/episodes`` and ``/policy_weights`` are bounded by
+what the receiver's config can produce, ``kuka_rl.ros.messages``).
 
 Commands (``ee_cmd``, geometry_msgs/TwistStamped, frame ``world``, MoveIt Servo's input type):
 ``twist.linear`` is the end-effector velocity (m/s) and ``twist.angular.z`` the wrist yaw rate
@@ -47,6 +53,21 @@ POLICY_WEIGHTS = "/policy_weights"
 LEARNER_METRICS = "/learner/metrics"
 LEARNER_SAVE = "~/save"  # /learner_node/save for the default node name
 
+#: Exit code of a node that asks its supervisor to restart its whole sim/actor pair (EX_TEMPFAIL):
+#: actor_node with ``exit_on_stall`` when no episode finished for ``actor_node.stall_timeout_s``.
+EXIT_STALLED = 75
+
+#: Largest serialized message (bytes) a subscriber accepts on each fixed-size topic; what is bigger is
+#: rejected (``oversize``) before it is deserialized (a 60,000-entry DiagnosticArray costs 0.25 s to
+#: deserialize; a normal episode_status is under 1 KB).
+MAX_BYTES = {
+    JOINT_STATES: 16_384,
+    GRIPPER_POSE: 4096,
+    OBJECT_POSE: 4096,
+    EPISODE_STATUS: 16_384,
+    EE_CMD: 4096,
+}
+
 #: DiagnosticStatus.name of each status message.
 EPISODE_STATUS_NAME = "episode"
 ACTOR_STATUS_NAME = "actor"
@@ -61,12 +82,13 @@ EPISODE_STATUS_KEYS = (
 LEARNER_METRICS_KEYS = (
     "episodes_received", "episodes_rejected", "rejected_by_reason", "episodes_missing", "success_rate",
     "buffer_size", "env_steps", "updates", "updates_per_s", "critic_loss", "actor_loss", "weights_version",
-    "actors", "training_errors",
+    "actors", "training_errors", "session", "streams",
 )
 #: Keys of ``actor_status``.
 ACTOR_STATUS_KEYS = (
     "actor_id", "session", "episodes_sent", "next_seq", "episodes_dropped", "steps", "success_rate", "weights_version",
-    "weights_rejected",    "sim_timeouts", "messages_rejected", "probe_action", "initial_probe_action", "state",
+    "weights_session", "weights_rejected", "weights_rejected_by_reason", "sim_timeouts", "messages_rejected",
+    "probe_action", "initial_probe_action", "state", "stalled", "seconds_since_episode",
 )
 
 
@@ -105,10 +127,12 @@ CONTRACT: tuple[Endpoint, ...] = (
              "1 Hz + per episode", "one DiagnosticStatus 'actor': " + ", ".join(ACTOR_STATUS_KEYS)),
     Endpoint(EPISODES, "std_msgs/msg/Float32MultiArray", "topic", ("actor_node",), ("learner_node",), "episodes",
              "one per episode", "rows = transitions: obs, action, reward, next_obs, done, object_id, "
-             "final_rel_x/y/z; dim labels carry actor id, sequence number and field sizes"),
+             "final_rel_x/y/z; dim labels carry actor id, session, sequence number and field sizes; with a run "
+             "key a third dim 'hmac-sha256=<hex>'"),
     Endpoint(POLICY_WEIGHTS, "std_msgs/msg/UInt8MultiArray", "topic", ("learner_node",), ("actor_node",),
              "latched", "every weights_every updates", "safetensors bytes of Agent.policy_state_dict(); "
-             "layout.dim[0].label = 'version=N'"),
+             "layout.dim[0].label = 'version=N session=<hex> stamp=<ns>'; with a run key a second dim "
+             "'hmac-sha256=<hex>'"),
     Endpoint(LEARNER_METRICS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("learner_node",), ("tools",),
              "status", "metrics_period_s", "one DiagnosticStatus 'learner': " + ", ".join(LEARNER_METRICS_KEYS)),
     Endpoint(LEARNER_SAVE, "std_srvs/srv/Trigger", "service", ("learner_node",), ("user",), "",

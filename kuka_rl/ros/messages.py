@@ -15,6 +15,14 @@ D = len(feature_names) (features without any HER goal), A = action size (1 for a
 ``final_rel`` is the terminal state's object_dx/dy/dz (what the GER fits), repeated on every row.
 ``session`` is random per actor process: a respawned actor starts a new stream at seq 0, which the
 learner does not mistake for duplicates; within one (actor, session) stream seq counts 0, 1, 2, ...
+
+With a run key (kuka_rl.ros.auth) ``/episodes`` and ``/policy_weights`` carry one more dim, last,
+labelled ``hmac-sha256=<64 hex>`` (size 0), the HMAC of the other dims and the data; the receiver
+checks it (``check_tag``) before it reads anything else of the message. Standard message types
+stay standard: nothing else changes.
+
+Hostile input: subscribers check the serialized size first (``bounded_subscription``), and every
+sender-controlled string that reaches a log is cut short (``clip``).
 """
 
 from __future__ import annotations
@@ -23,7 +31,8 @@ import array
 import json
 import math
 import re
-from collections.abc import Mapping, Sequence
+import struct
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +43,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt8MultiArray
 
-from kuka_rl.ros import contract
+from kuka_rl.ros import auth, contract
 from kuka_rl.task import feature_bounds, relative_columns
 from kuka_rl.training.episode import Episode
 
@@ -42,16 +51,113 @@ EPISODE_EXTRA_FIELDS = 6  # reward, done, object_id, final_rel_x/y/z
 _ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
 _TRANSITIONS_RE = re.compile(r"^transitions actor=(\S{1,64}) session=([0-9a-f]{1,32}) seq=(\d{1,12})$")
 _FIELDS_RE = re.compile(r"^fields obs=(\d{1,4}) action=(\d{1,3})$")
-_VERSION_RE = re.compile(r"^version=(\d{1,12})$")
+_WEIGHTS_RE = re.compile(r"^version=(\d{1,12}) session=([0-9a-f]{1,32}) stamp=(\d{1,20})$")
+TAG_PREFIX = "hmac-sha256="
+_TAG_RE = re.compile(r"^hmac-sha256=([0-9a-f]{64})$")
+EPISODES_TAG_DOMAIN = b"kuka_rl /episodes v1"
+WEIGHTS_TAG_DOMAIN = b"kuka_rl /policy_weights v1"
+#: Characters of a sender-controlled string that reach a log line.
+LOG_TEXT_CHARS = 120
+#: Slack on a weights message's size over the receiver's own policy payload (header, labels, tag).
+WEIGHTS_SIZE_SLACK = 65_536
+
+
+def clip(text: object, limit: int = LOG_TEXT_CHARS) -> str:
+    """``text`` cut to ``limit`` characters (with its full length named): a 5 MB frame_id must not be
+    logged whole."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 class MessageRejected(ValueError):
-    """A malformed message; ``reason`` is a short counter key ("length", "non_finite", ...)."""
+    """A malformed message; ``reason`` is a short counter key ("length", "non_finite", ...). The detail
+    is clipped (``clip``): it may quote what the sender wrote."""
 
     def __init__(self, reason: str, detail: str) -> None:
+        detail = clip(detail, 3 * LOG_TEXT_CHARS)
         super().__init__(f"{reason}: {detail}")
         self.reason = reason
         self.detail = detail
+
+
+# ------------------------------------------------------------------------------------ subscribing
+
+
+def bounded_subscription(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None], qos_profile: Any,
+                         max_bytes: int, on_reject: Callable[[MessageRejected], None]) -> Any:
+    """A subscription that receives the serialized message, rejects it when it is over ``max_bytes``
+    (reason ``oversize``) and only then deserializes it for ``callback``: an oversized message costs a
+    length check, never the time to build its Python objects."""
+    from rclpy.serialization import deserialize_message
+
+    def on_raw(raw: bytes) -> None:
+        if len(raw) > max_bytes:
+            on_reject(MessageRejected("oversize", f"{len(raw)} bytes, at most {max_bytes} accepted"))
+            return
+        try:
+            msg = deserialize_message(raw, msg_type)
+        except Exception as error:  # noqa: BLE001 - whatever the bytes were, the node goes on
+            on_reject(MessageRejected("deserialize", f"not a {msg_type.__name__}: {error}"))
+            return
+        callback(msg)
+
+    return node.create_subscription(msg_type, topic, on_raw, qos_profile, raw=True)
+
+
+def check_stamp(stamp_ns: int, now_ns: int, tolerance_s: float, what: str) -> None:
+    """The upper bound of every stamp check: ``future_stamp`` when ``stamp_ns`` is further ahead of the
+    receiver's clock ``now_ns`` than ``tolerance_s``."""
+    ahead = stamp_ns - now_ns
+    if ahead > tolerance_s * 1e9:
+        raise MessageRejected("future_stamp", f"{what} stamped {ahead / 1e9:.3g} s ahead of this node's clock "
+                              f"(tolerance {tolerance_s:g} s)")
+
+
+# ------------------------------------------------------------------------------ authentication
+
+
+def _array_parts(msg: Any, data: bytes) -> list[bytes]:
+    parts = []
+    for dim in msg.layout.dim:
+        parts += [dim.label.encode(), struct.pack(">QQ", int(dim.size), int(dim.stride))]
+    return [*parts, struct.pack(">Q", int(msg.layout.data_offset)), data]
+
+
+def _data_bytes(msg: Any) -> bytes:
+    if isinstance(msg, Float32MultiArray):
+        data = msg.data
+        values = np.frombuffer(data, dtype=np.float32) if isinstance(data, array.array) else np.asarray(
+            data, dtype=np.float32)
+        return values.astype("<f4", copy=False).tobytes()
+    data = msg.data
+    return data.tobytes() if isinstance(data, array.array) else bytes(data)
+
+
+def sign(msg: Any, key: bytes, domain: bytes) -> Any:
+    """Appends the ``hmac-sha256=<hex>`` dim to a Float32/UInt8MultiArray (in place; returns it)."""
+    digest = auth.tag(key, domain, _array_parts(msg, _data_bytes(msg)))
+    msg.layout.dim = [*msg.layout.dim, MultiArrayDimension(label=TAG_PREFIX + digest, size=0, stride=0)]
+    return msg
+
+
+def check_tag(msg: Any, key: bytes | None, domain: bytes) -> None:
+    """With a key: the last dim must be a valid tag (``untagged``, ``bad_tag``), removed once checked.
+    Without one, a tagged message is refused (``unexpected_tag``): the two ends disagree on the key."""
+    dims = list(msg.layout.dim)
+    match = _TAG_RE.match(dims[-1].label) if dims else None
+    tagged = bool(dims) and dims[-1].label.startswith(TAG_PREFIX)
+    if key is None:
+        if tagged:
+            raise MessageRejected("unexpected_tag", "message carries an HMAC tag but this node has no run key "
+                                  "(parameter run_key_file)")
+        return
+    if not tagged:
+        raise MessageRejected("untagged", "no hmac-sha256 dim: this graph requires the run key")
+    if match is None:
+        raise MessageRejected("bad_tag", "the hmac-sha256 dim is not 64 hex digits")
+    msg.layout.dim = dims[:-1]
+    if not auth.verify(key, domain, _array_parts(msg, _data_bytes(msg)), match.group(1)):
+        raise MessageRejected("bad_tag", "HMAC does not match: another key, or the message was changed")
 
 
 # ------------------------------------------------------------------------------------------- time
@@ -90,7 +196,7 @@ def joint_state_from_msg(msg: JointState, expected_names: Sequence[str] | None =
     if not np.all(np.isfinite(pos)):
         raise MessageRejected("non_finite", "joint positions contain NaN/inf")
     if expected_names is not None and names != list(expected_names):
-        raise MessageRejected("names", f"joint names {names[:3]}... differ from the configured ones")
+        raise MessageRejected("names", f"joint names {clip(names[:3])}... differ from the configured ones")
     return dict(zip(names, pos.tolist(), strict=True))
 
 
@@ -111,7 +217,7 @@ def pose_msg(position: Sequence[float], orientation: Sequence[float], stamp: Tim
 def pose_from_msg(msg: PoseStamped) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
     """(position, orientation (x, y, z, w)); the frame must be ``world`` and the quaternion unit length."""
     if msg.header.frame_id != contract.WORLD_FRAME:
-        raise MessageRejected("frame", f"frame_id {msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}")
+        raise MessageRejected("frame", f"frame_id {clip(msg.header.frame_id)!r}, expected {contract.WORLD_FRAME!r}")
     p, q = msg.pose.position, msg.pose.orientation
     position = (p.x, p.y, p.z)
     orientation = (q.x, q.y, q.z, q.w)
@@ -146,7 +252,7 @@ def action_to_twist(action: Sequence[float], height_hack: bool, stamp: Time) -> 
 def twist_to_action(msg: TwistStamped, height_hack: bool) -> np.ndarray:
     """The env's continuous action for a command: displacement / DV, yaw / DA, clipped to [-1, 1]."""
     if msg.header.frame_id != contract.WORLD_FRAME:
-        raise MessageRejected("frame", f"frame_id {msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}")
+        raise MessageRejected("frame", f"frame_id {clip(msg.header.frame_id)!r}, expected {contract.WORLD_FRAME!r}")
     lin, ang = msg.twist.linear, msg.twist.angular
     values = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
     if not all(math.isfinite(v) for v in values):
@@ -237,7 +343,7 @@ class EpisodeLayout:
         return 2 * self.obs_dim + self.action_dim + EPISODE_EXTRA_FIELDS
 
 
-def episode_msg(ep: Episode) -> Float32MultiArray:
+def episode_msg(ep: Episode, run_key: bytes | None = None) -> Float32MultiArray:
     t = len(ep.reward)
     layout = EpisodeLayout(ep.obs.shape[1], ep.action.reshape(t, -1).shape[1])
     if not _ID_RE.match(ep.actor_id):
@@ -257,7 +363,12 @@ def episode_msg(ep: Episode) -> Float32MultiArray:
     data = array.array("f")
     data.frombytes(rows.tobytes())
     msg.data = data
-    return msg
+    return msg if run_key is None else sign(msg, run_key, EPISODES_TAG_DOMAIN)
+
+
+def max_episode_bytes(layout: EpisodeLayout, max_steps: int = contract.MAX_EPISODE_STEPS) -> int:
+    """The largest serialized episode message of ``layout``: ``max_steps`` rows, labels, a tag."""
+    return max_steps * layout.fields * 4 + 4096
 
 
 def episode_from_msg(
@@ -268,18 +379,22 @@ def episode_from_msg(
     discrete_actions: int = 0,
     max_steps: int = contract.MAX_EPISODE_STEPS,
     feature_names: Sequence[str] | None = None,
+    run_key: bytes | None = None,
 ) -> Episode:
     """Validates and decodes an episode; ``discrete_actions`` > 0: the action is an index below it.
 
-    With ``feature_names`` it must also be plausible (``check_plausible``): finite is not enough, one
-    episode of 3e38s would poison the learner's networks.
+    The tag is checked first (``check_tag``: with ``run_key``, nothing untagged or wrongly tagged is
+    read further). With ``feature_names`` it must also be plausible (``check_plausible``): finite is
+    not enough, one episode of 3e38s would poison the learner's networks.
     """
+    check_tag(msg, run_key, EPISODES_TAG_DOMAIN)
     dims = list(msg.layout.dim)
     if len(dims) != 2 or msg.layout.data_offset != 0:
         raise MessageRejected("layout", f"expected 2 dims and data_offset 0, got {len(dims)} dims")
     m0, m1 = _TRANSITIONS_RE.match(dims[0].label), _FIELDS_RE.match(dims[1].label)
     if m0 is None or m1 is None:
-        raise MessageRejected("layout", f"dim labels {dims[0].label!r}, {dims[1].label!r} do not follow the contract")
+        raise MessageRejected("layout", f"dim labels {clip(repr(dims[0].label))}, {clip(repr(dims[1].label))} do "
+                              "not follow the contract")
     actor_id, session, seq = m0.group(1), m0.group(2), int(m0.group(3))
     t, f = int(dims[0].size), int(dims[1].size)
     got = EpisodeLayout(int(m1.group(1)), int(m1.group(2)))
@@ -353,22 +468,56 @@ def check_plausible(episode: Episode, feature_names: Sequence[str]) -> None:
 # ------------------------------------------------------------------------------------------ weights
 
 
-def weights_msg(payload: bytes, version: int) -> UInt8MultiArray:
+@dataclass(frozen=True)
+class Weights:
+    """One ``/policy_weights`` message: ``version`` counts within the learner ``session`` (random per
+    learner process), ``stamp_ns`` is the learner's clock when it was published (a republished version
+    gets a new stamp: the sign that the session is alive)."""
+
+    version: int
+    session: str
+    stamp_ns: int
+    payload: bytes
+
+
+def weights_msg(payload: bytes, version: int, session: str = "0", stamp_ns: int = 0,
+                run_key: bytes | None = None) -> UInt8MultiArray:
     msg = UInt8MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=f"version={int(version)}", size=len(payload), stride=len(payload))]
+    label = f"version={int(version)} session={session} stamp={int(stamp_ns)}"
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(payload), stride=len(payload))]
     msg.data = payload
-    return msg
+    return msg if run_key is None else sign(msg, run_key, WEIGHTS_TAG_DOMAIN)
+
+
+def parse_weights(msg: UInt8MultiArray, run_key: bytes | None = None) -> Weights:
+    """The tag first (``check_tag``), then the label and the length; the payload is not decoded here."""
+    check_tag(msg, run_key, WEIGHTS_TAG_DOMAIN)
+    dims = list(msg.layout.dim)
+    m = _WEIGHTS_RE.match(dims[0].label) if len(dims) == 1 else None
+    if m is None:
+        raise MessageRejected("layout", "weights need one dim labelled 'version=N session=<hex> stamp=<ns>'")
+    data = msg.data.tobytes() if isinstance(msg.data, array.array) else bytes(msg.data)
+    if len(data) != dims[0].size:
+        raise MessageRejected("length", f"{len(data)} bytes, layout says {dims[0].size}")
+    return Weights(int(m.group(1)), m.group(2), int(m.group(3)), data)
 
 
 def weights_from_msg(msg: UInt8MultiArray) -> tuple[int, bytes]:
-    dims = list(msg.layout.dim)
-    m = _VERSION_RE.match(dims[0].label) if len(dims) == 1 else None
-    if m is None:
-        raise MessageRejected("layout", "weights need one dim labelled 'version=N'")
-    data = bytes(msg.data)
-    if len(data) != dims[0].size:
-        raise MessageRejected("length", f"{len(data)} bytes, layout says {dims[0].size}")
-    return int(m.group(1)), data
+    """(version, payload) of an untagged weights message."""
+    weights = parse_weights(msg)
+    return weights.version, weights.payload
+
+
+def check_policy(state: Mapping[str, Any], want_shapes: Mapping[str, tuple[int, ...]]) -> None:
+    """Decoded weights fit the receiver's agent (names, shapes) and hold finite floats only: a NaN
+    policy would send NaN commands."""
+    import torch
+
+    if {k: tuple(v.shape) for k, v in state.items()} != dict(want_shapes):
+        raise MessageRejected("mismatch", "weights do not fit this actor's agent (keys or shapes differ)")
+    for name, tensor in state.items():
+        if not tensor.is_floating_point() or not bool(torch.isfinite(tensor).all()):
+            raise MessageRejected("non_finite", f"tensor {clip(name)} is not finite floating point")
 
 
 def encode_policy(state: Mapping[str, Any], version: int, agent_name: str) -> bytes:

@@ -7,9 +7,12 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
   and ``/clock`` (rosgraph_msgs/Clock, sim time), once per answered command or reset, every one
   stamped with the stamp of what it answers;
 - subscribes ``ee_cmd`` (geometry_msgs/TwistStamped): one env step per accepted command; a command
-  whose stamp is not newer than the last accepted one (stale or duplicate), or that arrives while no
-  episode runs, is refused; a malformed one (NaN, wrong frame) is rejected; both are counted in
-  ``episode_status`` and logged (throttled);
+  whose stamp is not newer than the last accepted one or the episode's reset stamp (stale or
+  duplicate), or that arrives while no episode runs, is refused; one stamped more than
+  ``future_tolerance_s`` ahead of this node's clock is refused too (it would make every honest
+  command after it stale); a malformed one (NaN, wrong frame, over
+  ``contract.MAX_BYTES``) is rejected; all are counted in ``episode_status`` and logged (throttled,
+  sender strings clipped);
 - serves ``reset_episode`` (std_srvs/Trigger): starts an episode; ``response.message`` is JSON
   ``{"object_id", "episode", "stamp": {"sec", "nanosec"}}`` naming the stamp of the observation it
   publishes right after.
@@ -39,6 +42,8 @@ from kuka_rl.envs.kuka_grasp_env import ACTION_REPEAT, GRASP_CLOSE_STEPS, GRASP_
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
     MessageRejected,
+    bounded_subscription,
+    check_stamp,
     joint_state_msg,
     ns_to_stamp,
     pose_msg,
@@ -73,13 +78,15 @@ class SimNode(Node):
                                  f"got {len(names)}")
         self.joint_names = names
         self.publish_clock = own.publish_clock
+        self.future_tolerance_s = s.future_tolerance_s
 
         self.pub_joints = self.create_publisher(JointState, contract.JOINT_STATES, qos.STATE)
         self.pub_gripper = self.create_publisher(PoseStamped, contract.GRIPPER_POSE, qos.STATE)
         self.pub_object = self.create_publisher(PoseStamped, contract.OBJECT_POSE, qos.STATE)
         self.pub_status = self.create_publisher(DiagnosticArray, contract.EPISODE_STATUS, qos.STATE)
         self.pub_clock = self.create_publisher(Clock, contract.CLOCK, qos.CLOCK)
-        self.create_subscription(TwistStamped, contract.EE_CMD, self._on_command, qos.COMMAND)
+        bounded_subscription(self, TwistStamped, contract.EE_CMD, self._on_command, qos.COMMAND,
+                             contract.MAX_BYTES[contract.EE_CMD], self._malformed)
         self.create_service(Trigger, contract.RESET_EPISODE, self._on_reset)
 
         self.episode = 0  # episodes started
@@ -109,21 +116,32 @@ class SimNode(Node):
         self.last = {"step": 0, "reward": 0.0, "done": False, "grasp_success": False,
                      "object_id": int(info["object_id"])}
         stamp_ns = max(self.get_clock().now().nanoseconds, self.last_answer_ns + 1)
+        self.last_cmd_ns = max(self.last_cmd_ns, stamp_ns)  # a command must be newer than its episode's reset
         response.success = True
         stamp = {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000}
         response.message = json.dumps({"object_id": int(info["object_id"]), "episode": self.episode, "stamp": stamp})
         self._publish(stamp_ns)
         return response
 
+    def _malformed(self, error: MessageRejected) -> None:
+        self.counters["commands_malformed"] += 1
+        self.get_logger().warning(f"malformed ee_cmd rejected ({error}); "
+                                  f"{self.counters['commands_malformed']} so far", throttle_duration_sec=2.0)
+
     def _on_command(self, msg: TwistStamped) -> None:
         try:
             action = twist_to_action(msg, self.env.height_hack).astype(self.action_dtype)
         except MessageRejected as error:
-            self.counters["commands_malformed"] += 1
-            self.get_logger().warning(f"malformed ee_cmd rejected ({error}); "
-                                      f"{self.counters['commands_malformed']} so far", throttle_duration_sec=2.0)
+            self._malformed(error)
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        try:
+            check_stamp(stamp_ns, self.get_clock().now().nanoseconds, self.future_tolerance_s, "ee_cmd")
+        except MessageRejected as error:
+            self.counters["commands_refused"] += 1
+            self.get_logger().warning(f"ee_cmd refused ({error}); {self.counters['commands_refused']} refused so far",
+                                      throttle_duration_sec=2.0)
+            return
         if stamp_ns <= self.last_cmd_ns or not self.active:
             self.counters["commands_refused"] += 1
             why = "stale or duplicate stamp" if self.active else "no episode running (call reset_episode)"

@@ -13,6 +13,13 @@ wait ends after ``timeout_s`` with ``ArmTimeout``; a failed or malformed reset r
 malformed answers are passed to ``on_reject(topic, reason, detail)`` and otherwise ignored. Callbacks
 fill the inbox on the executor's thread; ``reset``/``step`` block on another thread (the actor's
 episode loop), the nav2_simple_commander pattern.
+
+Hostile answers cannot stall it: every answer topic is size-checked before it is deserialized
+(``contract.MAX_BYTES``); an answer or reset stamped further ahead of this node's clock than
+``future_tolerance_s`` is refused (``future_stamp``); answers not newer than the last one used are
+dropped (they can never be awaited again); and when the inbox is full the answer whose stamp is
+farthest from the clock goes first, never the one awaited, so a flood of decoys cannot evict the
+real answers. Commands are stamped after the episode's reset stamp (sim_node refuses older ones).
 """
 
 from __future__ import annotations
@@ -34,6 +41,9 @@ from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
     MessageRejected,
     action_to_twist,
+    bounded_subscription,
+    check_stamp,
+    clip,
     episode_status_from_msg,
     joint_state_from_msg,
     ns_to_stamp,
@@ -44,6 +54,7 @@ from kuka_rl.task import compose_features, discrete_to_continuous, feature_names
 
 INBOX_SIZE = 16  # answers kept while waiting for the one that matches
 POLL_S = 0.01
+MAX_RESET_RESPONSE_CHARS = 4096  # reset_episode's JSON is under 100 characters
 ANSWER_KINDS = {"gripper": contract.GRIPPER_POSE, "object": contract.OBJECT_POSE, "status": contract.EPISODE_STATUS}
 
 
@@ -70,22 +81,28 @@ class RemoteArm:
     """The arm in ``node``'s namespace. ``discrete``: actions are indices of the task's discrete table."""
 
     def __init__(self, node: Node, *, height_hack: bool, discrete: bool, include_object_yaw: bool, timeout_s: float,
-                 on_reject: Callable[[str, str, str], None]) -> None:
+                 on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0) -> None:
         self.node = node
         self.height_hack, self.discrete, self.include_object_yaw = height_hack, discrete, include_object_yaw
         self.feature_names = feature_names(include_object_yaw)
         self.timeout_s = float(timeout_s)
+        self.future_tolerance_s = float(future_tolerance_s)
         self.on_reject = on_reject
         self.episode_started = False  # a reset succeeded and the episode has not ended
         self.object_id = -1
         self._inbox: dict[int, dict[str, Any]] = {}
         self._cond = threading.Condition()
         self._stop = threading.Event()
-        self._last_cmd_ns = -1
+        self._last_cmd_ns = -1  # also the current episode's reset stamp: commands must be newer
+        self._used_ns = -1  # stamp of the last answer used: nothing at or before it is awaited again
+        self._awaited_ns: int | None = None
         for kind, topic in ANSWER_KINDS.items():
             msg_type = DiagnosticArray if kind == "status" else PoseStamped
-            node.create_subscription(msg_type, topic, lambda m, k=kind: self._on_answer(k, m), qos.STATE)
-        node.create_subscription(JointState, contract.JOINT_STATES, self._on_joints, qos.STATE)
+            bounded_subscription(node, msg_type, topic, lambda m, k=kind: self._on_answer(k, m), qos.STATE,
+                                 contract.MAX_BYTES[topic], lambda e, t=topic: self.on_reject(t, e.reason, str(e)))
+        bounded_subscription(node, JointState, contract.JOINT_STATES, self._on_joints, qos.STATE,
+                             contract.MAX_BYTES[contract.JOINT_STATES],
+                             lambda e: self.on_reject(contract.JOINT_STATES, e.reason, str(e)))
         self._pub_cmd = node.create_publisher(TwistStamped, contract.EE_CMD, qos.COMMAND)
         self._reset_client = node.create_client(Trigger, contract.RESET_EPISODE)
 
@@ -103,6 +120,7 @@ class RemoteArm:
             self._reset_client.remove_pending_request(future)
             raise
         stamp = self._parse_reset(future.result())
+        self._last_cmd_ns = max(self._last_cmd_ns, stamp)
         status, obs = self._answer(stamp, deadline, "wait_obs")
         self.episode_started = True
         return obs, {"object_id": self.object_id, "step": status.step}
@@ -112,8 +130,8 @@ class RemoteArm:
             continuous = np.asarray(discrete_to_continuous(int(action), self.height_hack), dtype=np.float64)
         else:
             continuous = np.asarray(action, dtype=np.float32).reshape(-1)
-        stamp = max(self.node.get_clock().now().nanoseconds, self._last_cmd_ns + 1)
-        self._last_cmd_ns = stamp
+        stamp = max(self._now_ns(), self._last_cmd_ns + 1)
+        self._last_cmd_ns = self._awaited_ns = stamp
         self._pub_cmd.publish(action_to_twist(continuous, self.height_hack, ns_to_stamp(stamp)))
         status, obs = self._answer(stamp, time.monotonic() + self.timeout_s, "wait_step")
         if status.done:
@@ -142,16 +160,28 @@ class RemoteArm:
                 raise ArmTimeout(what)
             self._stop.wait(POLL_S)
 
+    def _now_ns(self) -> int:
+        return self.node.get_clock().now().nanoseconds
+
     def _parse_reset(self, response: Any) -> int:
+        reason = "response"
         try:
+            if len(response.message) > MAX_RESET_RESPONSE_CHARS:
+                reason = "oversize"
+                raise ValueError(f"response of {len(response.message)} characters, at most "
+                                 f"{MAX_RESET_RESPONSE_CHARS} accepted")
             info = json.loads(response.message)
             if not response.success:
-                raise ValueError(info.get("error", "reset failed"))
+                raise ValueError(clip(info.get("error", "reset failed")))
             stamp = int(info["stamp"]["sec"]) * 1_000_000_000 + int(info["stamp"]["nanosec"])
             self.object_id = int(info["object_id"])
-        except Exception as error:  # malformed or failed reset
-            self.on_reject(contract.RESET_EPISODE, "response", str(error))
-            raise ArmResetFailed(f"reset_episode failed: {error}") from None
+            reason = "future_stamp"
+            check_stamp(stamp, self._now_ns(), self.future_tolerance_s, "reset")
+        except Exception as error:  # malformed, failed or future-stamped reset
+            detail = clip(error)
+            self.on_reject(contract.RESET_EPISODE, reason, detail)
+            raise ArmResetFailed(f"reset_episode failed: {detail}") from None
+        self._awaited_ns = stamp
         return stamp
 
     def _answer(self, stamp: int, deadline: float, state: str) -> tuple[Any, np.ndarray]:
@@ -165,12 +195,17 @@ class RemoteArm:
                     raise ArmTimeout(f"sim did not answer ({state}) within {self.timeout_s} s")
                 self._cond.wait(min(remaining, 0.1))
             answer = self._inbox.pop(stamp)
+            self._used_ns, self._awaited_ns = stamp, None
+            for old in [k for k in self._inbox if k <= stamp]:
+                del self._inbox[old]
         status = answer["status"]
         return status, features_from_messages(answer["gripper"], answer["object"], status.step,
                                               self.include_object_yaw)
 
     def _on_answer(self, kind: str, msg: Any) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
         try:
+            check_stamp(stamp, self._now_ns(), self.future_tolerance_s, ANSWER_KINDS[kind])
             value = episode_status_from_msg(msg) if kind == "status" else msg
             if kind != "status":
                 pose_from_msg(msg)
@@ -178,10 +213,19 @@ class RemoteArm:
             self.on_reject(ANSWER_KINDS[kind], error.reason, str(error))
             return
         with self._cond:
-            self._inbox.setdefault(stamp_to_ns(msg.header.stamp), {})[kind] = value
-            while len(self._inbox) > INBOX_SIZE:
-                del self._inbox[min(self._inbox)]
+            if stamp <= self._used_ns:
+                return  # a late answer to a command already answered or given up: never awaited again
+            self._inbox.setdefault(stamp, {})[kind] = value
+            if len(self._inbox) > INBOX_SIZE:
+                self._evict()
             self._cond.notify_all()
+
+    def _evict(self) -> None:
+        """Drops the answers whose stamps are farthest from the clock (decoys, leftovers), never the awaited."""
+        now = self._now_ns()
+        candidates = sorted((k for k in self._inbox if k != self._awaited_ns), key=lambda k: abs(k - now))
+        while len(self._inbox) > INBOX_SIZE and candidates:
+            del self._inbox[candidates.pop()]
 
     def _on_joints(self, msg: JointState) -> None:
         try:

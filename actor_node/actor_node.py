@@ -10,17 +10,28 @@ until then, at most ``OUTBOX_SIZE``).
 
 Acting: uniform random actions until the first policy weights arrive (the learner's warm-up), then
 ``Agent.act(obs, explore=actor_node.explore)``: the agent's own exploration (Gaussian/OU noise,
-epsilon-greedy, SAC sampling). Weights (``/policy_weights``, latched) are validated on arrival and
-loaded between episodes.
+epsilon-greedy, SAC sampling). Weights (``/policy_weights``, latched) are validated on arrival (size,
+run-key tag, label, stamp, safetensors, names and shapes, finite values) and loaded between episodes.
+The actor follows one learner session at a time (``WeightsFollower``): the first it hears, until that
+one has been silent for ``weights_session_timeout_s`` (the learner republishes every few seconds);
+messages of any other session are counted (``weights_rejected_by_reason.other_session``), so a forged
+policy cannot take the arm from a live learner, and a restarted or resumed learner is followed once
+the old session has gone quiet.
+
+Stall: with no finished episode for ``stall_timeout_s`` (counted from the first successful reset),
+``actor_status`` says ``stalled: true``; with ``exit_on_stall`` (the launcher sets it) the node then
+exits with ``contract.EXIT_STALLED`` and the launcher restarts the sim/actor pair.
 
 It never hangs: an unanswered reset or command times out after ``sim_timeout_s``; the actor logs a
 warning, counts it (``sim_timeouts`` in ``actor_status``), drops the unfinished episode and retries the
 reset until the sim answers again. Malformed messages are rejected and counted, never fatal.
 
 Parameters: ``config`` (the run's params YAML: the agent comes from its learner_node section, the
-observation layout from its sim_node section), the actor_node section (``explore``, ``sim_timeout_s``),
-``actor_id`` (default: the namespace), ``seed`` (-1: derived from the run seed and actor_id),
-``episodes`` (stop after this many, 0 = no limit), ``status_period_s``.
+observation layout from its sim_node section), the actor_node section (``explore``, ``sim_timeout_s``,
+``future_tolerance_s``, ``stall_timeout_s``, ``weights_session_timeout_s``), ``actor_id`` (default:
+the namespace), ``seed`` (-1: derived from the run seed and actor_id), ``episodes`` (stop after this
+many, 0 = no limit), ``status_period_s``, ``exit_on_stall``, ``run_key_file`` ('' = no
+authentication; else episodes are tagged and only tagged weights accepted).
 """
 
 from __future__ import annotations
@@ -28,8 +39,10 @@ from __future__ import annotations
 import re
 import secrets
 import threading
+import time
 import zlib
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -42,7 +55,20 @@ from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 from kuka_rl.agents import make_agent
 from kuka_rl.config import agent_kwargs
 from kuka_rl.ros import contract, qos
-from kuka_rl.ros.messages import MessageRejected, decode_policy, episode_msg, status_msg, weights_from_msg
+from kuka_rl.ros.auth import RunKeyError, read_run_key
+from kuka_rl.ros.messages import (
+    WEIGHTS_SIZE_SLACK,
+    MessageRejected,
+    Weights,
+    bounded_subscription,
+    check_policy,
+    check_stamp,
+    decode_policy,
+    encode_policy,
+    episode_msg,
+    parse_weights,
+    status_msg,
+)
 from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.ros.remote_arm import ArmResetFailed, ArmStopped, ArmTimeout, RemoteArm
@@ -53,6 +79,40 @@ from kuka_rl.training.learning import layout_from_config
 OUTBOX_SIZE = 1000  # finished episodes kept while no learner listens
 FLUSH_PERIOD_S = 0.02
 _ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
+
+
+class WeightsFollower:
+    """Which weights messages an actor takes: one learner session at a time, versions rising within it.
+
+    The first session heard is followed; a message of another session is ``other_session`` until the
+    followed one has been silent (no new stamp) for ``session_timeout_s``, then that session is adopted:
+    a restarted or resumed learner (a new session, republishing every few seconds) takes over, a forged
+    session cannot while the learner lives. Verdicts: ``adopt`` / ``load`` (decode and take it),
+    ``alive`` (same version, newer stamp: the session lives), ``duplicate`` (a re-delivery: ignore),
+    ``stale`` (an older stamp), ``version_regressed`` and ``other_session`` (count them).
+    """
+
+    def __init__(self, session_timeout_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.session_timeout_s, self.clock = session_timeout_s, clock
+        self.session: str | None = None
+        self.version, self.stamp_ns, self.heard = 0, -1, -float("inf")
+
+    def verdict(self, weights: Weights) -> str:
+        if weights.session != self.session:
+            quiet = self.clock() - self.heard >= self.session_timeout_s
+            return "adopt" if self.session is None or quiet else "other_session"
+        if weights.stamp_ns == self.stamp_ns:
+            return "duplicate"
+        if weights.stamp_ns < self.stamp_ns:
+            return "stale"
+        if weights.version < self.version:
+            return "version_regressed"
+        return "load" if weights.version > self.version else "alive"
+
+    def take(self, weights: Weights) -> None:
+        """Records an adopted, loaded or alive message as the followed session's latest."""
+        self.session, self.version, self.stamp_ns = weights.session, weights.version, weights.stamp_ns
+        self.heard = self.clock()
 
 
 class ActorNode(Node):
@@ -74,10 +134,21 @@ class ActorNode(Node):
         self.rng = np.random.default_rng(seed)
         self.session = secrets.token_hex(4)  # a respawned actor starts a new episode stream
         self.rejected: dict[str, int] = {}
+        try:
+            self.run_key = read_run_key(own.run_key_file) if own.run_key_file else None
+        except RunKeyError as error:
+            raise ParameterError(f"parameter 'run_key_file': {error}") from None
+        self.exit_on_stall, self.exit_code = own.exit_on_stall, 0
         self.arm = RemoteArm(self, height_hack=config.sim.height_hack, discrete=config.discrete,
                              include_object_yaw=config.sim.include_object_yaw,
-                             timeout_s=config.actor.sim_timeout_s, on_reject=self._reject)
-        self.create_subscription(UInt8MultiArray, contract.POLICY_WEIGHTS, self._on_weights, qos.LATCHED)
+                             timeout_s=config.actor.sim_timeout_s, on_reject=self._reject,
+                             future_tolerance_s=config.actor.future_tolerance_s)
+        self.follower = WeightsFollower(config.actor.weights_session_timeout_s)
+        self.weights_rejected_by_reason: dict[str, int] = {}
+        own_payload = encode_policy(self.agent.policy_state_dict(), 0, lc.agent)
+        self.want_shapes = {k: tuple(v.shape) for k, v in self.agent.policy_state_dict().items()}
+        bounded_subscription(self, UInt8MultiArray, contract.POLICY_WEIGHTS, self._on_weights, qos.LATCHED,
+                             len(own_payload) + WEIGHTS_SIZE_SLACK, self._reject_weights)
         self.pub_episodes = self.create_publisher(Float32MultiArray, contract.EPISODES, qos.EPISODES)
         self.pub_status = self.create_publisher(DiagnosticArray, contract.ACTOR_STATUS, qos.STATUS)
 
@@ -89,6 +160,8 @@ class ActorNode(Node):
         self.weights_version = self.weights_rejected = self.sim_timeouts = self.episode_errors = 0
         self.pending_weights: tuple[int, dict] | None = None
         self.probe = self.initial_probe = self._probe_action()
+        self.last_progress: float | None = None  # monotonic time of the last finished episode (or first reset)
+        self.stalled = False
 
         self.create_timer(FLUSH_PERIOD_S, self._flush)
         self.create_timer(float(status_period), self._publish_status)
@@ -96,7 +169,8 @@ class ActorNode(Node):
         self.thread = threading.Thread(target=self._episode_loop, name="actor-episodes", daemon=True)
         self.thread.start()
         self.get_logger().info(f"actor {self.actor_id!r} session {self.session}: agent {lc.agent}, "
-                               f"obs_dim {self.layout.obs_dim}, seed {seed}, sim_timeout_s {self.arm.timeout_s}")
+                               f"obs_dim {self.layout.obs_dim}, seed {seed}, sim_timeout_s {self.arm.timeout_s}"
+                               + (", run key on" if self.run_key else ""))
 
     # --------------------------------------------------------------------------- the episode loop
 
@@ -131,6 +205,8 @@ class ActorNode(Node):
 
     def _on_episode_start(self) -> None:
         self.state = "running"
+        if self.last_progress is None:  # the arm is reachable: the stall clock starts
+            self.last_progress = time.monotonic()
         self.agent.reset()
 
     def _policy(self, obs: np.ndarray) -> Any:
@@ -153,6 +229,7 @@ class ActorNode(Node):
         self.episodes_done += 1
         self.steps += len(episode)
         self.recent.append(float(episode.success))
+        self.last_progress = time.monotonic()
         self.outbox.append(episode)
         self.state = "idle"
         self._flush()
@@ -163,7 +240,7 @@ class ActorNode(Node):
                 return
             while self.outbox:
                 episode = self.outbox.popleft()
-                self.pub_episodes.publish(episode_msg(episode))
+                self.pub_episodes.publish(episode_msg(episode, self.run_key))
                 self.episodes_sent += 1
                 self.get_logger().info(f"episode sent: seq={episode.seq} steps={len(episode)} "
                                        f"success={int(episode.success)} sent={self.episodes_sent}")
@@ -172,21 +249,31 @@ class ActorNode(Node):
 
     def _on_weights(self, msg: UInt8MultiArray) -> None:
         try:
-            version, payload = weights_from_msg(msg)
-            pending = self.pending_weights
-            if version <= max(self.weights_version, pending[0] if pending else 0):
-                return  # already have it (latched re-delivery)
-            state = decode_policy(payload)
-            want = {k: tuple(v.shape) for k, v in self.agent.policy_state_dict().items()}
-            if want != {k: tuple(v.shape) for k, v in state.items()}:
-                raise MessageRejected("mismatch", "weights do not fit this actor's agent (keys or shapes differ)")
+            weights = parse_weights(msg, self.run_key)
+            check_stamp(weights.stamp_ns, self.get_clock().now().nanoseconds, self.config.actor.future_tolerance_s,
+                        "weights")
+            verdict = self.follower.verdict(weights)
+            if verdict == "duplicate":
+                return  # the latched re-delivery
+            if verdict in ("other_session", "stale", "version_regressed"):
+                raise MessageRejected(verdict, f"version {weights.version} of learner session {weights.session}; "
+                                      f"following session {self.follower.session} at version "
+                                      f"{self.follower.version}")
+            if verdict == "alive":
+                self.follower.take(weights)
+                return
+            state = decode_policy(weights.payload)
+            check_policy(state, self.want_shapes)
         except MessageRejected as error:
-            self.weights_rejected += 1
-            self._reject(contract.POLICY_WEIGHTS, error.reason, str(error))
+            self._reject_weights(error)
             return
-        self.pending_weights = (version, state)
-        self.get_logger().info(f"weights version {version} received ({len(payload)} bytes)",
-                               throttle_duration_sec=5.0)
+        if verdict == "adopt" and self.follower.session is not None:
+            self.get_logger().warning(f"learner session {self.follower.session} silent for "
+                                      f"{self.follower.session_timeout_s:g} s: following session {weights.session}")
+        self.follower.take(weights)
+        self.pending_weights = (weights.version, state)
+        self.get_logger().info(f"weights version {weights.version} received ({len(weights.payload)} bytes) from "
+                               f"learner session {weights.session}", throttle_duration_sec=5.0)
         if self.state == "finished":  # the episode loop has ended: nothing else loads them
             self._load_pending_weights()
 
@@ -206,20 +293,46 @@ class ActorNode(Node):
 
     # ------------------------------------------------------------------------------------ status
 
+    def _reject_weights(self, error: MessageRejected) -> None:
+        self.weights_rejected += 1
+        reasons = self.weights_rejected_by_reason
+        reasons[error.reason] = reasons.get(error.reason, 0) + 1
+        self._reject(contract.POLICY_WEIGHTS, error.reason, str(error))
+
     def _reject(self, topic: str, reason: str, detail: str = "") -> None:
         key = f"{topic}:{reason}"
         self.rejected[key] = self.rejected.get(key, 0) + 1
         self.get_logger().warning(f"rejected message on {topic} ({detail or reason}); "
                                   f"{sum(self.rejected.values())} rejected so far", throttle_duration_sec=2.0)
 
+    def _seconds_since_episode(self) -> float | None:
+        return None if self.last_progress is None else time.monotonic() - self.last_progress
+
+    def _check_stall(self) -> None:
+        """Stalled: the arm was reachable once, and no episode has finished for stall_timeout_s."""
+        since, limit = self._seconds_since_episode(), self.config.actor.stall_timeout_s
+        stalled = bool(limit) and since is not None and since >= limit and self.state != "finished"
+        if stalled and self.stalled and self.exit_on_stall:  # a status saying so has gone out: exit now
+            self.get_logger().error(f"exiting with code {contract.EXIT_STALLED} so that the launcher restarts this "
+                                    "sim/actor pair")
+            self.exit_code = contract.EXIT_STALLED
+        elif stalled and not self.stalled:
+            self.get_logger().error(f"stalled: no episode finished for {since:.1f} s (stall_timeout_s {limit:g})")
+        self.stalled = stalled
+
     def _publish_status(self) -> None:
+        self._check_stall()
+        since = self._seconds_since_episode()
         values = {
             "actor_id": self.actor_id, "session": self.session, "episodes_sent": self.episodes_sent,
             "next_seq": self.next_seq, "episodes_dropped": self.episodes_dropped, "steps": self.steps,
             "success_rate": float(np.mean(self.recent)) if self.recent else 0.0,
-            "weights_version": self.weights_version, "weights_rejected": self.weights_rejected,
+            "weights_version": self.weights_version, "weights_session": self.follower.session or "",
+            "weights_rejected": self.weights_rejected,
+            "weights_rejected_by_reason": dict(self.weights_rejected_by_reason),
             "sim_timeouts": self.sim_timeouts, "messages_rejected": dict(self.rejected),
             "probe_action": self.probe, "initial_probe_action": self.initial_probe, "state": self.state,
+            "stalled": self.stalled, "seconds_since_episode": "" if since is None else round(since, 1),
         }
         self.pub_status.publish(status_msg(contract.ACTOR_STATUS_NAME, values, self.get_clock().now().to_msg(),
                                            hardware_id=self.actor_id))
@@ -233,7 +346,8 @@ class ActorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(ActorNode, "actor_node", args)
+    return run_node(ActorNode, "actor_node", args, done=lambda node: node.exit_code != 0,
+                    exit_code=lambda node: node.exit_code)
 
 
 if __name__ == "__main__":

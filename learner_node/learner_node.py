@@ -1,28 +1,36 @@
 """learner_node: a ROS shell around ``kuka_rl.training.learner.Learner`` (buffer, GER, training, checkpoints).
 
 - subscribes ``/episodes`` (std_msgs/Float32MultiArray, kuka_rl.ros.messages): every episode is
-  validated (layout, field count for this config, length, finite values, done flags, actions, known
-  object id, duplicate actor/seq) and rejected ones are counted by reason (logged, throttled, and in
-  the metrics); accepted ones go to ``Learner.add_episode``, the in-process trainer's code;
+  validated (serialized size first, then the run-key tag when there is a key, layout, field count
+  for this config, length, finite and plausible values, done flags, actions, known object id,
+  duplicate actor/seq, room for a new stream) and rejected ones are counted by reason (logged,
+  throttled, and in the metrics) and never count toward the budget; accepted ones go to
+  ``Learner.add_episode``, the in-process trainer's code;
 - trains on its own thread at ``updates_per_step`` gradient steps per received transition
   (``Learner.train``);
 - publishes ``/policy_weights`` (std_msgs/UInt8MultiArray, safetensors bytes of
-  ``Agent.policy_state_dict()``, latched) every ``weights_every`` updates, and ``/learner/metrics``
-  (diagnostic_msgs/DiagnosticArray) every ``metrics_period_s``;
+  ``Agent.policy_state_dict()``, latched, labelled with this process's random learner ``session``,
+  the version and a stamp; tagged with a run key) every ``weights_every`` updates and again, newly
+  stamped, every ``weights_refresh_s`` (the actors' sign that the session lives), and
+  ``/learner/metrics`` (diagnostic_msgs/DiagnosticArray) every ``metrics_period_s``;
 - checkpoints every ``checkpoint_every`` episodes, on ``~/save`` (std_srvs/Trigger) and at the end;
   ``resume:=true`` continues from ``<out>/checkpoint``;
 - after ``episodes`` accepted episodes (the budget, counted over resumes too) logs a summary, writes
   ``<out>/summary.json`` and shuts down cleanly.
 
 Parameters: ``config`` (the run's params YAML), the learner_node section of the config schema, ``out``,
-``resume``, ``weights_every``, ``metrics_period_s``.
+``resume``, ``weights_every``, ``metrics_period_s``, ``weights_refresh_s``, ``max_streams``,
+``stream_idle_s``, ``run_key_file``.
 """
 
 from __future__ import annotations
 
+import bisect
 import json
+import secrets
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,11 +42,14 @@ from std_srvs.srv import Trigger
 
 from kuka_rl.checkpoint import atomic_write_bytes
 from kuka_rl.ros import contract, qos
+from kuka_rl.ros.auth import RunKeyError, read_run_key
 from kuka_rl.ros.messages import (
     EpisodeLayout,
     MessageRejected,
+    bounded_subscription,
     encode_policy,
     episode_from_msg,
+    max_episode_bytes,
     status_msg,
     weights_msg,
 )
@@ -51,22 +62,101 @@ PROGRESS_PERIOD_S = 10.0  # seconds between progress lines in the log
 MAX_TRAINING_ERRORS = 100  # failed gradient steps in a row before the node gives up
 
 
+MAX_SEQ_RANGES = 64  # per stream: received seqs as disjoint ranges, the closest ones merged beyond this
+SEQS_LISTED = 1024  # the most recent seqs a stream lists in summary.json
+
+
+class SeqRanges:
+    """The seqs a stream has received as sorted disjoint [start, end) ranges, at most ``MAX_SEQ_RANGES``:
+    beyond that the two ranges with the smallest gap merge (the gap's seqs then count as seen). Bounded
+    whatever seqs a sender picks, and one forged huge seq costs the real ones nothing."""
+
+    def __init__(self, ranges: list[list[int]] | None = None) -> None:
+        self.ranges: list[list[int]] = []
+        for start, end in ranges or []:
+            self._cover(int(start), int(end))
+
+    @property
+    def starts(self) -> list[int]:
+        return [r[0] for r in self.ranges]
+
+    def __contains__(self, seq: int) -> bool:
+        i = bisect.bisect_right(self.starts, seq) - 1
+        return i >= 0 and seq < self.ranges[i][1]
+
+    def add(self, seq: int) -> None:
+        self._cover(seq, seq + 1)
+
+    def _cover(self, start: int, end: int) -> None:
+        kept, merged = [], [start, end]
+        for r in self.ranges:
+            if r[1] < merged[0] or r[0] > merged[1]:
+                kept.append(r)
+            else:
+                merged = [min(r[0], merged[0]), max(r[1], merged[1])]
+        bisect.insort(kept, merged)
+        self.ranges = kept
+        while len(self.ranges) > MAX_SEQ_RANGES:
+            gaps = [self.ranges[i + 1][0] - self.ranges[i][1] for i in range(len(self.ranges) - 1)]
+            i = gaps.index(min(gaps))
+            self.ranges[i:i + 2] = [[self.ranges[i][0], self.ranges[i + 1][1]]]
+
+    def recent(self, limit: int = SEQS_LISTED) -> list[int]:
+        """The highest ``limit`` seqs covered, ascending."""
+        out: list[int] = []
+        for start, end in reversed(self.ranges):
+            take = min(end - start, limit - len(out))
+            out[:0] = range(end - take, end)
+            if len(out) >= limit:
+                break
+        return out
+
+
 class EpisodeStreams:
-    """Per actor stream (``actor_id/session``): received, next expected seq, missing seqs, seqs seen."""
+    """Per actor stream (``actor_id/session``): received, next expected seq, missing seqs, the seqs seen
+    (``SeqRanges``). At most ``max_streams`` at once: a new stream takes the place of the least recently
+    active one only if that one has been idle ``idle_s``; otherwise its episode is refused
+    (``too_many_streams``), so fake sessions cannot grow the learner's state without bound. Retired
+    streams' counts are kept in ``retired``."""
 
-    def __init__(self, saved: dict[str, Any] | None = None) -> None:
+    def __init__(self, saved: dict[str, Any] | None = None, ranges: dict[str, list[list[int]]] | None = None,
+                 retired: dict[str, int] | None = None, max_streams: int = 128, idle_s: float = 300.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.max_streams, self.idle_s, self.clock = max_streams, idle_s, clock
         self.streams: dict[str, dict[str, Any]] = {}
+        self.retired = {"streams": 0, "received": 0, "missing": 0, **(retired or {})}
+        now = clock()
         for key, s in (saved or {}).items():
+            saved_ranges = (ranges or {}).get(key)
+            seqs = SeqRanges(saved_ranges if saved_ranges is not None else [[q, q + 1] for q in s.get("seqs", [])])
             self.streams[key] = {"received": s["received"], "next_seq": s["next_seq"], "missing": s["missing"],
-                                 "seqs": set(s["seqs"])}
+                                 "seqs": seqs, "active": now}
 
-    def is_duplicate(self, episode: Episode) -> bool:
+    def admit(self, episode: Episode) -> str | None:
+        """None if the episode may be accepted, else the reject reason (``duplicate``, ``too_many_streams``);
+        may retire an idle stream to make room."""
         stream = self.streams.get(episode.stream)
-        return stream is not None and episode.seq in stream["seqs"]
+        if stream is not None:
+            return "duplicate" if episode.seq in stream["seqs"] else None
+        if len(self.streams) < self.max_streams:
+            return None
+        oldest = min(self.streams, key=lambda k: self.streams[k]["active"])
+        if self.clock() - self.streams[oldest]["active"] < self.idle_s:
+            return "too_many_streams"
+        self._retire(oldest)
+        return None
+
+    def _retire(self, key: str) -> None:
+        s = self.streams.pop(key)
+        self.retired["streams"] += 1
+        self.retired["received"] += s["received"]
+        self.retired["missing"] += s["missing"]
 
     def accept(self, episode: Episode) -> None:
-        s = self.streams.setdefault(episode.stream, {"received": 0, "next_seq": 0, "missing": 0, "seqs": set()})
+        s = self.streams.setdefault(episode.stream, {"received": 0, "next_seq": 0, "missing": 0,
+                                                     "seqs": SeqRanges(), "active": 0.0})
         s["received"] += 1
+        s["active"] = self.clock()
         s["seqs"].add(episode.seq)
         if episode.seq >= s["next_seq"]:
             s["missing"] += episode.seq - s["next_seq"]
@@ -76,12 +166,19 @@ class EpisodeStreams:
 
     @property
     def missing(self) -> int:
-        return sum(s["missing"] for s in self.streams.values())
+        return self.retired["missing"] + sum(s["missing"] for s in self.streams.values())
 
     def summary(self, with_seqs: bool = False) -> dict[str, dict[str, Any]]:
+        """Per stream ``received``, ``next_seq``, ``missing`` (and ``seqs``: the most recent ``SEQS_LISTED``)."""
         keys = ("received", "next_seq", "missing")
-        return {k: {**{f: s[f] for f in keys}, **({"seqs": sorted(s["seqs"])} if with_seqs else {})}
+        return {k: {**{f: s[f] for f in keys}, **({"seqs": s["seqs"].recent()} if with_seqs else {})}
                 for k, s in self.streams.items()}
+
+    def ranges(self) -> dict[str, list[list[int]]]:
+        return {k: [list(r) for r in s["seqs"].ranges] for k, s in self.streams.items()}
+
+    def counts(self) -> dict[str, int]:
+        return {"live": len(self.streams), "retired": self.retired["streams"], "max": self.max_streams}
 
 
 class LearnerNode(Node):
@@ -92,6 +189,10 @@ class LearnerNode(Node):
         self.out, resume = Path(own.out), own.resume
         self.weights_every, metrics_period = own.weights_every, own.metrics_period_s
         try:
+            self.run_key = read_run_key(own.run_key_file) if own.run_key_file else None
+        except RunKeyError as error:
+            raise ParameterError(f"parameter 'run_key_file': {error}") from None
+        try:
             self.learner = Learner(config, self.out, resume=resume, log=self.get_logger().info)
         except ResumeError as error:
             raise ParameterError(f"parameter 'resume': {error}") from None
@@ -99,9 +200,15 @@ class LearnerNode(Node):
         self.episode_layout = EpisodeLayout(len(layout.feature_names), 1 if config.discrete else layout.action_dim)
         self.known_objects = frozenset(self.learner.object_ids)
         extra = self.learner.extra
-        self.streams = EpisodeStreams(extra.get("actors"))
+        self.streams = EpisodeStreams(extra.get("actors"), extra.get("stream_ranges"), extra.get("retired_streams"),
+                                      max_streams=own.max_streams, idle_s=own.stream_idle_s)
         self.rejected: dict[str, int] = dict(extra.get("rejected", {}))
         self.weights_version = int(extra.get("weights_version", 0)) or (1 if self.learner.updates else 0)
+        self.session = secrets.token_hex(8)  # versions count within it; a resumed learner is a new session
+        self.weights_refresh_s = own.weights_refresh_s
+        self.publish_lock = threading.Lock()
+        self.latest_weights: tuple[int, bytes] | None = None
+        self.last_weights_publish = -float("inf")
         self.training_errors = self.consecutive_errors = self.exit_code = 0
         self.lock = threading.Lock()
         self.wake = threading.Event()
@@ -110,21 +217,24 @@ class LearnerNode(Node):
 
         self.pub_weights = self.create_publisher(UInt8MultiArray, contract.POLICY_WEIGHTS, qos.LATCHED)
         self.pub_metrics = self.create_publisher(DiagnosticArray, contract.LEARNER_METRICS, qos.STATUS)
-        self.create_subscription(Float32MultiArray, contract.EPISODES, self._on_episode, qos.EPISODES)
+        bounded_subscription(self, Float32MultiArray, contract.EPISODES, self._on_episode, qos.EPISODES,
+                             max_episode_bytes(self.episode_layout), self._on_bad_message)
         self.create_service(Trigger, contract.LEARNER_SAVE, self._on_save)
         self.create_timer(float(metrics_period), self._publish_metrics)
+        self.create_timer(min(1.0, self.weights_refresh_s), self._refresh_weights)
         self._rate_mark = (time.monotonic(), self.learner.updates)
         self.updates_per_s = 0.0
         self._progress_mark, self._progress_episodes = time.monotonic(), -1
         if self.weights_version > 0:  # resumed: actors get the policy at once
-            self._publish_weights(self._weights_payload())
+            self._publish_weights(self._weights_payload(), self.weights_version)
         self.thread = threading.Thread(target=self._train_loop, name="learner-train", daemon=True)
         self.thread.start()
         lc = config.learner
         self.get_logger().info(
             f"learner: {lc.method} ({lc.agent}, replay {lc.replay}, GER {lc.ger_mode}, HER {lc.her}); budget "
             f"{lc.episodes} episodes, {lc.updates_per_step} updates/step, weights every {self.weights_every} updates; "
-            f"out {self.out}" + (f"; resumed at episode {self.learner.episode}" if resume else ""))
+            f"out {self.out}; session {self.session}" + (", run key on" if self.run_key else "")
+            + (f"; resumed at episode {self.learner.episode}" if resume else ""))
 
     # ------------------------------------------------------------------------------ episodes in
 
@@ -133,31 +243,41 @@ class LearnerNode(Node):
         self.get_logger().warning(f"episode rejected ({reason}: {detail}); {sum(self.rejected.values())} rejected "
                                   "so far", throttle_duration_sec=2.0)
 
+    def _on_bad_message(self, error: MessageRejected) -> None:
+        if not self.finished:
+            self._reject(error.reason, error.detail)
+
     def _on_episode(self, msg: Float32MultiArray) -> None:
         if self.finished:
             return
         try:
             episode = episode_from_msg(msg, self.episode_layout, self.known_objects,
                                        discrete_actions=self.learner.layout.action_dim if self.config.discrete else 0,
-                                       feature_names=self.learner.layout.feature_names)
+                                       feature_names=self.learner.layout.feature_names, run_key=self.run_key)
         except MessageRejected as error:
             self._reject(error.reason, error.detail)
             return
-        if self.streams.is_duplicate(episode):
-            self._reject("duplicate", f"episode {episode.stream} seq {episode.seq} was already received")
-            return
         with self.lock:
-            self.streams.accept(episode)
-            self.learner.extra = self._checkpoint_extra()
-            self.learner.record_steps(len(episode))
-            self.learner.add_episode(episode)
+            refused = self.streams.admit(episode)
+            if refused is None:
+                self.streams.accept(episode)
+                self.learner.extra = self._checkpoint_extra()
+                self.learner.record_steps(len(episode))
+                self.learner.add_episode(episode)
+        if refused is not None:
+            detail = (f"episode {episode.stream} seq {episode.seq} was already received" if refused == "duplicate"
+                      else f"{self.streams.max_streams} streams are active; a new one needs one idle for "
+                      f"{self.streams.idle_s:g} s")
+            self._reject(refused, detail)
+            return
         self.wake.set()
         if self.learner.episode >= self.config.learner.episodes:
             self._finish()
 
     def _checkpoint_extra(self) -> dict[str, Any]:
         return {"weights_version": self.weights_version, "rejected": dict(self.rejected),
-                "actors": self.streams.summary(with_seqs=True)}
+                "actors": self.streams.summary(), "stream_ranges": self.streams.ranges(),
+                "retired_streams": dict(self.streams.retired)}
 
     # ---------------------------------------------------------------------------------- training
 
@@ -168,10 +288,10 @@ class LearnerNode(Node):
                 owed = self.learner.updates_owed() > 0
                 if owed and self._train_step() and self.learner.updates % self.weights_every == 0:
                     self.weights_version += 1
-                    payload = self._weights_payload()
+                    version, payload = self.weights_version, self._weights_payload()
             if payload is not None:
                 try:
-                    self._publish_weights(payload)
+                    self._publish_weights(payload, version)
                 except Exception as error:  # the context is going down
                     if rclpy.ok():
                         self.get_logger().error(f"publishing weights failed: {error}")
@@ -201,8 +321,24 @@ class LearnerNode(Node):
     def _weights_payload(self) -> bytes:
         return encode_policy(self.learner.agent.policy_state_dict(), self.weights_version, self.config.learner.agent)
 
-    def _publish_weights(self, payload: bytes) -> None:
-        self.pub_weights.publish(weights_msg(payload, self.weights_version))
+    def _publish_weights(self, payload: bytes, version: int) -> None:
+        """Publishes (and keeps, for ``_refresh_weights``) one version, stamped now."""
+        with self.publish_lock:
+            self._publish_locked(version, payload)
+
+    def _publish_locked(self, version: int, payload: bytes) -> None:
+        """One publisher at a time (training thread, refresh timer): stamps and versions rise together."""
+        self.latest_weights = (version, payload)
+        self.last_weights_publish = time.monotonic()
+        self.pub_weights.publish(weights_msg(payload, version, self.session, self.get_clock().now().nanoseconds,
+                                             self.run_key))
+
+    def _refresh_weights(self) -> None:
+        """The current version again, newly stamped, when none went out for ``weights_refresh_s``."""
+        with self.publish_lock:
+            if self.latest_weights is not None and (
+                    time.monotonic() - self.last_weights_publish >= self.weights_refresh_s):
+                self._publish_locked(*self.latest_weights)
 
     # ------------------------------------------------------------------------- metrics, checkpoints
 
@@ -214,7 +350,8 @@ class LearnerNode(Node):
             "success_rate": m["success_rate"], "buffer_size": m["buffer_size"], "env_steps": m["env_steps"],
             "updates": m["updates"], "updates_per_s": round(self.updates_per_s, 2),
             "critic_loss": m["critic_loss"], "actor_loss": m["actor_loss"], "weights_version": self.weights_version,
-            "actors": self.streams.summary(), "training_errors": self.training_errors,
+            "actors": self.streams.summary(), "training_errors": self.training_errors, "session": self.session,
+            "streams": self.streams.counts(),
         }
 
     def _publish_metrics(self) -> None:

@@ -342,7 +342,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from kuka_rl.devtools.launch import launch_graph
 
     return launch_graph(args.config, actors=args.actors, episodes=args.episodes, dry_run=args.dry_run,
-                        sigint_timeout=args.sigint_timeout, run_dir=args.out, record=args.record)
+                        sigint_timeout=args.sigint_timeout, run_dir=args.out, record=args.record,
+                        discovery=args.discovery, run_key=args.run_key)
 
 
 def cmd_bag(args: argparse.Namespace) -> int:
@@ -452,6 +453,12 @@ def _add_ros_parsers(sub) -> None:
                     help="the learner's run directory (checkpoint, progress.csv, summary.json; default runs/learner)")
     la.add_argument("--record", action="store_true",
                     help="also record /episodes, /learner/metrics and the arm topics into <out>/bag (kuka_rl bag)")
+    la.add_argument("--discovery", choices=["localhost", "subnet"], default="localhost",
+                    help="localhost (default): the graph is private to this host, on ROS_DOMAIN_ID (or a picked "
+                         "domain, never 0); subnet: other hosts can join it, on purpose")
+    la.add_argument("--run-key", default=None, metavar="FILE",
+                    help="authenticate /episodes and /policy_weights with the key in FILE (mode 0600; made if "
+                         "missing): for graphs that span hosts")
     la.add_argument("--dry-run", action="store_true", help="print the processes it would start, start none")
     la.set_defaults(func=cmd_launch)
 

@@ -4,19 +4,32 @@
 namespaces /arm0, /arm1, ...) for ``kuka_rl.devtools.supervise.Launcher``; ``launch_graph`` is
 ``kuka_rl launch``; ``run_node`` is ``kuka_rl run <node>`` (``ros2 run kuka_rl <node>``).
 No rclpy import here: the launcher only manages processes.
+
+Private by default (``graph_network``): the launched nodes get ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+and a domain other than 0 (the user's ROS_DOMAIN_ID, else one picked at random and printed, with the
+exact environment the topic tools need to reach the graph); ``--discovery subnet`` opens it to the
+network on purpose, ``--run-key FILE`` authenticates episodes and weights (kuka_rl.ros.auth).
 """
 
 from __future__ import annotations
 
 import importlib
 import os
+import secrets
 import shutil
 import sys
 import tempfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
 from kuka_rl.devtools.supervise import Launcher, ProcessSpec
+from kuka_rl.ros import auth  # no ROS import
+from kuka_rl.ros.contract import EXIT_STALLED
+
+DISCOVERY = ("localhost", "subnet")
+PICKED_DOMAINS = range(1, 102)  # where Fast DDS's port arithmetic stays clear of the ephemeral ports
+MAX_DOMAIN_ID = 232  # Fast DDS's largest on Linux
 
 NODES: dict[str, str] = {  # executable name -> module whose main() it runs (setup.py's console_scripts)
     "sim_node": "sim_node.sim_node",
@@ -30,10 +43,78 @@ def run_node(name: str, args: list[str]) -> int:
     with ``sys.argv = [<node>, *args]``, so ``rclpy.init()`` sees the ``--ros-args``."""
     if name not in NODES:
         raise ValueError(f"unknown node {name!r}; nodes: {', '.join(NODES)}")
+    warning = exposure_warning(os.environ)
+    if warning:
+        print(f"kuka_rl run: warning: {warning}", file=sys.stderr)
     main = importlib.import_module(NODES[name]).main
     sys.argv = [name, *args]
     code = main()
     return code if isinstance(code, int) else 0
+
+
+def exposure_warning(environ: Mapping[str, str]) -> str | None:
+    """What ``kuka_rl run`` says when the node would join domain 0 with discovery over the subnet (ROS's
+    defaults): every ROS 2 host on the network shares that graph."""
+    domain = environ.get("ROS_DOMAIN_ID", "").strip() or "0"
+    scope = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
+    if domain != "0" or scope in ("LOCALHOST", "OFF"):
+        return None
+    return ("this node joins ROS_DOMAIN_ID 0 with discovery over the whole subnet: any host on the network can "
+            "see it, command the arm, push weights or inject episodes. Set ROS_DOMAIN_ID to another domain (and "
+            "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST to stay on this host), or start the graph with kuka_rl "
+            "launch, which is private by default (docs/interfaces.md, Security)")
+
+
+def graph_network(discovery: str = "localhost", environ: Mapping[str, str] | None = None,
+                  pick: Callable[[], int] | None = None) -> tuple[dict[str, str], list[str]]:
+    """The environment every launched node gets, and the lines the launcher prints about it.
+
+    ``localhost`` (the default): ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and no ROS_STATIC_PEERS, so only
+    this host's processes in the domain see the graph; ``subnet``: discovery over the network, on purpose.
+    The domain is the user's ROS_DOMAIN_ID unless it is unset or 0, else one of ``PICKED_DOMAINS`` at random.
+    """
+    if discovery not in DISCOVERY:
+        raise ValueError(f"--discovery must be one of {', '.join(DISCOVERY)}, got {discovery!r}")
+    environ = os.environ if environ is None else environ
+    given = environ.get("ROS_DOMAIN_ID", "").strip()
+    try:
+        domain = int(given) if given else 0
+    except ValueError:
+        raise ValueError(f"ROS_DOMAIN_ID must be an integer 0..{MAX_DOMAIN_ID}, got {given!r}") from None
+    if not 0 <= domain <= MAX_DOMAIN_ID:
+        raise ValueError(f"ROS_DOMAIN_ID must be an integer 0..{MAX_DOMAIN_ID}, got {domain}")
+    origin = "ROS_DOMAIN_ID"
+    if domain == 0:
+        domain = (pick or (lambda: secrets.choice(PICKED_DOMAINS)))()
+        origin = f"picked at random, ROS_DOMAIN_ID was {'0' if given else 'unset'}"
+    env = {"ROS_DOMAIN_ID": str(domain)}
+    if discovery == "localhost":
+        env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS="")
+        tools = f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+        lines = [f"private graph: ROS_DOMAIN_ID={domain} ({origin}), discovery on this host only "
+                 "(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST); --discovery subnet spans hosts"]
+    else:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+        tools = f"ROS_DOMAIN_ID={domain}"
+        lines = [f"graph on ROS_DOMAIN_ID={domain} ({origin}) with discovery over the subnet: any host that joins "
+                 f"domain {domain} can command the arms (ee_cmd) and, without --run-key, push weights and inject "
+                 "episodes (docs/interfaces.md, Security)"]
+    lines.append(f"reach it from another terminal with: {tools} kuka_rl topic list")
+    return env, lines
+
+
+def prepare_run_key(path: str | Path, dry_run: bool = False) -> tuple[Path, str]:
+    """``--run-key FILE``: the file checked (mode 0600, long enough), or made when missing; its absolute path
+    and a line for the launch log. A ``RunKeyError`` (a ValueError) names the file."""
+    path = Path(path).absolute()
+    if path.exists():
+        auth.read_run_key(path)
+        return path, f"run key {path}: /episodes and /policy_weights are authenticated (HMAC-SHA256)"
+    if dry_run:
+        return path, f"run key {path} would be made (mode 0600)"
+    auth.make_run_key(path)
+    return path, (f"run key {path} made (mode 0600): /episodes and /policy_weights are authenticated; nodes on "
+                  "other hosts need a copy (-p run_key_file:=<copy>)")
 
 
 def namespaced_params_file(config_path: str | Path, out_dir: str | Path) -> Path:
@@ -53,7 +134,8 @@ def namespaced_params_file(config_path: str | Path, out_dir: str | Path) -> Path
 
 def graph_specs(params_file: str | Path | list[str | Path], actors: int, episodes: int | None = None,
                 python: str = sys.executable, config: str | Path | None = None,
-                run_dir: str | Path | None = None, seed: int = 0) -> list[ProcessSpec]:
+                run_dir: str | Path | None = None, seed: int = 0, env: Mapping[str, str] | None = None,
+                run_key_file: str | Path | None = None, exit_on_stall: bool = True) -> list[ProcessSpec]:
     """One learner_node (required: its exit ends the launch) and ``actors`` sim_node/actor_node pairs,
     pair k in namespace ``/arm<k>``, each started as ``python -m kuka_rl.cli run <node> --ros-args ...``
     with ``--params-file`` for each of ``params_file`` (one file, or the config's layers: base, then the
@@ -61,7 +143,9 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     run's YAML, which the nodes read whole: kuka_rl.ros.params), ``-p config:=<config>``. ``/clock`` is
     global, so only arm0's sim publishes it; ``run_dir`` becomes the learner's ``out`` (checkpoint,
     progress.csv, summary.json). Sim k gets the episode seed ``100 * seed + k``: with one seed for all,
-    every pair would replay the same episodes."""
+    every pair would replay the same episodes. Every process gets ``env`` (``graph_network``); the
+    learner and the actors ``-p run_key_file:=...`` when given; each pair is a restart group: an actor
+    that exits stalled (``exit_on_stall``, code ``EXIT_STALLED``) takes its sim down and both respawn."""
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
     if episodes is not None and episodes < 1:
@@ -79,12 +163,17 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
         learner_args += ["-p", f"episodes:={episodes}"]
     if run_dir is not None:
         learner_args += ["-p", f"out:={run_dir}"]
-    specs = [ProcessSpec("learner_node", node("learner_node", learner_args), required=True)]
+    key_args = [] if run_key_file is None else ["-p", f"run_key_file:={run_key_file}"]
+    actor_args = key_args + (["-p", "exit_on_stall:=true"] if exit_on_stall else [])
+    specs = [ProcessSpec("learner_node", node("learner_node", learner_args + key_args), required=True)]
     for k in range(actors):
         ns = ["-r", f"__ns:=/arm{k}", *params]
         sim_args = ["-p", f"seed:={100 * seed + k}"] + ([] if k == 0 else ["-p", "publish_clock:=false"])
-        specs.append(ProcessSpec(f"arm{k}/sim_node", node("sim_node", ns + sim_args), respawn=True))
-        specs.append(ProcessSpec(f"arm{k}/actor_node", node("actor_node", ns), respawn=True))
+        specs.append(ProcessSpec(f"arm{k}/sim_node", node("sim_node", ns + sim_args), respawn=True, group=f"arm{k}"))
+        specs.append(ProcessSpec(f"arm{k}/actor_node", node("actor_node", ns + actor_args), respawn=True,
+                                 group=f"arm{k}", restart_group_on=(EXIT_STALLED,)))
+    for spec in specs:
+        spec.env = dict(env) if env is not None else None
     return specs
 
 
@@ -131,9 +220,10 @@ def recorder_spec(bag_dir: str | Path, actors: int, python: str = sys.executable
 
 def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None = None, dry_run: bool = False,
                  out: TextIO | None = None, run_dir: str | Path | None = None, record: bool = False,
-                 **launcher_kwargs: Any) -> int:
+                 discovery: str = "localhost", run_key: str | Path | None = None, **launcher_kwargs: Any) -> int:
     """``kuka_rl launch``: validates the flags, the config and ``--out``, then runs the graph until the learner
-    exits; ``record``: a bag of the run in ``<out>/bag`` (``recorder_spec``), started first."""
+    exits; ``record``: a bag of the run in ``<out>/bag`` (``recorder_spec``), started first. ``discovery`` and
+    ``run_key``: ``graph_network`` and ``prepare_run_key``; what they chose is printed first."""
     from kuka_rl.config import NODE_PARAMS, config_layers, load_config
 
     if actors < 1:
@@ -152,13 +242,22 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
 
         for directory in (out_dir, out_dir / "checkpoint"):
             remove_stale_temp_files(directory)
+    network, notices = graph_network(discovery)
+    key_path = None
+    if run_key is not None:
+        key_path, key_notice = prepare_run_key(run_key, dry_run)
+        notices.append(key_notice)
+    elif discovery == "subnet":
+        notices.append("no --run-key: episodes and weights from any host in the domain are accepted")
+    for line in notices:  # a dry run's stdout stays the process list
+        print(f"[launch] {line}", file=sys.stderr if dry_run else out, flush=True)
     tmp = tempfile.mkdtemp(prefix="kuka_rl_launch_")
     try:
         specs = graph_specs([namespaced_params_file(layer, tmp) for layer in config_layers(config_path)], actors,
                             episodes,
                             config=Path(config_path).resolve(),
                             run_dir=None if run_dir is None else Path(run_dir).resolve(),
-                            seed=config.learner.seed)
+                            seed=config.learner.seed, env=network, run_key_file=key_path)
         if record:
             specs.insert(0, recorder_spec(bag_dir, actors, env=specs[0].env))  # in the learner's environment
         if dry_run:

@@ -11,6 +11,9 @@ time, the others waiting in order) and then:
 - respawns a child marked ``respawn`` when it dies, at most ``max_restarts`` times in a row, waiting
   ``respawn_delay`` seconds, doubling up to ``MAX_BACKOFF_S`` (a child that ran ``STABLE_S`` seconds
   starts a new series); every death and restart is logged as ``[launch] ...``;
+- restarts a child's whole ``group`` when the child exits with one of its ``restart_group_on`` codes: the
+  other live members get SIGINT (SIGKILL after ``sigint_timeout``) and respawn as after any death (the
+  node graph: an actor that reports its sim/actor pair stalled takes its sim with it);
 - ends the launch when a ``required`` child exits (the learner once its episode budget is spent) and
   returns that child's exit code; also when every child has exited for good and none is waiting;
 - on Ctrl-C (SIGINT) or SIGTERM: SIGINT to every child, ``sigint_timeout`` to exit (the nodes' shutdown
@@ -55,6 +58,8 @@ class ProcessSpec:
     respawn_delay: float = 1.0  # seconds before the first restart; doubles per consecutive restart
     cwd: str | None = None
     log_file: str | Path | None = None  # its output is appended here instead of prefixed on the launcher's out
+    group: str = ""  # children restarted together (a sim/actor pair)
+    restart_group_on: tuple[int, ...] = ()  # exit codes of this child that restart the rest of its group
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +99,7 @@ class _Child:
     started_at: float = 0.0
     restarts: int = 0  # consecutive restarts in the current series
     next_start: float | None = None  # pending respawn time
+    kill_at: float | None = None  # asked to stop for its group's restart: SIGKILL if still alive then
     reader: threading.Thread | None = None
     done: bool = False  # exited for good
 
@@ -238,7 +244,9 @@ class Launcher:
         # start_new_session made the child the leader of group <pid>: what it spawned and left behind
         # is still in that group; kill it now, while the id cannot have been reused
         self._kill_group(child.proc.pid, signal.SIGKILL)
-        child.proc = None
+        child.proc, child.kill_at = None, None
+        if not stopping and child.spec.group and code in child.spec.restart_group_on:
+            self._restart_group(child, code)
         result = self._after_exit(child, code, stopping)
         self._notify(child, code, time.monotonic() - child.started_at, stopped=stopping)
         return result
@@ -267,6 +275,22 @@ class Launcher:
         child.next_start = now + delay
         self.log(f"respawning {spec.name} in {delay:g} s (restart {child.restarts}/{spec.max_restarts})")
         return None
+
+    def _restart_group(self, child: _Child, code: int) -> None:
+        """Stops the other live members of ``child``'s group (SIGINT now, SIGKILL after sigint_timeout); their
+        exits then respawn them as any death would."""
+        for other in self._live():
+            if other is not child and other.spec.group == child.spec.group and other.kill_at is None:
+                self.log(f"{child.spec.name} {_describe_exit(code)}: restarting {other.spec.name} too "
+                         f"(group {child.spec.group})")
+                self._kill_group(other.proc.pid, signal.SIGINT)
+                other.kill_at = time.monotonic() + self.sigint_timeout
+
+    def _kill_overdue(self, now: float) -> None:
+        for child in self._live():
+            if child.kill_at is not None and now >= child.kill_at:
+                self._kill_group(child.proc.pid, signal.SIGKILL)
+                child.kill_at = None
 
     def _kill_group(self, pgid: int, sig: int) -> None:
         try:
@@ -333,6 +357,7 @@ class Launcher:
             if result is not None:
                 return result
             now = time.monotonic()
+            self._kill_overdue(now)
             for child in self.children:
                 if child.next_start is not None and now >= child.next_start:
                     self._start(child)

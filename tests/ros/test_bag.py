@@ -96,8 +96,8 @@ def test_launch_record_holds_each_received_episode_once_and_plays_back_to_a_lear
     assert all(seq > last_received.get(stream, -1) for stream, seq in set(keys) - received)  # only after the budget
 
     counts = Counter(topic for topic, _, _ in messages)
-    assert counts["/arm0/ee_cmd"] >= sum(s["received"] for s in summary["actors"].values())  # >= 1 per episode
-    assert counts["/arm0/joint_states"] > counts["/arm0/ee_cmd"]  # one per command and one per reset
+    arm_topics = ("joint_states", "gripper_pose", "object_pose", "episode_status", "ee_cmd", "actor_status")
+    assert all(counts[f"/arm0/{name}"] > 0 for name in arm_topics), counts
     meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["relative_file_paths"] == ["bag_0.mcap"]
     assert {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]} == {

@@ -361,6 +361,16 @@ def cmd_bag(args: argparse.Namespace) -> int:
     return 0
 
 
+def _speed_factor(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive speed factor, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive speed factor, got {text}")
+    return value
+
+
 def _add_bag_parser(sub) -> None:
     bag = sub.add_parser("bag", help="record, inspect and play rosbag2-style bags (metadata.yaml + MCAP)")
     bsub = bag.add_subparsers(dest="subcommand", required=True)
@@ -379,7 +389,7 @@ def _add_bag_parser(sub) -> None:
     play = bsub.add_parser("play", help="publish a bag's messages again, with their recorded timing")
     play.add_argument("bag", metavar="DIR", help="bag folder")
     play.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
-    play.add_argument("--rate", type=_positive_float, default=1.0, help="speed factor (default %(default)s)")
+    play.add_argument("--rate", type=_speed_factor, default=1.0, help="speed factor (default %(default)s)")
     play.add_argument("--wait", type=_positive_float, default=10.0,
                       help="seconds to wait for a subscriber on every played topic (default %(default)s)")
     bag.set_defaults(func=cmd_bag)

@@ -170,6 +170,7 @@ def test_bad_arguments_fail_with_a_clear_message(tmp_path, capsys):
         (["bag", "info", str(tmp_path / "missing")], "is not a bag folder"),
         (["bag", "info", str(tmp_path)], "is not a bag"),
         (["bag", "play", str(tmp_path / "b"), "--topics", "/nope"], "/nope not in the bag"),
+        (["bag", "play", str(tmp_path / "b"), "--rate", "0"], "--rate: expected a positive speed factor, got 0"),
     ]
     for argv, fragment in cases:
         with pytest.raises(SystemExit) as excinfo:

@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from kuka_rl.cli import main as cli_main
@@ -79,7 +79,9 @@ def test_the_mcap_file_reads_back_with_the_mcap_ros2_decoder(tmp_path):
     assert [d.layout.dim[0].label for _, d in episodes] == [
         f"transitions actor=arm0 session=ab12 seq={k}" for k in range(3)]
     assert list(episodes[2][1].data) == [1.0, 1.0, -2.0, 3.25, 4.0, 5.0]
-    assert [m.data for m, _ in episodes] == [serialize_message(_episode(k)) for k in range(3)]  # the CDR bytes
+    # the stored bytes are serialize_message's CDR (compared decoded: CDR's alignment padding is not zeroed)
+    assert [deserialize_message(m.data, Float32MultiArray) for m, _ in episodes] == [_episode(k) for k in range(3)]
+    assert [len(m.data) for m, _ in episodes] == [len(serialize_message(_episode(k))) for k in range(3)]
     for schema, channel, _, _ in decoded:
         assert (schema.encoding, channel.message_encoding) == ("ros2msg", "cdr")
         assert schema.data.decode() == bag.message_definition(schema.name)

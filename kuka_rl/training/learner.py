@@ -43,6 +43,7 @@ from kuka_rl.checkpoint import (
     atomic_write_bytes,
     load_checkpoint,
     numpy_rng_state,
+    remove_stale_temp_files,
     restore_agent,
     save_checkpoint,
     set_numpy_rng_state,
@@ -106,6 +107,8 @@ class Learner:
         lc = config.learner
         torch.set_num_threads(lc.torch_threads)
         self.out.mkdir(parents=True, exist_ok=True)
+        for directory in (self.out, self.out / "checkpoint"):
+            remove_stale_temp_files(directory)  # left by a writer killed mid-save
         config.save(self.out / "config.yaml")
 
         self.layout = layout = layout_from_config(config)

@@ -54,6 +54,7 @@ from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 
 from kuka_rl.agents import make_agent
 from kuka_rl.config import agent_kwargs
+from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.auth import RunKeyError, read_run_key
 from kuka_rl.ros.messages import (
@@ -142,7 +143,8 @@ class ActorNode(Node):
         self.arm = RemoteArm(self, height_hack=config.sim.height_hack, discrete=config.discrete,
                              include_object_yaw=config.sim.include_object_yaw,
                              timeout_s=config.actor.sim_timeout_s, on_reject=self._reject,
-                             future_tolerance_s=config.actor.future_tolerance_s)
+                             future_tolerance_s=config.actor.future_tolerance_s,
+                             object_ids=resolve_object_ids(config.sim.objects))
         self.follower = WeightsFollower(config.actor.weights_session_timeout_s)
         self.weights_rejected_by_reason: dict[str, int] = {}
         own_payload = encode_policy(self.agent.policy_state_dict(), 0, lc.agent)

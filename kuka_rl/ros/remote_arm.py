@@ -10,7 +10,9 @@ The lock-step protocol of kuka_rl/ros/contract.py lives here and nowhere else:
 
 Observations are composed by ``kuka_rl.task.compose_features``, the in-process env's function. Every
 wait ends after ``timeout_s`` with ``ArmTimeout``; a failed or malformed reset raises ``ArmResetFailed``;
-malformed answers are passed to ``on_reject(topic, reason, detail)`` and otherwise ignored. Callbacks
+malformed answers are passed to ``on_reject(topic, reason, detail)`` and otherwise ignored. A reset or
+answer that breaks a MUST of the driver contract (``kuka_rl.ros.driver_rules``, checked by ``rules``)
+raises ``DriverRuleViolation`` naming the rule, after ``on_reject(topic, rule id, detail)``. Callbacks
 fill the inbox on the executor's thread; ``reset``/``step`` block on another thread (the actor's
 episode loop), the nav2_simple_commander pattern.
 
@@ -27,7 +29,7 @@ from __future__ import annotations
 import json
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 import numpy as np
@@ -38,6 +40,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from kuka_rl.ros import contract, qos
+from kuka_rl.ros.driver_rules import DriverMonitor
 from kuka_rl.ros.messages import (
     MessageRejected,
     action_to_twist,
@@ -81,7 +84,8 @@ class RemoteArm:
     """The arm in ``node``'s namespace. ``discrete``: actions are indices of the task's discrete table."""
 
     def __init__(self, node: Node, *, height_hack: bool, discrete: bool, include_object_yaw: bool, timeout_s: float,
-                 on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0) -> None:
+                 on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0,
+                 object_ids: Collection[int] | None = None) -> None:
         self.node = node
         self.height_hack, self.discrete, self.include_object_yaw = height_hack, discrete, include_object_yaw
         self.feature_names = feature_names(include_object_yaw)
@@ -96,6 +100,9 @@ class RemoteArm:
         self._last_cmd_ns = -1  # also the current episode's reset stamp: commands must be newer
         self._used_ns = -1  # stamp of the last answer used: nothing at or before it is awaited again
         self._awaited_ns: int | None = None
+        # the driver contract's checks (docs/real-robot.md): a broken MUST raises DriverRuleViolation
+        self.rules = DriverMonitor(node.get_namespace(), on_reject, node.get_logger().warning, object_ids,
+                                   future_tolerance_s)
         for kind, topic in ANSWER_KINDS.items():
             msg_type = DiagnosticArray if kind == "status" else PoseStamped
             bounded_subscription(node, msg_type, topic, lambda m, k=kind: self._on_answer(k, m), qos.STATE,
@@ -122,6 +129,7 @@ class RemoteArm:
         stamp = self._parse_reset(future.result())
         self._last_cmd_ns = max(self._last_cmd_ns, stamp)
         status, obs = self._answer(stamp, deadline, "wait_obs")
+        self.rules.check_reset(status, obs)
         self.episode_started = True
         return obs, {"object_id": self.object_id, "step": status.step}
 
@@ -134,6 +142,7 @@ class RemoteArm:
         self._last_cmd_ns = self._awaited_ns = stamp
         self._pub_cmd.publish(action_to_twist(continuous, self.height_hack, ns_to_stamp(stamp)))
         status, obs = self._answer(stamp, time.monotonic() + self.timeout_s, "wait_step")
+        self.rules.check_step(continuous, status, obs)
         if status.done:
             self.episode_started = False
         info = {"object_id": self.object_id, "grasp_success": status.grasp_success, "step": status.step}
@@ -181,6 +190,7 @@ class RemoteArm:
             detail = clip(error)
             self.on_reject(contract.RESET_EPISODE, reason, detail)
             raise ArmResetFailed(f"reset_episode failed: {detail}") from None
+        self.rules.check_reset_response(info, stamp, self._used_ns, self._now_ns())
         self._awaited_ns = stamp
         return stamp
 
@@ -198,6 +208,7 @@ class RemoteArm:
             self._used_ns, self._awaited_ns = stamp, None
             for old in [k for k in self._inbox if k <= stamp]:
                 del self._inbox[old]
+        self.rules.check_answer(answer)
         status = answer["status"]
         return status, features_from_messages(answer["gripper"], answer["object"], status.step,
                                               self.include_object_yaw)
@@ -212,6 +223,7 @@ class RemoteArm:
         except MessageRejected as error:
             self.on_reject(ANSWER_KINDS[kind], error.reason, str(error))
             return
+        self.rules.check_message(kind, msg)
         with self._cond:
             if stamp <= self._used_ns:
                 return  # a late answer to a command already answered or given up: never awaited again
@@ -230,5 +242,6 @@ class RemoteArm:
     def _on_joints(self, msg: JointState) -> None:
         try:
             joint_state_from_msg(msg)
+            self.rules.check_joints(list(msg.name))
         except MessageRejected as error:
             self.on_reject(contract.JOINT_STATES, error.reason, str(error))

@@ -10,7 +10,8 @@ The model (one command = one action period, ``contract.ACTION_PERIOD_S``):
   ``contract.LINEAR_SPEED_PER_UNIT`` per axis) over the action period; x and y are clamped to the
   stock arm's workspace (``kuka_rl.envs.arm.X_LIMITS`` / ``Y_LIMITS``), z to [z_min, z_max];
   with ``height_hack`` the gripper goes down by ``DV`` per action whatever ``linear.z`` says;
-- the wrist yaw integrates ``twist.angular.z`` (rad/s, limited to ``YAW_RATE_PER_UNIT``);
+- the wrist yaw integrates ``twist.angular.z`` (rad/s, limited to ``YAW_RATE_PER_UNIT``), a turn about the
+  flange axis, which points down: a positive angular.z lowers the gripper yaw (driver rule R17);
 - a fake object lies at a random position in the tray (the stock env's drop distribution);
 - a "grasp" happens once the end effector is at z <= 0.1 m: it succeeds (reward 1) when the
   gripper is within ``grasp_tolerance_m`` of the object in x and y (the stand-in success detector);
@@ -19,8 +20,9 @@ The model (one command = one action period, ``contract.ACTION_PERIOD_S``):
 
 Safety rules a real driver needs too: commands are clipped to the velocity limits, a command whose
 stamp is not newer than the last accepted one (stale/duplicate), that arrives while no episode runs
-or while the previous motion still executes, or that is older than ``max_command_age_s``, is refused
-and counted; a malformed one (NaN, wrong frame) is rejected and counted.
+or while the previous motion still executes, that is older than ``max_command_age_s`` or stamped more
+than ``sim_node.future_tolerance_s`` ahead, is refused and counted; a malformed one (NaN, wrong frame)
+is rejected and counted.
 
 Run: ``python -m tests.ros.kinematic_arm_driver --ros-args -r __ns:=/arm0 -p config:=config/ddpg.yaml``.
 No ``import pybullet`` here; note that ``kuka_rl.ros.contract`` takes its constants from
@@ -50,6 +52,7 @@ from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
     MessageRejected,
+    check_stamp,
     joint_state_msg,
     ns_to_stamp,
     pose_msg,
@@ -82,8 +85,9 @@ def _yaw_quat(yaw: float) -> tuple:
 
 
 def gripper_orientation(wrist_yaw: float) -> tuple:
-    """Pointing down (pi about y, as the stock gripper at home), turned by the wrist yaw about world z."""
-    return _quat_mul(_yaw_quat(wrist_yaw), (0.0, 1.0, 0.0, 0.0))
+    """Pointing down (pi about y, as the stock gripper at home), turned by the wrist about the flange axis:
+    the gripper yaw is pi - wrist_yaw, as in the simulator."""
+    return _quat_mul((0.0, 1.0, 0.0, 0.0), _yaw_quat(wrist_yaw))
 
 
 def joint_positions(ee: np.ndarray, wrist_yaw: float, finger: float) -> list[float]:
@@ -196,6 +200,10 @@ class KinematicArmDriver(Node):
             self.get_logger().warning(f"malformed ee_cmd rejected ({error})", throttle_duration_sec=2.0)
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        try:  # a forged future stamp would make every honest command after it stale
+            check_stamp(stamp_ns, self.get_clock().now().nanoseconds, self.config.sim.future_tolerance_s, "ee_cmd")
+        except MessageRejected as error:
+            return self._refuse(str(error))
         age_s = (self.get_clock().now().nanoseconds - stamp_ns) / 1e9
         if not self.active:
             return self._refuse("no episode running (call reset_episode)")

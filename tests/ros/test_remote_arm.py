@@ -23,7 +23,7 @@ from kuka_rl.ros.remote_arm import ArmResetFailed, ArmTimeout, RemoteArm
 from kuka_rl.task import compose_features
 from tests.ros.graph import new_domain_id
 
-DOWN = (1.0, 0.0, 0.0, 0.0)  # pi about x: the gripper pointing down
+DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about y: the gripper pointing down with yaw pi, the start (driver rule R8)
 RESET_NS = 5_000_000_000
 
 

@@ -19,10 +19,11 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
 
 The env always runs with continuous actions (a discrete actor sends the equivalent continuous
 vector, ``kuka_rl.task.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
-run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``; ``action_type`` is
-accepted for the shared file but the env is continuous), plus ``seed`` (episode seeds, as the
-in-process trainer derives them), ``joint_names`` (names published in ``joint_states``) and
-``publish_clock`` (``/clock`` is global: with several sims in one graph, let one publish it).
+run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``, ``physics``,
+``future_tolerance_s``; ``action_type`` is accepted for the shared file but the env is continuous),
+plus ``seed`` (episode seeds, as the in-process trainer derives them), ``joint_names`` (names
+published in ``joint_states``) and ``publish_clock`` (``/clock`` is global: with several sims in one
+graph, let one publish it).
 """
 
 from __future__ import annotations

@@ -58,8 +58,8 @@ LEARNER_SAVE = "~/save"  # /learner_node/save for the default node name
 EXIT_STALLED = 75
 
 #: Largest serialized message (bytes) a subscriber accepts on each fixed-size topic; what is bigger is
-#: rejected (``oversize``) before it is deserialized (a 60,000-entry DiagnosticArray costs 0.25 s to
-#: deserialize; a normal episode_status is under 1 KB).
+#: rejected (``oversize``) before it is deserialized (a 60,000-entry DiagnosticArray would cost the time to
+#: build 60,000 Python objects); well above what the nodes send (every test in tests/ros runs with them).
 MAX_BYTES = {
     JOINT_STATES: 16_384,
     GRIPPER_POSE: 4096,

@@ -281,7 +281,7 @@ class DriverProbe:
         last_command = max((s for s in self.answered if s not in reset_stamps), default=-1)
         early = start.stamp - 1
         if early <= last_command:
-            self.report.skip("R19", "the reset stamp is right after the last command: no stamp between them")
+            self.report.skip("R19", "no stamp lies between the last accepted command and the reset stamp")
             return
         self.command((0.0, 0.0, 0.0, 0.0), stamp=early, expect_answer=False)
         self.step(None, (0.0, 0.0, 0.0, 0.0))

@@ -36,7 +36,7 @@ START_POSITION_TOLERANCE_M = 0.02
 START_ORIENTATION = (0.0, 1.0, 0.0, 0.0)
 START_YAW = math.pi
 START_YAW_TOLERANCE_RAD = 0.35
-#: Largest angle between the gripper's z axis and world -z (the sim tilts up to 15.3 deg, 300 episodes).
+#: Largest angle between the gripper's z axis and world -z (the sim tilts up to 16.0 deg: bench/driver_conventions.py).
 POINTING_DOWN_TOLERANCE_DEG = 30.0
 #: The yaw-sign check needs a commanded turn of at least this much ...
 YAW_SIGN_MIN_TURN_RAD = 0.1
@@ -88,16 +88,16 @@ RULES: tuple[Rule, ...] = (
     Rule("R5", MUST, "reset stamp later",
          "Each reset's stamp is later than every stamp the driver answered before (resets and commands): "
          "max(now, last answered + 1 ns), as sim_node does. Answers are matched by stamp alone.",
-         "reset rejected (`reset_episode:R5`) when its stamp is not later than the actor's last command or "
-         "reset"),
+         "reset rejected (`reset_episode:R5`) when its stamp is not later than the last answer it used (its "
+         "answers would be dropped as late)"),
     Rule("R6", MUST, "reset stamp not ahead",
          "A reset stamp is at most `actor_node.future_tolerance_s` (2 s) ahead of the actor's clock.",
          "reset refused (`reset_episode:future_stamp`)"),
     Rule("R7", SHOULD, "reset stamp clock",
          "Stamp from the driver's ROS clock (system time, synchronised with the actor's host: chrony or PTP), "
-         "when the first observation is taken: at most 2 s behind the actor's clock when the response "
-         "arrives.",
-         "warned once; accepted"),
+         "when the first observation is taken: at most 2 s behind the actor's clock when it asked for the "
+         "reset.",
+         "not checked (a slow response looks the same); accepted"),
     Rule("R8", MUST, "start yaw",
          f"After a reset the gripper points down with yaw pi: `kuka_rl.task.yaw_from_quaternion` of the "
          f"orientation is within {START_YAW_TOLERANCE_RAD} rad of pi. The simulated start orientation is "
@@ -114,8 +114,11 @@ RULES: tuple[Rule, ...] = (
     Rule("R11", MUST, "message format",
          "Poses in frame `world`, in metres, finite, with a unit quaternion (x, y, z, w) (norm within 1e-3); "
          "`episode_status` holds a DiagnosticStatus named `episode` with `episode`, `step`, `reward`, `done`, "
-         "`grasp_success` and `object_id` as text (integers, a float, booleans), `step` in 0..8.",
-         "message rejected (`<topic>:frame`, `non_finite`, `quaternion`, `layout`, `value`); the wait times out"),
+         "`grasp_success` and `object_id` as text (integers, a float, booleans), `step` in 0..8; no message "
+         f"over `contract.MAX_BYTES` ({contract.MAX_BYTES[contract.GRIPPER_POSE]} bytes a pose, "
+         f"{contract.MAX_BYTES[contract.EPISODE_STATUS]} a status or joint state, serialized).",
+         "message rejected (`<topic>:frame`, `non_finite`, `quaternion`, `layout`, `value`, `oversize`); the "
+         "wait times out"),
     Rule("R12", MUST, "answers",
          "For every accepted command publish one `gripper_pose`, `object_pose` and `episode_status`, stamped "
          "with the command's `header.stamp` exactly, once the action is done, within `actor_node.sim_timeout_s` "
@@ -395,13 +398,12 @@ class DriverMonitor:
     """
 
     def __init__(self, namespace: str, on_reject: Callable[[str, str, str], None], warn: Callable[[str], None],
-                 object_ids: Collection[int] | None = None, clock_tolerance_s: float = CLOCK_TOLERANCE_S) -> None:
+                 object_ids: Collection[int] | None = None) -> None:
         from kuka_rl.envs.objects import NUM_RANDOM_URDFS  # no pybullet: the catalogue's numbers only
 
         self.namespace = namespace or "/"
         self.on_reject, self.warn = on_reject, warn
         self.object_ids = frozenset(range(NUM_RANDOM_URDFS) if object_ids is None else object_ids)
-        self.clock_tolerance_s = clock_tolerance_s
         self.warnings: dict[str, int] = {}
         self.response: dict[str, Any] = {}
         self.step = 0
@@ -409,12 +411,12 @@ class DriverMonitor:
 
     # ---- call sites in RemoteArm ----
 
-    def check_reset_response(self, info: Mapping[str, Any], stamp_ns: int, last_ns: int, now_ns: int) -> None:
-        """The parsed ``reset_episode`` response (R3, R5, R7); ``last_ns``: the actor's latest stamp so far."""
+    def check_reset_response(self, info: Mapping[str, Any], stamp_ns: int, last_used_ns: int) -> None:
+        """The parsed ``reset_episode`` response (R3, R5); ``last_used_ns``: the stamp of the last answer used
+        (RemoteArm drops answers not later than it). Not R7: a slow response looks like a late clock."""
         self.response = dict(info)
         self._must("R3", contract.RESET_EPISODE, check_object_id(int(info["object_id"]), self.object_ids))
-        self._must("R5", contract.RESET_EPISODE, check_reset_stamp_later(stamp_ns, last_ns))
-        self._should("R7", contract.RESET_EPISODE, check_reset_stamp_clock(stamp_ns, now_ns, self.clock_tolerance_s))
+        self._must("R5", contract.RESET_EPISODE, check_reset_stamp_later(stamp_ns, last_used_ns))
 
     def check_answer(self, answer: Mapping[str, Any]) -> None:
         """The three matched answers of a reset or a command (R3, R10, R15, R26)."""

@@ -101,8 +101,7 @@ class RemoteArm:
         self._used_ns = -1  # stamp of the last answer used: nothing at or before it is awaited again
         self._awaited_ns: int | None = None
         # the driver contract's checks (docs/real-robot.md): a broken MUST raises DriverRuleViolation
-        self.rules = DriverMonitor(node.get_namespace(), on_reject, node.get_logger().warning, object_ids,
-                                   future_tolerance_s)
+        self.rules = DriverMonitor(node.get_namespace(), on_reject, node.get_logger().warning, object_ids)
         for kind, topic in ANSWER_KINDS.items():
             msg_type = DiagnosticArray if kind == "status" else PoseStamped
             bounded_subscription(node, msg_type, topic, lambda m, k=kind: self._on_answer(k, m), qos.STATE,
@@ -190,7 +189,7 @@ class RemoteArm:
             detail = clip(error)
             self.on_reject(contract.RESET_EPISODE, reason, detail)
             raise ArmResetFailed(f"reset_episode failed: {detail}") from None
-        self.rules.check_reset_response(info, stamp, self._used_ns, self._now_ns())
+        self.rules.check_reset_response(info, stamp, self._used_ns)
         self._awaited_ns = stamp
         return stamp
 

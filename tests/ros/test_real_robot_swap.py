@@ -51,11 +51,13 @@ def test_unmodified_actor_completes_episodes_against_a_kinematic_driver(tmp_path
         learner = g.start("learner_node.learner_node", params_file=config,
                           params={"config": str(config), "out": str(out), "weights_every": 5,
                                   "metrics_period_s": 0.2})
-        actor = g.start("actor_node.actor_node", namespace=ns, params_file=config,
-                        params={"config": str(config), "episodes": episodes, "status_period_s": 0.2})
         with g.client() as c:
             answers = c.collect(DiagnosticArray, f"{ns}/episode_status", qos.STATE)
             actor_status = c.collect(DiagnosticArray, f"{ns}/actor_status", qos.STATUS)
+            # hear the driver before the actor starts: on a loaded machine 6 episodes can end before discovery
+            assert c.spin_until(lambda: c.node.count_publishers(f"{ns}/episode_status") > 0, 30), driver.log()
+            actor = g.start("actor_node.actor_node", namespace=ns, params_file=config,
+                            params={"config": str(config), "episodes": episodes, "status_period_s": 0.2})
             assert c.spin_until(lambda: not learner.alive(), 35), (learner.log()[-2000:], actor.log()[-2000:],
                                                                    driver.log()[-2000:])
 

@@ -2,8 +2,8 @@
 
 It plays the actor's part with a hidden node of its own, then some parts no actor plays: two episodes
 (reset, a +x command, a yaw command, commands until done), and in between a duplicate, a stale, a NaN,
-a wrongly framed, a post-episode and a future-stamped command, each followed by an honest one (its
-answers arriving prove the bad one was refused: a driver answers in order). Every rule of
+a wrongly framed, a post-episode, a pre-reset and a future-stamped command, each followed by an honest
+one (its answers arriving prove the bad one was refused: a driver answers in order). Every rule of
 ``kuka_rl.ros.driver_rules.RULES`` is printed as PASS, FAIL (a MUST), WARN (a SHOULD) or SKIP (not
 exercised), with how it was broken. Exit code 0 when every MUST passed, 1 otherwise.
 
@@ -135,7 +135,7 @@ class DriverProbe:
             self.check_graph()
             first = self.reset()
             self.check_commands(first)
-            after_episode = self.command((0.0, 0.0, 0.0, 0.0), expect_answer=False)
+            after_episode = self.command((0.0, 0.0, 0.0, 0.0))
             second = self.reset(previous_episode=int(self.responses[-1]["episode"]))
             self.check_post_episode(after_episode, second)
             self.check_before_reset(second)
@@ -244,8 +244,8 @@ class DriverProbe:
 
         before = self._counters(turned)
         duplicate, stale = turned.stamp, turned.stamp - 1
-        self.command((0.0, 0.0, 0.0, 0.0), stamp=duplicate, expect_answer=False)
-        self.command((0.0, 0.0, 0.0, 0.0), stamp=stale, expect_answer=False)
+        self.command((0.0, 0.0, 0.0, 0.0), stamp=duplicate)
+        self.command((0.0, 0.0, 0.0, 0.0), stamp=stale)
         self.step(None, (0.0, 0.0, 0.0, 0.0), more=1)
         answers_to_duplicate = sum(s == duplicate for _, s, _ in self.received[contract.EPISODE_STATUS])
         self.report.check("R18", f"the duplicate of a command was answered ({answers_to_duplicate} answers)"
@@ -253,8 +253,8 @@ class DriverProbe:
         self.report.check("R18", "a stale command (1 ns older than the last accepted one) was answered"
                           if self._answered(stale) else None)
 
-        nan = self.command((math.nan, 0.0, 0.0, 0.0), expect_answer=False)
-        framed = self.command((0.0, 0.0, 0.0, 0.0), frame="tool0", expect_answer=False)
+        nan = self.command((math.nan, 0.0, 0.0, 0.0))
+        framed = self.command((0.0, 0.0, 0.0, 0.0), frame="tool0")
         last = self.step(None, (0.0, 0.0, 0.0, 0.0))
         self.report.check("R20", "a command with linear.x = NaN was answered" if self._answered(nan) else None)
         self.report.check("R20", "a command in frame 'tool0' was answered" if self._answered(framed) else None)
@@ -283,17 +283,16 @@ class DriverProbe:
         if early <= last_command:
             self.report.skip("R19", "no stamp lies between the last accepted command and the reset stamp")
             return
-        self.command((0.0, 0.0, 0.0, 0.0), stamp=early, expect_answer=False)
+        self.command((0.0, 0.0, 0.0, 0.0), stamp=early)
         self.step(None, (0.0, 0.0, 0.0, 0.0))
         self.report.check("R19", "a command stamped 1 ns before the reset stamp was answered"
                           if self._answered(early) else None)
 
     def check_future(self) -> None:
         """R21 (last: a driver that accepts the future command refuses honest ones for a while)."""
-        future = self.command((0.0, 0.0, 0.0, 0.0), stamp=self._now() + int(FUTURE_OFFSET_S * 1e9), expect_answer=False,
+        future = self.command((0.0, 0.0, 0.0, 0.0), stamp=self._now() + int(FUTURE_OFFSET_S * 1e9),
                               keep_order=False)
-        honest = self.command((0.0, 0.0, 0.0, 0.0), stamp=max(self._now(), self.last_stamp + 1), expect_answer=False,
-                              keep_order=False)
+        honest = self.command((0.0, 0.0, 0.0, 0.0))
         self.client.wait_until(lambda: self._answered(future) or self._answered(honest), self.timeout_s)
         if self._answered(future):
             detail = (f"a command stamped {FUTURE_OFFSET_S:g} s ahead was answered: the driver now refuses honest "
@@ -307,8 +306,9 @@ class DriverProbe:
     # ------------------------------------------------------------------------------------- messaging
 
     def command(self, action: tuple[float, float, float, float], *, stamp: int | None = None, frame: str = "world",
-                expect_answer: bool = True, keep_order: bool = True) -> int:
-        """Publishes one ee_cmd (dx, dy, dz, da in action units); returns its stamp."""
+                keep_order: bool = True) -> int:
+        """Publishes one ee_cmd (dx, dy, dz, da in action units); returns its stamp. ``keep_order``: later
+        honest commands are stamped after it (not after the future-stamped one)."""
         from kuka_rl.ros.messages import action_to_twist, ns_to_stamp
 
         if stamp is None:

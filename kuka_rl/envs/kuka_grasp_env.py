@@ -45,7 +45,7 @@ from gymnasium import spaces
 from kuka_rl.envs import arm as arm_model
 from kuka_rl.envs.arm import KukaArm
 from kuka_rl.envs.objects import object_urdf_path, resolve_object_ids
-from kuka_rl.envs.physics import PhysicsProfile, resolve_physics
+from kuka_rl.envs.physics import REST_CHECK_EVERY, PhysicsProfile, at_rest, resolve_physics
 from kuka_rl.task import (  # the task spec: control, action tables, features (pybullet-free)
     ACTION_REPEAT,
     DA,
@@ -79,7 +79,6 @@ LIFT_CHECK_EVERY = 10
 IMAGE_SIZE = 48
 ACTION_TYPES = ("continuous", "discrete")
 OBSERVATION_TYPES = ("features", "image")
-
 
 
 class KukaGraspEnv(gym.Env):
@@ -236,8 +235,20 @@ class KukaGraspEnv(gym.Env):
         for object_id, position, orientation in drops:
             uid = p.loadURDF(object_urdf_path(object_id, self._data_path), position, orientation, physicsClientId=c)
             self._object_uids.append(uid)
-            for _ in range(self.physics.settle_steps):
-                p.stepSimulation(physicsClientId=c)
+            self._let_objects_settle()
+
+    def _let_objects_settle(self) -> None:
+        """`settle_steps` steps, or fewer where the profile settles until rest (two calm checks in a row)."""
+        calm_checks = 0
+        for step in range(1, self.physics.settle_steps + 1):
+            p.stepSimulation(physicsClientId=self._client)
+            if self.physics.settle_until_rest and step % REST_CHECK_EVERY == 0:
+                calm_checks = calm_checks + 1 if self._objects_at_rest() else 0
+                if calm_checks == 2:
+                    return
+
+    def _objects_at_rest(self) -> bool:
+        return all(at_rest(*p.getBaseVelocity(uid, physicsClientId=self._client)) for uid in self._object_uids)
 
     def step(self, action):
         dx, dy, dz, da = self._decode_action(action)

@@ -24,26 +24,42 @@ class PhysicsProfile:
 
     #: PyBullet `numSolverIterations`: contact and joint constraint iterations per step.
     solver_iterations: int
-    #: Steps each dropped object falls and settles in the tray during reset.
+    #: Steps each dropped object falls and settles in the tray during reset (at most, with `settle_until_rest`).
     settle_steps: int
     #: Steps of the scripted grasp's closing phase (the fingers reach closed after 100).
     grasp_close_steps: int
     #: Steps of the scripted lift (the target rises 1 mm per step; the object must end above 0.2 m).
     grasp_lift_steps: int
+    #: End the settling early once every object is at rest (`at_rest`) at two checks in a row.
+    settle_until_rest: bool = False
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if name == "settle_until_rest":
+                if not isinstance(value, bool):
+                    raise ValueError(f"PhysicsProfile.settle_until_rest must be a bool, got {value!r}")
+            elif isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"PhysicsProfile.{name} must be an integer >= 1, got {value!r}")
 
 
 PROFILES: dict[str, PhysicsProfile] = {
     # the stock KukaDiverseObjectEnv
     "exact": PhysicsProfile(solver_iterations=150, settle_steps=500, grasp_close_steps=500, grasp_lift_steps=500),
-    # measured in docs/environment.md "Fast training physics"
-    "fast": PhysicsProfile(solver_iterations=50, settle_steps=150, grasp_close_steps=200, grasp_lift_steps=500),
+    # chosen by bench/physics_fidelity.py, docs/environment.md "Fast training physics"
+    "fast": PhysicsProfile(solver_iterations=30, settle_steps=500, grasp_close_steps=100, grasp_lift_steps=500,
+                           settle_until_rest=True),
 }
 PHYSICS_NAMES = tuple(PROFILES)
+
+#: Settling checks for rest every this many steps; at rest = slower than both limits.
+REST_CHECK_EVERY = 10
+REST_SPEED = 0.01  # m/s
+REST_SPIN = 0.1  # rad/s
+
+
+def at_rest(linear_velocity: Sequence[float], angular_velocity: Sequence[float]) -> bool:
+    """Is a body (its base velocities, world frame) at rest for settling purposes?"""
+    return math.hypot(*linear_velocity) < REST_SPEED and math.hypot(*angular_velocity) < REST_SPIN
 
 
 def resolve_physics(physics: str | PhysicsProfile) -> PhysicsProfile:
@@ -89,18 +105,30 @@ def agreement(outcomes_a: Sequence[bool], outcomes_b: Sequence[bool]) -> float:
     return sum(bool(a) == bool(b) for a, b in zip(outcomes_a, outcomes_b, strict=True)) / len(outcomes_a)
 
 
+def paired_z(only_reference: int, only_candidate: int) -> float:
+    """McNemar's z of paired outcomes from the scenes that differ: (c - b) / sqrt(b + c); 0 if none differ.
+
+    Far more sensitive to a systematic shift than `two_proportion_z`, which ignores the pairing.
+    """
+    discordant = only_reference + only_candidate
+    return 0.0 if discordant == 0 else (only_candidate - only_reference) / math.sqrt(discordant)
+
+
 def compare_outcomes(reference: Sequence[bool], candidate: Sequence[bool]) -> dict[str, Any]:
     """Success of each paired sample with Wilson intervals, z of candidate - reference, agreement."""
     n = len(reference)
     agree = agreement(reference, candidate)
     s_ref, s_cand = sum(map(bool, reference)), sum(map(bool, candidate))
+    # scenes that succeed in only one of the two
+    only_ref = sum(bool(a) and not bool(b) for a, b in zip(reference, candidate, strict=True))
+    only_cand = sum(bool(b) and not bool(a) for a, b in zip(reference, candidate, strict=True))
     return {
         "scenes": n,
         "reference": {"successes": s_ref, "success": s_ref / n, "interval_95": list(wilson_interval(s_ref, n))},
         "candidate": {"successes": s_cand, "success": s_cand / n, "interval_95": list(wilson_interval(s_cand, n))},
         "z": two_proportion_z(s_ref, n, s_cand, n),
         "agreement": agree,
-        # scenes that succeed in only one profile
-        "only_reference": sum(bool(a) and not bool(b) for a, b in zip(reference, candidate, strict=True)),
-        "only_candidate": sum(bool(b) and not bool(a) for a, b in zip(reference, candidate, strict=True)),
+        "only_reference": only_ref,
+        "only_candidate": only_cand,
+        "paired_z": paired_z(only_ref, only_cand),
     }

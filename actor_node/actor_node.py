@@ -1,37 +1,18 @@
 """actor_node: runs a policy with exploration noise against one sim (or real) arm; sends whole episodes.
 
-An episode loop on its own thread calls ``kuka_rl.training.episode.rollout`` on a
-``kuka_rl.ros.remote_arm.RemoteArm`` (the arm's topics as a Gymnasium-style env: reset = the
-``reset_episode`` service + matched answers, step = ``ee_cmd`` + matched answers), the same
-``rollout`` the in-process trainer runs on ``KukaGraspEnv``, so both see identical observations.
-Each finished episode goes on ``/episodes`` (std_msgs/Float32MultiArray, kuka_rl.ros.messages),
-numbered ``seq`` = 0, 1, 2, ... per actor session, once the learner's subscription is matched (queued
-until then, at most ``OUTBOX_SIZE``).
+An episode loop thread runs ``kuka_rl.training.episode.rollout`` (the trainer's) on a
+``kuka_rl.ros.remote_arm.RemoteArm`` (reset = ``reset_episode`` + matched answers, step = ``ee_cmd`` +
+matched answers) and puts each finished episode on ``/episodes`` (seq 0, 1, ... per session) once the
+learner listens (at most ``OUTBOX_SIZE`` queued). It acts at random until the first weights arrive,
+then with ``Agent.act(obs, explore=actor_node.explore)``; weights are validated on arrival (size, run-key
+tag, label, stamp, names, shapes, finite values), taken from one learner session at a time
+(``kuka_rl.ros.weights.WeightsFollower``) and loaded between episodes.
 
-Acting: uniform random actions until the first policy weights arrive (the learner's warm-up), then
-``Agent.act(obs, explore=actor_node.explore)``: the agent's own exploration (Gaussian/OU noise,
-epsilon-greedy, SAC sampling). Weights (``/policy_weights``, latched) are validated on arrival (size,
-run-key tag, label, stamp, safetensors, names and shapes, finite values) and loaded between episodes.
-The actor follows one learner session at a time (``WeightsFollower``): the first it hears, until that
-one has been silent for ``weights_session_timeout_s`` (the learner republishes every few seconds);
-messages of any other session are counted (``weights_rejected_by_reason.other_session``), so a forged
-policy cannot take the arm from a live learner, and a restarted or resumed learner is followed once
-the old session has gone quiet.
-
-Stall: with no finished episode for ``stall_timeout_s`` (counted from the first successful reset),
-``actor_status`` says ``stalled: true``; with ``exit_on_stall`` (the launcher sets it) the node then
-exits with ``contract.EXIT_STALLED`` and the launcher restarts the sim/actor pair.
-
-It never hangs: an unanswered reset or command times out after ``sim_timeout_s``; the actor logs a
-warning, counts it (``sim_timeouts`` in ``actor_status``), drops the unfinished episode and retries the
-reset until the sim answers again. Malformed messages are rejected and counted, never fatal.
-
-Parameters: ``config`` (the run's params YAML: the agent comes from its learner_node section, the
-observation layout from its sim_node section), the actor_node section (``explore``, ``sim_timeout_s``,
-``future_tolerance_s``, ``stall_timeout_s``, ``weights_session_timeout_s``), ``actor_id`` (default:
-the namespace), ``seed`` (-1: derived from the run seed and actor_id), ``episodes`` (stop after this
-many, 0 = no limit), ``status_period_s``, ``exit_on_stall``, ``run_key_file`` ('' = no
-authentication; else episodes are tagged and only tagged weights accepted).
+It never hangs: an unanswered reset or command times out after ``sim_timeout_s`` (``sim_timeouts``),
+the unfinished episode is dropped and the reset retried; with no finished episode for
+``stall_timeout_s`` ``actor_status`` says ``stalled`` and, with ``exit_on_stall`` (the launcher's), the
+node exits with ``contract.EXIT_STALLED`` so its pair is restarted. Malformed messages are rejected and
+counted, never fatal. Parameters: the schema's actor_node section and node parameters (kuka_rl.config).
 """
 
 from __future__ import annotations
@@ -42,7 +23,6 @@ import threading
 import time
 import zlib
 from collections import deque
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -60,7 +40,6 @@ from kuka_rl.ros.auth import RunKeyError, read_run_key
 from kuka_rl.ros.messages import (
     WEIGHTS_SIZE_SLACK,
     MessageRejected,
-    Weights,
     bounded_subscription,
     check_policy,
     check_stamp,
@@ -73,6 +52,7 @@ from kuka_rl.ros.messages import (
 from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.ros.remote_arm import ArmResetFailed, ArmStopped, ArmTimeout, RemoteArm
+from kuka_rl.ros.weights import WeightsFollower
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode, rollout
 from kuka_rl.training.learning import layout_from_config
@@ -80,40 +60,6 @@ from kuka_rl.training.learning import layout_from_config
 OUTBOX_SIZE = 1000  # finished episodes kept while no learner listens
 FLUSH_PERIOD_S = 0.02
 _ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
-
-
-class WeightsFollower:
-    """Which weights messages an actor takes: one learner session at a time, versions rising within it.
-
-    The first session heard is followed; a message of another session is ``other_session`` until the
-    followed one has been silent (no new stamp) for ``session_timeout_s``, then that session is adopted:
-    a restarted or resumed learner (a new session, republishing every few seconds) takes over, a forged
-    session cannot while the learner lives. Verdicts: ``adopt`` / ``load`` (decode and take it),
-    ``alive`` (same version, newer stamp: the session lives), ``duplicate`` (a re-delivery: ignore),
-    ``stale`` (an older stamp), ``version_regressed`` and ``other_session`` (count them).
-    """
-
-    def __init__(self, session_timeout_s: float, clock: Callable[[], float] = time.monotonic) -> None:
-        self.session_timeout_s, self.clock = session_timeout_s, clock
-        self.session: str | None = None
-        self.version, self.stamp_ns, self.heard = 0, -1, -float("inf")
-
-    def verdict(self, weights: Weights) -> str:
-        if weights.session != self.session:
-            quiet = self.clock() - self.heard >= self.session_timeout_s
-            return "adopt" if self.session is None or quiet else "other_session"
-        if weights.stamp_ns == self.stamp_ns:
-            return "duplicate"
-        if weights.stamp_ns < self.stamp_ns:
-            return "stale"
-        if weights.version < self.version:
-            return "version_regressed"
-        return "load" if weights.version > self.version else "alive"
-
-    def take(self, weights: Weights) -> None:
-        """Records an adopted, loaded or alive message as the followed session's latest."""
-        self.session, self.version, self.stamp_ns = weights.session, weights.version, weights.stamp_ns
-        self.heard = self.clock()
 
 
 class ActorNode(Node):
@@ -188,10 +134,8 @@ class ActorNode(Node):
                 episode, _ = rollout(self.arm, self._policy, reset_policy=self._on_episode_start)
             except ArmTimeout as error:
                 self._timeout(str(error))
-                continue
             except ArmResetFailed:
                 self.state = "idle"
-                continue
             except ArmStopped:
                 return
             except Exception as error:  # never die silently: count, log, retry the reset
@@ -202,8 +146,8 @@ class ActorNode(Node):
                 self.get_logger().error(f"episode failed ({type(error).__name__}: {error}); retrying the reset "
                                         f"({self.episode_errors} errors so far)", throttle_duration_sec=2.0)
                 self.stop.wait(0.5)
-                continue
-            self._finish_episode(episode)
+            else:
+                self._finish_episode(episode)
 
     def _on_episode_start(self) -> None:
         self.state = "running"

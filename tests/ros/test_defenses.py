@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 import torch
 
-from actor_node.actor_node import WeightsFollower
 from kuka_rl.devtools import launch
 from kuka_rl.devtools.supervise import Launcher, ProcessSpec
 from kuka_rl.envs import DEFAULT_OBJECT_IDS
@@ -35,7 +34,8 @@ from kuka_rl.ros.messages import (
     sign,
     weights_msg,
 )
-from learner_node.learner_node import MAX_SEQ_RANGES, EpisodeStreams, SeqRanges
+from kuka_rl.ros.streams import MAX_SEQ_RANGES, EpisodeStreams, SeqRanges
+from kuka_rl.ros.weights import WeightsFollower
 from tests.ros.test_learner_node import _episode
 
 REPO = Path(__file__).resolve().parents[2]

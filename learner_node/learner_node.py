@@ -1,25 +1,16 @@
 """learner_node: a ROS shell around ``kuka_rl.training.learner.Learner`` (buffer, GER, training, checkpoints).
 
-- subscribes ``/episodes`` (std_msgs/Float32MultiArray, kuka_rl.ros.messages): every episode is
-  validated (serialized size first, then the run-key tag when there is a key, layout, field count
-  for this config, length, finite and plausible values, done flags, actions, known object id,
-  duplicate actor/seq, room for a new stream) and rejected ones are counted by reason (logged,
-  throttled, and in the metrics) and never count toward the budget; accepted ones go to
-  ``Learner.add_episode``, the in-process trainer's code;
-- trains on its own thread at ``updates_per_step`` gradient steps per received transition
-  (``Learner.train``);
-- publishes ``/policy_weights`` (std_msgs/UInt8MultiArray, safetensors bytes of
-  ``Agent.policy_state_dict()``, latched, labelled with this process's random learner ``session``,
-  the version and a stamp; tagged with a run key) every ``weights_every`` updates and again, newly
-  stamped, every ``weights_refresh_s`` (the actors' sign that the session lives), and
-  ``/learner/metrics`` (diagnostic_msgs/DiagnosticArray) every ``metrics_period_s``;
-- checkpoints every ``checkpoint_every`` episodes, on ``~/save`` (std_srvs/Trigger) and at the end;
-  ``resume:=true`` continues from ``<out>/checkpoint``;
-- after ``episodes`` accepted episodes (the budget, counted over resumes too) logs a summary, writes
-  ``<out>/summary.json`` and shuts down cleanly.
-
-Parameters: ``config`` (the run's params YAML), the learner_node section and node parameters of the
-config schema (kuka_rl.config: ``out``, ``resume``, ``weights_every``, ``run_key_file``, ...).
+``/episodes`` (kuka_rl.ros.messages) are validated - size first, the run-key tag when there is a key,
+layout, fields, finite and plausible values, known object, duplicate seq, room for a new stream
+(kuka_rl.ros.streams) - and rejects are counted by reason, never toward the budget; accepted ones go to
+``Learner.add_episode``, the trainer's code. A thread pays ``updates_per_step`` gradient steps per
+received transition (``Learner.train``) and publishes ``/policy_weights`` (latched, labelled with this
+process's learner session, version and stamp) every ``weights_every`` updates and again every
+``weights_refresh_s``; ``/learner/metrics`` goes out every ``metrics_period_s``. Checkpoints every
+``checkpoint_every`` episodes, on ``~/save`` and at the end; ``resume:=true`` continues from
+``<out>/checkpoint``. Once ``episodes`` are accepted (over resumes too) and their updates paid, it
+writes ``<out>/summary.json`` and exits. Parameters: the schema's learner_node section and node
+parameters (kuka_rl.config).
 """
 
 from __future__ import annotations
@@ -91,7 +82,8 @@ class LearnerNode(Node):
         self.lock = threading.Lock()
         self.wake = threading.Event()
         self.stop = threading.Event()
-        self.finished = False
+        self.drained = threading.Event()  # the budget is in and every update it owes is paid
+        self.finished = self.budget_in = False
 
         self.pub_weights = self.create_publisher(UInt8MultiArray, contract.POLICY_WEIGHTS, qos.LATCHED)
         self.pub_metrics = self.create_publisher(DiagnosticArray, contract.LEARNER_METRICS, qos.STATUS)
@@ -126,7 +118,7 @@ class LearnerNode(Node):
             self._reject(error.reason, error.detail)
 
     def _on_episode(self, msg: Float32MultiArray) -> None:
-        if self.finished:
+        if self.budget_in:
             return
         try:
             episode = episode_from_msg(msg, self.episode_layout, self.known_objects,
@@ -148,16 +140,14 @@ class LearnerNode(Node):
                       f"{self.streams.idle_s:g} s")
             self._reject(refused, detail)
             return
-        self.wake.set()
         if self.learner.episode >= self.config.learner.episodes:
-            self._finish()
+            self.budget_in = True  # train on every accepted episode, as the trainer does, then finish
+        self.wake.set()
 
     def _checkpoint_extra(self) -> dict[str, Any]:
         return {"weights_version": self.weights_version, "rejected": dict(self.rejected),
                 "actors": self.streams.summary(), "stream_ranges": self.streams.ranges(),
                 "retired_streams": dict(self.streams.retired)}
-
-    # ---------------------------------------------------------------------------------- training
 
     def _train_loop(self) -> None:
         while not self.stop.is_set():
@@ -174,6 +164,9 @@ class LearnerNode(Node):
                     if rclpy.ok():
                         self.get_logger().error(f"publishing weights failed: {error}")
                     return
+            if not owed and self.budget_in:
+                self.drained.set()
+                return
             if not owed:
                 self.wake.wait(0.05)
                 self.wake.clear()
@@ -267,6 +260,12 @@ class LearnerNode(Node):
             self.learner.extra = self._checkpoint_extra()
             return self.learner.save()
 
+    def done(self) -> bool:
+        """Polled by the spin loop: finish once the budget is in and its updates are paid."""
+        if self.drained.is_set() and not self.finished:
+            self._finish()
+        return self.finished
+
     def _finish(self) -> None:
         """The episode budget is reached: stop training, checkpoint, summary, then the node exits."""
         self.finished = True
@@ -292,7 +291,7 @@ class LearnerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(LearnerNode, "learner_node", args, done=lambda node: node.finished,
+    return run_node(LearnerNode, "learner_node", args, done=lambda node: node.done(),
                     exit_code=lambda node: node.exit_code)
 
 

@@ -182,3 +182,53 @@ def test_n_step_learner_stores_n_step_returns(tmp_path):
     np.testing.assert_allclose(stored["reward"], [0.0, learner.gamma ** 2, learner.gamma, 1.0], rtol=1e-6)
     np.testing.assert_array_equal(stored["done"], [0, 1, 1, 1])
     learner.close()
+
+
+def test_learner_node_pays_every_owed_update_before_it_finishes(tmp_path, monkeypatch):
+    """The budget ends intake, not training: the node finishes once the accepted episodes' updates are paid,
+    so a graph run makes as many gradient steps as the in-process trainer on the same episodes."""
+    import threading
+    import time
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from kuka_rl.ros.messages import episode_msg
+    from learner_node.learner_node import LearnerNode
+    from tests.ros.graph import new_domain_id
+
+    config_file = tmp_path / "run.yaml"
+    _config(tmp_path, **{"learner_node.episodes": 3, "learner_node.updates_per_step": 4.0}).save(config_file)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(domain_id=new_domain_id(), signal_handler_options=SignalHandlerOptions.NO,
+               args=["x", "--ros-args", "-p", f"config:={config_file}", "-p", f"out:={tmp_path / 'node'}"])
+    try:
+        node = LearnerNode()
+        node.stop.set()  # no training while the budget comes in
+        node.thread.join(timeout=10)
+        rng = np.random.default_rng(4)
+        for seq in range(4):  # the 4th arrives after the budget: not taken
+            ep = _plausible_episode(rng)
+            ep.actor_id, ep.seq, ep.session = "arm0", seq, "ab"
+            node._on_episode(episode_msg(ep))
+        assert node.budget_in and node.learner.episode == 3 and node.learner.updates_owed() == 36
+        assert not node.done()  # owed updates: not finished
+        node.stop.clear()
+        node.thread = threading.Thread(target=node._train_loop, daemon=True)
+        node.thread.start()
+        deadline = time.monotonic() + 60
+        while not node.done() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert node.finished and node.learner.updates == 36 and node.learner.updates_owed() == 0
+        assert (tmp_path / "node" / "summary.json").exists()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def _plausible_episode(rng, t=3) -> Episode:
+    """Features inside the task's bounds (what learner_node's validation accepts)."""
+    names = ("gripper_x", "gripper_y", "gripper_z", "gripper_yaw", "object_dx", "object_dy", "object_dz", "steps_left")
+    steps = [(rng.uniform(0, 0.1, 8).astype(np.float32), rng.uniform(-1, 1, 3).astype(np.float32), 0.0,
+              rng.uniform(0, 0.1, 8).astype(np.float32), i == t - 1) for i in range(t)]
+    return make_episode(steps, 1, names)

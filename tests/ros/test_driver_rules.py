@@ -193,9 +193,17 @@ def arms(monkeypatch):
                         on_reject=lambda topic, reason, detail: rejects.append((topic, reason)), object_ids=(1, 2, 3))
         return arm, rejects
 
-    thread = threading.Thread(target=executor.spin, daemon=True)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     yield make
+    stop.set()
+    thread.join(timeout=10)  # before shutdown: a spinning executor must not see its guard condition destroyed
     executor.shutdown()
     for node in nodes:
         node.destroy_node()

@@ -17,15 +17,12 @@ Run: ``python -m tests.ros.faulty_arm_driver --ros-args -r __ns:=/arm0``.
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from kuka_rl.ros import contract
 from kuka_rl.ros.messages import joint_state_msg, ns_to_stamp, pose_msg, status_msg
-from kuka_rl.ros.params import ParameterError
+from kuka_rl.ros.node_main import run_node
 from tests.ros.kinematic_arm_driver import KinematicArmDriver, _quat_mul, _yaw_quat, joint_positions
 
 RESET_STAMP_NS = 5_000_000_000
@@ -85,24 +82,7 @@ class FaultyArmDriver(KinematicArmDriver):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = FaultyArmDriver()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as error:
-        print(f"faulty_arm_driver: invalid parameters: {error}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(FaultyArmDriver, "faulty_arm_driver", args)
 
 
 if __name__ == "__main__":

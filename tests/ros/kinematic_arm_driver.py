@@ -33,14 +33,11 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -60,6 +57,7 @@ from kuka_rl.ros.messages import (
     status_msg,
     twist_to_action,
 )
+from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare_config
 
 NODE_NAME = "kinematic_arm_driver"
@@ -270,24 +268,7 @@ class KinematicArmDriver(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = KinematicArmDriver()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ParameterError as error:
-        print(f"{NODE_NAME}: invalid parameters: {error}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(KinematicArmDriver, NODE_NAME, args)
 
 
 if __name__ == "__main__":

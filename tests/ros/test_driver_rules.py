@@ -163,51 +163,19 @@ def _quat_mul(a, b):
 
 
 @pytest.fixture
-def arms(monkeypatch):
-    """(wrong driver, RemoteArm, rejects) factories in one in-process graph on a private domain."""
-    import threading
-
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import MultiThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
+def arms(in_process_graph):
+    """(RemoteArm, rejects) against a wrong driver starting at ``start``, in one in-process graph."""
     from kuka_rl.ros.remote_arm import RemoteArm
-    from tests.ros.graph import new_domain_id
-
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    context = Context()
-    rclpy.init(context=context, domain_id=new_domain_id(), signal_handler_options=SignalHandlerOptions.NO)
-    executor = MultiThreadedExecutor(context=context)
-    nodes = []
 
     def make(start):
-        driver = rclpy.create_node("wrong_arm", namespace="/arm0", context=context)
-        actor = rclpy.create_node("actor", namespace="/arm0", context=context)
-        nodes.extend([driver, actor])
-        for node in (driver, actor):
-            executor.add_node(node)
+        driver, actor = in_process_graph("wrong_arm"), in_process_graph("actor")
         rejects = []
         WrongArm(driver, start)
         arm = RemoteArm(actor, height_hack=True, discrete=False, include_object_yaw=False, timeout_s=10.0,
                         on_reject=lambda topic, reason, detail: rejects.append((topic, reason)), object_ids=(1, 2, 3))
         return arm, rejects
 
-    stop = threading.Event()
-
-    def spin() -> None:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    yield make
-    stop.set()
-    thread.join(timeout=10)  # before shutdown: a spinning executor must not see its guard condition destroyed
-    executor.shutdown()
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    return make
 
 
 def test_the_actor_rejects_the_pi_about_x_start(arms):

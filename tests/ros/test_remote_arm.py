@@ -5,23 +5,17 @@ tests show that only the answer matched by stamp is used, and that silence ends 
 """
 
 import json
-import threading
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import ns_to_stamp, pose_msg, stamp_to_ns, status_msg, twist_to_action
 from kuka_rl.ros.remote_arm import ArmResetFailed, ArmTimeout, RemoteArm
 from kuka_rl.task import compose_features
-from tests.ros.graph import new_domain_id
 
 DOWN = (0.0, 1.0, 0.0, 0.0)  # pi about y: the gripper pointing down with yaw pi, the start (driver rule R8)
 RESET_NS = 5_000_000_000
@@ -71,34 +65,8 @@ class FakeArm:
 
 
 @pytest.fixture
-def graph(monkeypatch):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    context = Context()
-    rclpy.init(context=context, domain_id=new_domain_id(), signal_handler_options=SignalHandlerOptions.NO)
-    executor = MultiThreadedExecutor(context=context)
-    nodes = []
-
-    def make(name: str, namespace: str = "/arm0"):
-        node = rclpy.create_node(name, namespace=namespace, context=context)
-        executor.add_node(node)
-        nodes.append(node)
-        return node
-
-    stop = threading.Event()
-
-    def spin() -> None:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    yield make
-    stop.set()
-    thread.join(timeout=10)  # before shutdown: a spinning executor must not see its guard condition destroyed
-    executor.shutdown()
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
+def graph(in_process_graph):
+    return in_process_graph
 
 
 def _arm(node, rejects, timeout_s=5.0):

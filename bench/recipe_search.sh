@@ -51,5 +51,5 @@ for v in "${VARIANTS[@]}"; do
   for split in default test; do
     $KUKA evaluate --checkpoint "$run" --split $split --episodes "$EVAL" --json "$run/eval_$split.json" > "$run/eval_$split.log"
   done
-  echo "$v seed $SEED: $(sed -n 2p "$run/eval_default.log") | held-out: $(sed -n 2p "$run/eval_test.log")"
+  echo "$v seed $SEED: $(grep "success rate" "$run/eval_default.log") | held-out: $(grep "success rate" "$run/eval_test.log")"
 done

@@ -21,9 +21,10 @@ What this env does instead of the stock env's work (docs/environment.md has the 
   within reach of the gripper, and the rest of the lift once no object can end above 0.2 m.
   `tests/envs/test_speedups.py` shows rewards and observations are identical with and without.
 
-`physics="fast"` trades that equality for speed while training: fewer solver iterations and
-shorter settling, closing and lifting (`kuka_rl/envs/physics.py`); its success rates match "exact"
-within sampling error on the same scenes (`bench/physics_fidelity.py`). Evaluate under "exact".
+`physics="fast"` trades that equality for speed while training: fewer solver iterations, settling
+only until the objects are at rest, a shorter close (`kuka_rl/envs/physics.py`); its success rates
+match "exact" within sampling error on the same scenes (`bench/physics_fidelity.py`). Evaluate
+under "exact".
 
 The observation at the terminal step is taken when the grasp triggers (before the scripted
 close and lift): it is where the policy chose to grasp, what GER and HER use as the final state,
@@ -319,7 +320,7 @@ class KukaGraspEnv(gym.Env):
     def _grasp(self) -> None:
         """The stock scripted grasp: close for 500 steps, then lift for 500 (or skip futile parts).
 
-        The "fast" profile shortens both phases (`PhysicsProfile.grasp_close_steps` and `grasp_lift_steps`).
+        The profile sets both lengths (`PhysicsProfile.grasp_close_steps`, `grasp_lift_steps`); "fast" closes in 100.
         """
         self.stats["grasps"] += 1
         if self.skip_futile_grasp and not self._object_within_reach():

@@ -1,7 +1,7 @@
 """Physics profiles of `KukaGraspEnv` and the statistics that say whether two profiles agree.
 
 "exact" is the stock env's physics, bit for bit. "fast" is a training profile: fewer solver
-iterations and fewer settling, closing and lifting steps, chosen by measurement
+iterations, settling only until the objects are at rest and a shorter close, chosen by measurement
 (`bench/physics_fidelity.py`, docs/environment.md "Fast training physics"). It is not bitwise
 equal to "exact"; its contract is statistical: on the same scenes a policy's success rate must not
 differ by a two-proportion |z| >= 2. The time step and the action repeat are the same in every

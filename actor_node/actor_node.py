@@ -95,7 +95,7 @@ class ActorNode(Node):
         self.weights_rejected_by_reason: dict[str, int] = {}
         own_payload = encode_policy(self.agent.policy_state_dict(), 0, lc.agent)
         self.want_shapes = {k: tuple(v.shape) for k, v in self.agent.policy_state_dict().items()}
-        bounded_subscription(self, UInt8MultiArray, contract.POLICY_WEIGHTS, self._on_weights, qos.LATCHED,
+        bounded_subscription(self, UInt8MultiArray, contract.POLICY_WEIGHTS, self._on_weights, qos.LATCHED_READER,
                              len(own_payload) + WEIGHTS_SIZE_SLACK, self._reject_weights)
         self.pub_episodes = self.create_publisher(Float32MultiArray, contract.EPISODES, qos.EPISODES)
         self.pub_status = self.create_publisher(DiagnosticArray, contract.ACTOR_STATUS, qos.STATUS)

@@ -4,6 +4,9 @@
 - ``episodes``: reliable, volatile, keep last 1000: whole episodes (a few KB) must not be lost while the
   learner is busy; actor_node also waits for the learner's subscription before it sends.
 - ``latched``: reliable, transient_local, keep last 1: the newest policy weights reach late joiners.
+  ``LATCHED_READER`` (keep last 4) is the actor's side: with several publishers on the topic (the
+  learner's refresh and anyone else) a depth of 1 would let one message overwrite another before the
+  actor's callback sees it, so a forged message could hide the real one or go uncounted.
 - ``clock``: reliable, keep last 1 (matches best-effort /clock subscribers too).
 - ``status``: reliable, volatile, keep last 10.
 """
@@ -22,6 +25,7 @@ STATE = _profile(10)
 COMMAND = _profile(10)
 EPISODES = _profile(1000)
 LATCHED = _profile(1, DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_READER = _profile(4, DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK = _profile(1)
 STATUS = _profile(10)
 

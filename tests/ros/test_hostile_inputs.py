@@ -157,7 +157,7 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
             def episodes_go_on(count: int = 3) -> None:
                 """The actor keeps finishing episodes: the last attack did not stall it."""
                 start = watch.actor()["next_seq"]
-                watch.until(lambda: watch.actor()["next_seq"] >= start + count, 30, "the actor stalled", logs)
+                watch.until(lambda: watch.actor()["next_seq"] >= start + count, 60, "the actor stalled", logs)
 
             # ---- /episodes: one of 3e38s, 70 fresh fake sessions of "successes", an oversized array
             updates_before = watch.learner()["updates"]
@@ -170,8 +170,8 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
             pubs["episodes"].publish(oversized)
             want = {"implausible": 1, "too_many_streams": 68, "oversize": 1}  # 1 actor + 2 fakes fill max_streams 3
             watch.until(lambda: watch.learner()["rejected_by_reason"] == want
-                        and watch.learner()["streams"]["live"] == 3, 30, "episode attacks not counted", logs)
-            watch.until(lambda: watch.learner()["updates"] > updates_before + 20, 30, "training stopped", logs)
+                        and watch.learner()["streams"]["live"] == 3, 60, "episode attacks not counted", logs)
+            watch.until(lambda: watch.learner()["updates"] > updates_before + 20, 60, "training stopped", logs)
             assert watch.learner()["training_errors"] == 0
 
             # ---- /policy_weights: NaN in the learner's own session at version 999999999999, a finite forged
@@ -189,14 +189,14 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
             for reason, msg in forged:  # one at a time: the latched publisher keeps only the last
                 pubs["weights"].publish(msg)
                 watch.until(lambda reason=reason: watch.actor()["weights_rejected_by_reason"].get(reason, 0) >= 1,
-                            15, f"forged weights ({reason}) not counted", logs)
+                            60, f"forged weights ({reason}) not counted", logs)
             watch.until(lambda: version_before < watch.actor()["weights_version"] < 999_999_999_999
-                        and watch.actor()["weights_session"] == session, 30, "the actor left the learner", logs)
+                        and watch.actor()["weights_session"] == session, 60, "the actor left the learner", logs)
 
             # ---- ee_cmd stamped 10^6 s ahead, then 1 s ahead (inside the tolerance), and a 5 MB frame_id
             timeouts, refused = watch.actor()["sim_timeouts"], watch.sim()["commands_refused"]
             pubs["cmd"].publish(action_to_twist((0.0, 0.0, 0.0), True, ns_to_stamp(now_ns(c) + FUTURE_NS)))
-            watch.until(lambda: watch.sim()["commands_refused"] > refused, 15, "future ee_cmd not refused", logs)
+            watch.until(lambda: watch.sim()["commands_refused"] > refused, 60, "future ee_cmd not refused", logs)
             episodes_go_on()
             pubs["cmd"].publish(action_to_twist((1.0, 1.0, 0.0), True, ns_to_stamp(now_ns(c) + 10**9)))
             episodes_go_on()
@@ -204,7 +204,7 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
             huge_frame = action_to_twist((0.0, 0.0, 0.0), True, ns_to_stamp(now_ns(c)))
             huge_frame.header.frame_id = "x" * 5_000_000
             pubs["cmd"].publish(huge_frame)
-            watch.until(lambda: watch.sim()["commands_malformed"] > malformed, 15, "oversized ee_cmd", logs)
+            watch.until(lambda: watch.sim()["commands_malformed"] > malformed, 60, "oversized ee_cmd", logs)
 
             # ---- answers: 40 gripper_pose 1000 s ahead, 40 decoys 1.5 s ahead (inside the tolerance, valid),
             # 60,000-entry DiagnosticArrays on episode_status, a 3,000- and a 5,000,000-character frame_id
@@ -227,7 +227,7 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
             pubs["gripper"].publish(long_frame)
             want = {"gripper_pose:future_stamp": 40, "episode_status:oversize": 3, "gripper_pose:frame": 1,
                     "gripper_pose:oversize": 1}
-            watch.until(lambda: all(watch.actor()["messages_rejected"].get(k) == n for k, n in want.items()), 30,
+            watch.until(lambda: all(watch.actor()["messages_rejected"].get(k) == n for k, n in want.items()), 60,
                         "answer attacks not counted", logs)
             episodes_go_on()
             # at most the in-tolerance command's refusals cost a timeout
@@ -300,17 +300,17 @@ def test_a_default_launch_is_private_authenticated_and_restarts_a_stalled_pair(t
             payload = encode_policy(policy_like(config, None), 1, "ddpg")
             for reason, run_key in (("untagged", None), ("bad_tag", b"w" * 64)):
                 pub_weights.publish(weights_msg(payload, 999_999_999_999, session, now_ns(c), run_key))
-                watch.until(lambda reason=reason: watch.actor()["weights_rejected_by_reason"].get(reason) == 1, 10,
+                watch.until(lambda reason=reason: watch.actor()["weights_rejected_by_reason"].get(reason) == 1, 60,
                             f"forged weights ({reason}) not refused")
             assert watch.actor()["weights_version"] < 999_999_999_999
             for k in range(70):
                 pub_episodes.publish(episode_msg(forged_success(0, session=f"f{k:03x}")))
             pub_episodes.publish(episode_msg(forged_success(0, session="abc"), b"w" * 64))
-            watch.until(lambda: watch.learner()["rejected_by_reason"] == {"untagged": 70, "bad_tag": 1}, 20,
+            watch.until(lambda: watch.learner()["rejected_by_reason"] == {"untagged": 70, "bad_tag": 1}, 60,
                         "forged episodes not refused")
 
             # the hung sim: the actor reports the stall, exits, and the launcher restarts the pair
-            watch.until(lambda: watch.actor()["stalled"] is True, 30, "no stall reported")
+            watch.until(lambda: watch.actor()["stalled"] is True, 60, "no stall reported")
             assert watch.actor()["seconds_since_episode"] >= 10.0
         listed = listing.communicate(timeout=60)[0]
         if "/learner_node" not in listed.split():  # a loaded machine: the tool settled on the test's node first

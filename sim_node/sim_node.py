@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from kuka_rl.envs import KukaGraspEnv
-from kuka_rl.envs.kuka_grasp_env import ACTION_REPEAT, GRASP_CLOSE_STEPS, GRASP_LIFT_STEPS, MAX_STEPS, SETTLE_STEPS
+from kuka_rl.envs.kuka_grasp_env import ACTION_REPEAT, MAX_STEPS
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
     MessageRejected,
@@ -112,7 +112,7 @@ class SimNode(Node):
             return response
         self.episode += 1
         self.active = True
-        self.physics_steps += 1 + SETTLE_STEPS * self.env.num_objects
+        self.physics_steps += 1 + self.env.physics.settle_steps * self.env.num_objects  # nominal: the profile's
         self.counters["resets"] += 1
         self.last = {"step": 0, "reward": 0.0, "done": False, "grasp_success": False,
                      "object_id": int(info["object_id"])}
@@ -156,7 +156,7 @@ class SimNode(Node):
         # nominal physics steps: the last allowed action runs one (stock quirk), a grasp 1000
         self.physics_steps += 1 if step_before + 1 >= MAX_STEPS else ACTION_REPEAT
         if info["grasp_attempted"] and terminated:
-            self.physics_steps += GRASP_CLOSE_STEPS + GRASP_LIFT_STEPS
+            self.physics_steps += self.env.physics.grasp_close_steps + self.env.physics.grasp_lift_steps
         done = bool(terminated or truncated)
         self.active = not done
         self.last = {"step": int(info["step"]), "reward": float(reward), "done": done,

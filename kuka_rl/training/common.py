@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +13,7 @@ from safetensors.numpy import save as save_numpy_bytes
 
 from kuka_rl.checkpoint import atomic_write_bytes
 from kuka_rl.config import Config
+from kuka_rl.envs.physics import wilson_interval  # noqa: F401  (one Wilson interval; evaluation imports it here)
 from kuka_rl.replay import goal_conditioned
 
 BURN_IN_FORMAT = "kuka_rl.burn_in"
@@ -46,17 +46,6 @@ def agent_obs(config: Config, obs: np.ndarray, goal_dim: int) -> np.ndarray:
 def episode_seed(seed: int, episode: int) -> int:
     """A distinct, reproducible env seed per (run seed, episode): resume replays the same sequence."""
     return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion (95 % by default)."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 # ---------------------------------------------------------------------------------- burn-in files

@@ -16,7 +16,7 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 install: $(STAMP)
 
 # The main job: DDPG + PER + GER trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs),
-# about 10 minutes here, then plots and a noise-free evaluation of the final policy.
+# about 2 minutes of training here, then plots and a noise-free evaluation of the final policy.
 RUN_EPISODES ?= 600
 RUN_STAMP := $(shell date +%Y%m%d-%H%M%S)
 RUN_DIR ?= runs/make_run-$(RUN_STAMP)

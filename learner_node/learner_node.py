@@ -73,6 +73,7 @@ class LearnerNode(Node):
                                       max_streams=own.max_streams, idle_s=own.stream_idle_s)
         self.rejected: dict[str, int] = dict(extra.get("rejected", {}))
         self.weights_version = int(extra.get("weights_version", 0)) or (1 if self.learner.updates else 0)
+        self.learner.extra_state = self._checkpoint_extra
         self.session = secrets.token_hex(8)  # versions count within it; a resumed learner is a new session
         self.weights_refresh_s = own.weights_refresh_s
         self.publish_lock = threading.Lock()
@@ -131,7 +132,6 @@ class LearnerNode(Node):
             refused = self.streams.admit(episode)
             if refused is None:
                 self.streams.accept(episode)
-                self.learner.extra = self._checkpoint_extra()
                 self.learner.record_steps(len(episode))
                 self.learner.add_episode(episode)
         if refused is not None:
@@ -257,7 +257,6 @@ class LearnerNode(Node):
 
     def save(self) -> Path:
         with self.lock:
-            self.learner.extra = self._checkpoint_extra()
             return self.learner.save()
 
     def done(self) -> bool:

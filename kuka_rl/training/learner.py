@@ -127,7 +127,9 @@ class Learner:
         self.recent: deque[float] = deque(maxlen=RUNNING_WINDOW)
         self.losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}  # since the last episode
         self.last_losses: dict[str, float] = {}
-        self.extra: dict[str, Any] = {}  # the shell's own checkpointed state (learner_node: streams, versions)
+        self.extra: dict[str, Any] = {}  # the shell's own checkpointed state, as restored (learner_node: streams)
+        #: called at each save for the shell's current state (only then: not on every episode)
+        self.extra_state: Callable[[], dict[str, Any]] | None = None
 
         if resume:
             self.restore()
@@ -271,7 +273,7 @@ class Learner:
                 "success_log": [[o, p] for o, p in self.success_log],
                 "feature_names": list(self.layout.feature_names),
                 "her_goal_dim": self.layout.goal_dim if lc.her else 0, "scratch_burn_in": self.scratch_burn_in,
-                **self.extra,
+                **self.extra, **(self.extra_state() if self.extra_state is not None else {}),
             },
         )
 

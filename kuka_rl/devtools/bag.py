@@ -65,6 +65,9 @@ _FIELD_TYPE_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 _TYPE_NAME_RE = re.compile(r"^([a-zA-Z0-9_]+)/(?:msg/)?([a-zA-Z0-9_]+)$")
 
 
+#: printed once the typed topics are subscribed: `kuka_rl launch --record` starts the nodes after it
+READY_LINE = "[bag] subscribed"
+
 class BagError(ValueError):
     """A bag that cannot be written or read as asked (an existing folder, not a bag, an unknown type, ...)."""
 
@@ -494,6 +497,7 @@ def _record_into(writer: BagWriter, wanted: dict[str, str | None] | None, includ
         what = "every topic" if wanted is None else ", ".join(wanted)
         print(f"[bag] recording {what} to {writer.path}", file=out, flush=True)
         recorder = Recorder(node, writer, wanted, include_hidden, out)
+        print(f"{READY_LINE} ({len(recorder.subscriptions)} topics)", file=out, flush=True)
         next_scan = 0.0
         while not stop.is_set():
             if time.monotonic() >= next_scan:

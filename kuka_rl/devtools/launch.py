@@ -213,9 +213,12 @@ def record_topics(actors: int) -> list[str]:
 def recorder_spec(bag_dir: str | Path, actors: int, python: str = sys.executable,
                   env: dict[str, str] | None = None) -> ProcessSpec:
     """``kuka_rl bag record`` of ``record_topics`` into ``bag_dir``: not respawned (a second recorder would
-    refuse the folder), stopped with the others (SIGINT: it closes the bag)."""
+    refuse the folder), stopped with the others (SIGINT: it closes the bag). The nodes start once it has
+    subscribed (``ready_line``), so it hears the first episode too."""
+    from kuka_rl.devtools.bag import READY_LINE
+
     return ProcessSpec("bag_recorder", [python, "-m", "kuka_rl.cli", "bag", "record", "-o", str(bag_dir),
-                                        *record_topics(actors)], env=env)
+                                        *record_topics(actors)], env=env, ready_line=READY_LINE)
 
 
 def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None = None, dry_run: bool = False,

@@ -60,6 +60,10 @@ class ProcessSpec:
     log_file: str | Path | None = None  # its output is appended here instead of prefixed on the launcher's out
     group: str = ""  # children restarted together (a sim/actor pair)
     restart_group_on: tuple[int, ...] = ()  # exit codes of this child that restart the rest of its group
+    #: the children queued after this one start only once it prints a line containing this (a recorder that
+    #: must be subscribed before anyone publishes), or after ``ready_timeout_s`` / its exit, whichever first
+    ready_line: str = ""
+    ready_timeout_s: float = 60.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,6 +106,7 @@ class _Child:
     kill_at: float | None = None  # asked to stop for its group's restart: SIGKILL if still alive then
     reader: threading.Thread | None = None
     done: bool = False  # exited for good
+    ready: threading.Event = dataclasses.field(default_factory=threading.Event)  # printed spec.ready_line
 
 
 def _describe_exit(code: int) -> str:
@@ -172,11 +177,13 @@ class Launcher:
             except (ValueError, OSError):  # output closed (e.g. a closed pipe): keep managing the children
                 pass
 
-    def _pump(self, name: str, stream: Any) -> None:
-        prefix = f"[{name}] "
+    def _pump(self, child: _Child, stream: Any) -> None:
+        prefix, ready_line = f"[{child.spec.name}] ", child.spec.ready_line
         for raw in iter(stream.readline, b""):
             line = raw.decode("utf-8", errors="replace").rstrip("\r\n")
             self._write(prefix + line + "\n")
+            if ready_line and ready_line in line:
+                child.ready.set()
         stream.close()
 
     # ---- processes
@@ -197,6 +204,18 @@ class Launcher:
             child = _Child(self._queue.popleft())
             self.children.append(child)
             self._start(child)
+            if child.spec.ready_line:
+                self._wait_ready(child)
+
+    def _wait_ready(self, child: _Child) -> None:
+        deadline = time.monotonic() + child.spec.ready_timeout_s
+        while not child.ready.wait(0.05):
+            if child.proc is None or child.proc.poll() is not None or self._interrupts:
+                return
+            if time.monotonic() > deadline:
+                self.log(f"{child.spec.name} did not print {child.spec.ready_line!r} within "
+                         f"{child.spec.ready_timeout_s:g} s: starting the others anyway")
+                return
 
     def _popen(self, spec: ProcessSpec, env: dict[str, str]) -> subprocess.Popen:
         options = dict(stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT, env=env, cwd=spec.cwd,
@@ -226,7 +245,7 @@ class Launcher:
             return
         child.proc, child.started_at, child.next_start = proc, time.monotonic(), None
         if proc.stdout is not None:
-            child.reader = threading.Thread(target=self._pump, args=(spec.name, proc.stdout), daemon=True)
+            child.reader = threading.Thread(target=self._pump, args=(child, proc.stdout), daemon=True)
             child.reader.start()
         self.log(f"started {spec.name} (pid {proc.pid})", routine=True)
 

@@ -122,3 +122,19 @@ def test_bad_arguments_are_refused():
         Launcher([ProcessSpec("a", ["true"])], max_running=0)
     with pytest.raises(ValueError, match="'a' is given twice"):
         Launcher([ProcessSpec("a", ["true"]), ProcessSpec("a", ["false"])])
+
+
+def test_children_after_a_ready_line_start_once_it_is_printed(tmp_path):
+    """A recorder must be subscribed before the publishers start: later children wait for its ready line."""
+    import sys
+
+    from kuka_rl.devtools.supervise import Launcher, ProcessSpec
+
+    marks = tmp_path / "marks"
+    first = ProcessSpec("first", [sys.executable, "-c", f"import time; time.sleep(1.0); "
+                                  f"open({str(marks)!r}, 'a').write('first\\n'); print('READY', flush=True); "
+                                  "time.sleep(0.5)"], ready_line="READY")
+    second = ProcessSpec("second", [sys.executable, "-c", f"open({str(marks)!r}, 'a').write('second\\n')"],
+                         required=True)
+    assert Launcher([first, second], out=io.StringIO()).run(install_signal_handlers=False) == 0
+    assert marks.read_text().split() == ["first", "second"]

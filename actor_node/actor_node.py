@@ -85,7 +85,7 @@ class ActorNode(Node):
             self.run_key = read_run_key(own.run_key_file) if own.run_key_file else None
         except RunKeyError as error:
             raise ParameterError(f"parameter 'run_key_file': {error}") from None
-        self.exit_on_stall, self.exit_code = own.exit_on_stall, 0
+        self.exit_on_stall, self.exit_code, self.episode_subscribers = own.exit_on_stall, 0, own.episode_subscribers
         self.arm = RemoteArm(self, height_hack=config.sim.height_hack, discrete=config.discrete,
                              include_object_yaw=config.sim.include_object_yaw,
                              timeout_s=config.actor.sim_timeout_s, on_reject=self._reject,
@@ -182,7 +182,7 @@ class ActorNode(Node):
 
     def _flush(self) -> None:
         with self.outbox_lock:
-            if not self.outbox or self.pub_episodes.get_subscription_count() == 0:
+            if not self.outbox or self.pub_episodes.get_subscription_count() < self.episode_subscribers:
                 return
             while self.outbox:
                 episode = self.outbox.popleft()

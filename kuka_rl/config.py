@@ -225,6 +225,8 @@ class ActorNodeParams(Section):
                                 "the launcher restarts the sim/actor pair")
     run_key_file: str = Field("", description="run key file (mode 0600): tag /episodes and accept only tagged "
                               "/policy_weights (HMAC-SHA256); '' = no authentication")
+    episode_subscribers: int = Field(1, ge=1, le=16, description="send episodes once this many /episodes "
+                                     "subscribers are matched (2 with a recorder: `kuka_rl launch --record`)")
 
 
 class LearnerNodeParams(Section):

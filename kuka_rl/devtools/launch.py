@@ -135,7 +135,8 @@ def namespaced_params_file(config_path: str | Path, out_dir: str | Path) -> Path
 def graph_specs(params_file: str | Path | list[str | Path], actors: int, episodes: int | None = None,
                 python: str = sys.executable, config: str | Path | None = None,
                 run_dir: str | Path | None = None, seed: int = 0, env: Mapping[str, str] | None = None,
-                run_key_file: str | Path | None = None, exit_on_stall: bool = True) -> list[ProcessSpec]:
+                run_key_file: str | Path | None = None, exit_on_stall: bool = True,
+                episode_subscribers: int = 1) -> list[ProcessSpec]:
     """One learner_node (required: its exit ends the launch) and ``actors`` sim_node/actor_node pairs,
     pair k in namespace ``/arm<k>``, each started as ``python -m kuka_rl.cli run <node> --ros-args ...``
     with ``--params-file`` for each of ``params_file`` (one file, or the config's layers: base, then the
@@ -164,7 +165,8 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     if run_dir is not None:
         learner_args += ["-p", f"out:={run_dir}"]
     key_args = [] if run_key_file is None else ["-p", f"run_key_file:={run_key_file}"]
-    actor_args = key_args + (["-p", "exit_on_stall:=true"] if exit_on_stall else [])
+    actor_args = key_args + (["-p", "exit_on_stall:=true"] if exit_on_stall else []) + (
+        ["-p", f"episode_subscribers:={episode_subscribers}"] if episode_subscribers > 1 else [])
     specs = [ProcessSpec("learner_node", node("learner_node", learner_args + key_args), required=True)]
     for k in range(actors):
         ns = ["-r", f"__ns:=/arm{k}", *params]
@@ -260,7 +262,8 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
                             episodes,
                             config=Path(config_path).resolve(),
                             run_dir=None if run_dir is None else Path(run_dir).resolve(),
-                            seed=config.learner.seed, env=network, run_key_file=key_path)
+                            seed=config.learner.seed, env=network, run_key_file=key_path,
+                            episode_subscribers=2 if record else 1)  # the recorder hears every episode too
         if record:
             specs.insert(0, recorder_spec(bag_dir, actors, env=specs[0].env))  # in the learner's environment
         if dry_run:

@@ -174,6 +174,10 @@ class LearnerConfig(Section):
                               json_schema_extra={"constraints": "an existing file, or ''"})
     burn_in_transitions: int = Field(10_000, ge=1, description="transitions taken from the burn-in file (report "
                                      "§4.4)")
+    burn_in_scripted: bool = Field(False, description="collect burn_in_transitions from the scripted controller "
+                                   "(kuka_rl.envs.scripted) into <out>/burn_in.safetensors before training and burn "
+                                   "in from them; `kuka_rl train` and `kuka_rl launch` do it (ours)",
+                                   json_schema_extra={"constraints": "continuous actions, burn_in_file ''"})
     checkpoint_every: int = Field(1_000, ge=1, description="episodes between checkpoints")
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads for learning (the SB3 comparisons "
                                "use 1 as well)")
@@ -273,6 +277,9 @@ class Config(BaseModel):
         if lr.her and self.ger_enabled:
             _inconsistent("learner_node.her", "cannot be combined with learner_node.ger_mode (HER changes the "
                           "observation the GER reads)")
+        if lr.burn_in_scripted and (self.discrete or lr.burn_in_file):
+            _inconsistent("learner_node.burn_in_scripted", "needs continuous actions and burn_in_file '' (the "
+                          "scripted controller is continuous; it makes the file)")
         if lr.n_step > 1 and (lr.her or self.ger_enabled):
             _inconsistent("learner_node.n_step", "> 1 cannot be combined with HER or a GER (both rewrite one-step "
                           "transitions after they are stored)")

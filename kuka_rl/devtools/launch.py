@@ -136,7 +136,7 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
                 python: str = sys.executable, config: str | Path | None = None,
                 run_dir: str | Path | None = None, seed: int = 0, env: Mapping[str, str] | None = None,
                 run_key_file: str | Path | None = None, exit_on_stall: bool = True,
-                episode_subscribers: int = 1) -> list[ProcessSpec]:
+                episode_subscribers: int = 1, learner_params: Mapping[str, Any] | None = None) -> list[ProcessSpec]:
     """One learner_node (required: its exit ends the launch) and ``actors`` sim_node/actor_node pairs,
     pair k in namespace ``/arm<k>``, each started as ``python -m kuka_rl.cli run <node> --ros-args ...``
     with ``--params-file`` for each of ``params_file`` (one file, or the config's layers: base, then the
@@ -146,7 +146,8 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     progress.csv, summary.json). Sim k gets the episode seed ``100 * seed + k``: with one seed for all,
     every pair would replay the same episodes. Every process gets ``env`` (``graph_network``); the
     learner and the actors ``-p run_key_file:=...`` when given; each pair is a restart group: an actor
-    that exits stalled (``exit_on_stall``, code ``EXIT_STALLED``) takes its sim down and both respawn."""
+    that exits stalled (``exit_on_stall``, code ``EXIT_STALLED``) takes its sim down and both respawn;
+    ``learner_params``: more ``-p name:=value`` for the learner (the launch's scripted burn-in file)."""
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
     if episodes is not None and episodes < 1:
@@ -164,6 +165,8 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
         learner_args += ["-p", f"episodes:={episodes}"]
     if run_dir is not None:
         learner_args += ["-p", f"out:={run_dir}"]
+    for name, value in (learner_params or {}).items():
+        learner_args += ["-p", f"{name}:={_param_text(value)}"]
     key_args = [] if run_key_file is None else ["-p", f"run_key_file:={run_key_file}"]
     actor_args = key_args + (["-p", "exit_on_stall:=true"] if exit_on_stall else []) + (
         ["-p", f"episode_subscribers:={episode_subscribers}"] if episode_subscribers > 1 else [])
@@ -177,6 +180,11 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     for spec in specs:
         spec.env = dict(env) if env is not None else None
     return specs
+
+
+def _param_text(value: Any) -> str:
+    """A ``-p name:=value`` value as ROS reads it back: YAML booleans, the rest as text."""
+    return ("true" if value else "false") if isinstance(value, bool) else str(value)
 
 
 def check_run_dir(path: str | Path, create: bool = True) -> Path:
@@ -230,6 +238,7 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
     exits; ``record``: a bag of the run in ``<out>/bag`` (``recorder_spec``), started first. ``discovery`` and
     ``run_key``: ``graph_network`` and ``prepare_run_key``; what they chose is printed first."""
     from kuka_rl.config import NODE_PARAMS, config_layers, load_config
+    from kuka_rl.training.evaluate import SCRIPTED_BURN_IN_FILE, prepare_scripted_burn_in
 
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
@@ -248,6 +257,14 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
         for directory in (out_dir, out_dir / "checkpoint"):
             remove_stale_temp_files(directory)
     network, notices = graph_network(discovery)
+    learner_params: dict[str, Any] = {}
+    if config.learner.burn_in_scripted:
+        if dry_run:
+            notices.append(f"would collect {config.learner.burn_in_transitions} scripted burn-in transitions into "
+                           f"{out_dir / SCRIPTED_BURN_IN_FILE} first")
+        else:  # here, before the graph: the learner has no simulator
+            burnt = prepare_scripted_burn_in(config, out_dir).learner
+            learner_params = {"burn_in_file": burnt.burn_in_file, "burn_in_scripted": False}
     key_path = None
     if run_key is not None:
         key_path, key_notice = prepare_run_key(run_key, dry_run)
@@ -263,7 +280,8 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
                             config=Path(config_path).resolve(),
                             run_dir=None if run_dir is None else Path(run_dir).resolve(),
                             seed=config.learner.seed, env=network, run_key_file=key_path,
-                            episode_subscribers=2 if record else 1)  # the recorder hears every episode too
+                            episode_subscribers=2 if record else 1,  # the recorder hears every episode too
+                            learner_params=learner_params)
         if record:
             specs.insert(0, recorder_spec(bag_dir, actors, env=specs[0].env))  # in the learner's environment
         if dry_run:

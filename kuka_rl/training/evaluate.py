@@ -20,6 +20,7 @@ from kuka_rl.training.common import (
     TRANSITION_KEYS,
     agent_obs,
     episode_seed,
+    load_burn_in,
     make_env,
     save_burn_in,
     wilson_interval,
@@ -144,7 +145,41 @@ def collect_scripted_burn_in(config: Config, transitions: int, out: str | Path, 
     def act(obs: np.ndarray) -> np.ndarray:
         return scripted_action(obs, height_hack)
 
-    return _collect(config, act, lambda: None, transitions, out, seed, {"scripted": True})
+    source = {"scripted": True, "seed": seed, "physics": config.sim.physics}
+    return _collect(config, act, lambda: None, transitions, out, seed, source)
+
+
+SCRIPTED_BURN_IN_FILE = "burn_in.safetensors"
+
+
+def prepare_scripted_burn_in(config: Config, out: str | Path) -> Config:
+    """``learner_node.burn_in_scripted``: collects the run's scripted transitions into
+    ``<out>/burn_in.safetensors`` (seeded by the run; one already there from the same seed, count and
+    physics is kept: a rerun after a crash) and returns the config that burns in from that file.
+    Without the key, ``config`` unchanged. One place for `kuka_rl train` and `kuka_rl launch`."""
+    lc = config.learner
+    if not lc.burn_in_scripted:
+        return config
+    path = Path(out) / SCRIPTED_BURN_IN_FILE
+    if not _scripted_file_matches(path, lc.burn_in_transitions, lc.seed, config.sim.physics):
+        Path(out).mkdir(parents=True, exist_ok=True)
+        summary = collect_scripted_burn_in(config, lc.burn_in_transitions, path, seed=lc.seed)
+        print(f"scripted burn-in: {summary['transitions']} transitions from {summary['episodes']} episodes "
+              f"({summary['successes']} successes) in {path}", file=sys.stderr)
+    data = config.to_dict()
+    data["learner_node"]["ros__parameters"].update(burn_in_file=str(path), burn_in_scripted=False)
+    return config_from_dict(data, source=str(path))
+
+
+def _scripted_file_matches(path: Path, transitions: int, seed: int, physics: str) -> bool:
+    if not path.is_file():
+        return False
+    try:
+        arrays, meta = load_burn_in(path)
+    except ValueError:
+        return False
+    return (meta.get("scripted") is True and meta.get("seed") == seed and meta.get("physics") == physics
+            and len(arrays["reward"]) == transitions)
 
 
 def _collect(config: Config, act: Callable[[np.ndarray], np.ndarray], reset: Callable[[], None], transitions: int,

@@ -133,6 +133,11 @@ class Learner:
 
         if resume:
             self.restore()
+        elif lc.burn_in_scripted:
+            raise ValueError("key 'learner_node.burn_in_scripted': the scripted transitions are collected before "
+                             "the learner starts (`kuka_rl train` and `kuka_rl launch` do it); for a learner "
+                             "started alone run `kuka_rl burn-in --scripted --config FILE --out F` and set "
+                             "burn_in_file instead")
         elif lc.burn_in_file:
             load_burn_in_buffer(config, lc.burn_in_file, self.buffer, self.ger, layout.feature_names,
                                 layout.goal_cols, self.gamma)

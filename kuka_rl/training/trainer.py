@@ -29,6 +29,7 @@ from pathlib import Path
 from kuka_rl.config import Config
 from kuka_rl.training.common import episode_seed, make_env
 from kuka_rl.training.episode import rollout
+from kuka_rl.training.evaluate import prepare_scripted_burn_in
 from kuka_rl.training.learner import CSV_COLUMNS, RUNNING_WINDOW, Learner, checkpoint_config
 
 __all__ = ["CSV_COLUMNS", "RUNNING_WINDOW", "TrainResult", "Trainer", "train"]
@@ -47,8 +48,7 @@ class Trainer:
     """A local env and a ``Learner``; ``train(n)`` runs n more episodes. ``resume`` reads the run's own config."""
 
     def __init__(self, config: Config, out: str | Path, *, resume: bool = False, progress: bool = True) -> None:
-        if resume:
-            config = checkpoint_config(out)
+        config = checkpoint_config(out) if resume else prepare_scripted_burn_in(config, out)
         self.config = config
         self.progress = progress
         self.env = make_env(config)

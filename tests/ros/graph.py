@@ -41,6 +41,7 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
         "ROS_DOMAIN_ID": str(domain_id),
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
         "PYTHONUNBUFFERED": "1",
+        "PYTHONFAULTHANDLER": "1",  # SIGABRT on a hung child (NodeProcess.wait) prints every thread's stack
         "RCUTILS_COLORIZED_OUTPUT": "0",
         "RCUTILS_LOGGING_BUFFERED_STREAM": "0",
         "PYTHONPATH": os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep),
@@ -101,7 +102,11 @@ class NodeProcess:
         try:
             return self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            raise AssertionError(f"{self.name} did not exit within {timeout} s:\n{self.log()[-3000:]}") from None
+            with contextlib.suppress(ProcessLookupError):
+                self.proc.send_signal(signal.SIGABRT)  # faulthandler: where it hangs, into the log
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(timeout=10)
+            raise AssertionError(f"{self.name} did not exit within {timeout} s:\n{self.log()[-6000:]}") from None
 
     def stop(self, timeout: float = 5.0) -> None:
         if self.alive():

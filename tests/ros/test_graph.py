@@ -1,8 +1,11 @@
 """The node graph as real processes on real DDS: sim + actor + learner account for every episode,
-weights reach the actor and change its actions; the actor survives a silent sim and bad input."""
+weights reach the actor and change its actions; the actor survives a silent sim and bad input; `kuka_rl
+launch` collects a scripted burn-in before the graph starts."""
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import yaml
@@ -13,7 +16,7 @@ from std_msgs.msg import UInt8MultiArray
 
 from kuka_rl.ros import qos
 from kuka_rl.ros.messages import pose_msg, status_from_msg, status_msg, weights_msg
-from tests.ros.graph import Graph
+from tests.ros.graph import REPO, Graph, new_domain_id, ros_env
 
 
 def write_config(directory: Path, episodes: int, hidden=(400, 300), sim_timeout_s: float = 5.0, **learner) -> Path:
@@ -125,3 +128,18 @@ def test_actor_rejects_bad_input_times_out_on_a_silent_sim_and_resumes(tmp_path)
             assert c.spin_until(lambda: int(last()["next_seq"]) > done, 40), actor.log()[-2000:]
             assert actor.alive()
         assert "retrying the reset" in actor.log()
+
+
+def test_launch_collects_the_scripted_burn_in_before_the_graph_and_the_learner_starts_from_it(tmp_path):
+    config = write_config(tmp_path, episodes=2, hidden=(16, 16), burn_in_scripted=True, burn_in_transitions=20,
+                          warmup_steps=0)
+    out = tmp_path / "run"
+    launch = subprocess.run([sys.executable, "-m", "kuka_rl.cli", "launch", str(config), "--out", str(out)],
+                            env=ros_env(new_domain_id()), cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, timeout=300)
+    assert launch.returncode == 0, launch.stdout[-4000:]
+    assert "scripted burn-in: 20 transitions" in launch.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes_received"] == 2 and summary["buffer_size"] == 20 + summary["env_steps"]
+    saved = yaml.safe_load((out / "config.yaml").read_text())["learner_node"]["ros__parameters"]
+    assert saved["burn_in_file"] == str(out / "burn_in.safetensors") and saved["burn_in_scripted"] is False

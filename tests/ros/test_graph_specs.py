@@ -13,3 +13,12 @@ def test_only_the_first_sim_publishes_the_clock_and_the_learner_gets_the_run_dir
     learner = next(s for s in specs if s.name == "learner_node")
     assert f"out:={tmp_path / 'run'}" in learner.argv and "episodes:=5" in learner.argv
     assert learner.required and all(s.respawn for s in specs if s is not learner)
+
+
+def test_learner_params_reach_only_the_learner_after_its_files(tmp_path):
+    specs = graph_specs(tmp_path / "params.yaml", actors=1, learner_params={"burn_in_file": "/r/b.safetensors",
+                                                                            "burn_in_scripted": False})
+    learner = next(s for s in specs if s.name == "learner_node")
+    tail = learner.argv[learner.argv.index("--params-file") + 2:]
+    assert "burn_in_file:=/r/b.safetensors" in tail and "burn_in_scripted:=false" in tail
+    assert all("burn_in" not in " ".join(s.argv) for s in specs if s is not learner)

@@ -183,3 +183,33 @@ def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_pat
     assert evaluated["checkpoint"] == str(SHIPPED_POLICY) and evaluated["trained_episodes"] == 2500
     assert evaluated["episodes"] == 1 and all(int(i) % 10 == 0 for i in evaluated["per_object"])  # held out
     assert agent.name == meta["agent_hparams"]["name"] == "ddpg"
+
+
+def test_burn_in_scripted_collects_the_runs_transitions_once_and_trains_from_them(tmp_path, capsys):
+    run = tmp_path / "run"
+    scripted = ["--set", "learner_node.burn_in_scripted=true", "--set", "learner_node.burn_in_transitions=30",
+                "--set", "learner_node.warmup_steps=0"]
+    argv = ["train", "--config", "config/td3.yaml", "--episodes", "1", "--seed", "3", "--out", str(run),
+            *SETS, *scripted]
+    assert main(argv) == 0
+    assert "scripted burn-in: 30 transitions" in capsys.readouterr().err
+    burn = run / "burn_in.safetensors"
+    arrays, meta = load_burn_in(burn)
+    assert len(arrays["reward"]) == 30 and meta["scripted"] is True and meta["seed"] == 3
+    assert meta["physics"] == "exact"
+    checkpoint = load_checkpoint(run / "checkpoint")
+    lc = checkpoint.config["learner_node"]["ros__parameters"]
+    assert lc["burn_in_file"] == str(burn) and lc["burn_in_scripted"] is False  # the run's record: from that file
+    assert checkpoint.meta["buffer_meta"]["size"] == 30 + checkpoint.counters["env_steps"]  # burnt in, then trained
+
+    stamp = burn.stat().st_mtime_ns  # a rerun in the same directory (a crash before the checkpoint) keeps it
+    (run / "checkpoint").rename(tmp_path / "old_checkpoint")
+    assert main(argv) == 0
+    assert burn.stat().st_mtime_ns == stamp and "scripted burn-in" not in capsys.readouterr().err
+
+    for sets, message in ((["--set", "learner_node.burn_in_file=" + str(burn)], "burn_in_file ''"),
+                          ([], "continuous actions")):
+        config = "config/ddqn.yaml" if not sets else "config/td3.yaml"
+        with pytest.raises(SystemExit) as exc:
+            main(["train", "--config", config, "--out", str(tmp_path / "bad"), *scripted, *sets])
+        assert exc.value.code == 2 and message in capsys.readouterr().err

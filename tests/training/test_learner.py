@@ -232,3 +232,9 @@ def _plausible_episode(rng, t=3) -> Episode:
     steps = [(rng.uniform(0, 0.1, 8).astype(np.float32), rng.uniform(-1, 1, 3).astype(np.float32), 0.0,
               rng.uniform(0, 0.1, 8).astype(np.float32), i == t - 1) for i in range(t)]
     return make_episode(steps, 1, names)
+
+
+def test_a_learner_alone_refuses_a_scripted_burn_in_it_cannot_collect(tmp_path):
+    config = load_config(method_config_path("td3"), {"learner_node.burn_in_scripted": True})
+    with pytest.raises(ValueError, match="kuka_rl burn-in --scripted"):
+        Learner(config, tmp_path / "run")

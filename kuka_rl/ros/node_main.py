@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import faulthandler
+import os
 import sys
+import threading
 from collections.abc import Callable
 
 import rclpy
@@ -10,6 +13,12 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from kuka_rl.ros.params import ParameterError
+
+#: Seconds the teardown (destroy the node, shut the context down, leave the interpreter) may take once the
+#: node's work is saved: past it the stacks go to stderr and the process exits with its own code; a second
+#: watchdog in C (it needs no GIL) exits with 1 after twice as long. A DDS teardown that hangs must not
+#: hold a launcher, or a test, forever.
+TEARDOWN_GRACE_S = 15.0
 
 
 def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
@@ -40,9 +49,25 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
         pass
     except Exception:
         if rclpy.ok():  # a real error; otherwise a callback was cut short by Ctrl-C / SIGTERM
+            code = 1
             raise
     finally:
+        _arm_teardown_watchdog(name, code)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _arm_teardown_watchdog(name: str, code: int) -> None:
+    """Not cancelled: it also covers interpreter exit; a process that exits in time takes it along."""
+    def expire() -> None:
+        print(f"{name}: teardown took over {TEARDOWN_GRACE_S:g} s; exiting with {code} (its work is saved). "
+              "Where it hung:", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        os._exit(code)
+
+    timer = threading.Timer(TEARDOWN_GRACE_S, expire)
+    timer.daemon = True
+    timer.start()
+    faulthandler.dump_traceback_later(2 * TEARDOWN_GRACE_S, exit=True, file=sys.stderr)

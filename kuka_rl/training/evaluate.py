@@ -93,18 +93,27 @@ def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 1
     ``recorder`` (``kuka_rl.video.VideoRecorder``) runs the episodes it records; results are the same.
     """
     config, agent, trained_episodes = _load(checkpoint_path)
-    env = make_env(config, objects=split, physics="exact")  # numbers are always of the exact physics
-    goal_dim = len(goal_feature_names(env.height_hack))
-    counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
-    successes = 0
+    goal_dim = len(goal_feature_names(config.sim.height_hack))
 
     def greedy(obs: np.ndarray) -> np.ndarray:
         return agent.act(agent_obs(config, obs, goal_dim), explore=False)
 
+    return evaluate_policy(config, greedy, split, episodes, seed, reset=agent.reset, recorder=recorder,
+                           trained_episodes=trained_episodes)
+
+
+def evaluate_policy(config: Config, act: Callable[[np.ndarray], Any], split: str = "test", episodes: int = 100,
+                    seed: int = 0, *, reset: Callable[[], None] = lambda: None,
+                    recorder: VideoRecorder | None = None, trained_episodes: int | None = None) -> EvalResult:
+    """Any policy on the env features (a kuka_rl agent, a Stable-Baselines3 model in bench/) on the same
+    evaluation scenes as ``evaluate``: the exact physics, seeds never used in training."""
+    env = make_env(config, objects=split, physics="exact")  # numbers are always of the exact physics
+    counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
+    successes = 0
     run = recorder.rollout if recorder is not None else rollout
     try:
         for episode in range(episodes):
-            ep, _ = run(env, greedy, seed=episode_seed(seed + EVAL_SEED_OFFSET, episode), reset_policy=agent.reset)
+            ep, _ = run(env, act, seed=episode_seed(seed + EVAL_SEED_OFFSET, episode), reset_policy=reset)
             successes += int(ep.success)
             counts[ep.object_id][0] += int(ep.success)
             counts[ep.object_id][1] += 1

@@ -29,6 +29,7 @@ import csv
 import json
 import math
 import sys
+import time
 from collections import deque
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -73,12 +74,13 @@ from kuka_rl.training.learning import (
 CSV_COLUMNS = (
     "episode", "reward", "success", "object_id", "final_rel_x", "final_rel_y", "final_rel_z",
     "intrinsic_reward", "extrinsic_reward", "critic_loss", "actor_loss", "exploration",
-    "steps", "env_steps", "updates",
+    "steps", "env_steps", "updates", "wall_s",
 )
 """``reward`` and ``intrinsic_reward``: the env's grasp reward summed over the episode (0 or 1);
 ``extrinsic_reward``: the GER term summed over the episode's transitions; losses: means over the
 updates since the previous episode (empty before learning starts); ``exploration``: epsilon (DDQN),
-noise sigma (DDPG/TD3) or entropy temperature alpha (SAC)."""
+noise sigma (DDPG/TD3) or entropy temperature alpha (SAC); ``wall_s``: seconds of training so far, over
+every session of a resumed run (curves against wall-clock)."""
 
 RUNNING_WINDOW = 100
 
@@ -123,6 +125,8 @@ class Learner:
         self.episode = 0
         self.env_steps = 0
         self.updates = 0
+        self.wall_before_ms = 0  # training time of earlier sessions (resume)
+        self.started = time.monotonic()
         self.update_budget = 0.0
         self.recent: deque[float] = deque(maxlen=RUNNING_WINDOW)
         self.losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}  # since the last episode
@@ -213,7 +217,7 @@ class Learner:
             "final_rel_x": float(episode.final_rel[0]), "final_rel_y": float(episode.final_rel[1]),
             "final_rel_z": float(episode.final_rel[2]), "intrinsic_reward": reward, "extrinsic_reward": extrinsic,
             **losses, "exploration": exploration_value(self.agent), "steps": len(episode),
-            "env_steps": self.env_steps, "updates": self.updates,
+            "env_steps": self.env_steps, "updates": self.updates, "wall_s": round(self.wall_s(), 3),
         }
         self._log_row(row)
         if self.episode % lc.checkpoint_every == 0:
@@ -242,6 +246,9 @@ class Learner:
 
     # ------------------------------------------------------------------------------ progress log
 
+    def wall_s(self) -> float:
+        return self.wall_before_ms / 1000 + time.monotonic() - self.started
+
     def _prepare_progress_log(self) -> None:
         """Fresh run: a header. Resume: keep the rows up to the checkpoint's episode (later ones are not in
         the restored state, so they are dropped; their episodes are trained again or re-received)."""
@@ -269,7 +276,8 @@ class Learner:
             atomic_write_bytes(self.out / "ger.json", json.dumps(self.ger.state_dict(), indent=1).encode())
         return save_checkpoint(
             self.out / "checkpoint", self.agent.state_dict(), config=self.config.to_dict(),
-            counters={"episode": self.episode, "env_steps": self.env_steps, "updates": self.updates},
+            counters={"episode": self.episode, "env_steps": self.env_steps, "updates": self.updates,
+                      "wall_ms": int(self.wall_s() * 1000)},
             agent_hparams=self.agent.hparams(), ger=None if self.ger is None else self.ger.state_dict(),
             rng={"trainer": numpy_rng_state(self.rng), "torch": torch_rng_state()},
             buffer_state=self.buffer.state_dict(), buffer_meta={"kind": lc.replay, "size": len(self.buffer)},
@@ -292,6 +300,7 @@ class Learner:
         set_torch_rng_state(checkpoint.meta["rng"]["torch"])
         counters, extra = checkpoint.counters, dict(checkpoint.meta.get("extra", {}))
         self.episode, self.env_steps, self.updates = counters["episode"], counters["env_steps"], counters["updates"]
+        self.wall_before_ms, self.started = counters.get("wall_ms", 0), time.monotonic()
         self.update_budget = float(extra.pop("update_budget", 0.0))
         self.recent.extend(extra.pop("recent", []))
         self.success_log = [(int(o), list(p)) for o, p in extra.pop("success_log", [])]
@@ -317,7 +326,7 @@ class Learner:
         """Counters for status messages and summaries."""
         return {
             "episodes_received": self.episode, "success_rate": self.success_rate, "buffer_size": len(self.buffer),
-            "env_steps": self.env_steps, "updates": self.updates,
+            "env_steps": self.env_steps, "updates": self.updates, "wall_s": round(self.wall_s(), 3),
             "critic_loss": self.last_losses.get("critic_loss", math.nan),
             "actor_loss": self.last_losses.get("actor_loss", math.nan),
         }

@@ -80,7 +80,9 @@ def test_resume_restores_state_and_trims_the_progress_log(tmp_path):
     assert resumed.episode == 3 and len(resumed.buffer) == 9
     assert [int(r["episode"]) for r in _rows(tmp_path)] == [1, 2, 3]  # never duplicated
     resumed.add_episode(_fake_episode(rng))
-    assert [int(r["episode"]) for r in _rows(tmp_path)] == [1, 2, 3, 4]
+    rows = _rows(tmp_path)
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3, 4]
+    assert float(rows[3]["wall_s"]) >= float(rows[2]["wall_s"]) > 0  # the clock goes on across the resume
     resumed.close()
     with pytest.raises(ResumeError, match="does not fit"):
         Learner(_config(tmp_path, **{"sim_node.include_object_yaw": True}), tmp_path, resume=True)
@@ -129,7 +131,12 @@ def test_trainer_and_learner_node_store_and_log_the_same_episodes(tmp_path, monk
             np.testing.assert_array_equal(mine[key], theirs[key], err_msg=key)
         np.testing.assert_array_equal(trained.buffer.priorities, node_learner.buffer.priorities)
         assert trained.ger.state_dict() == node_learner.ger.state_dict() and trained.ger.pooled is not None
-        assert _rows(tmp_path / "trainer") == _rows(tmp_path / "node")
+        def timeless(run):  # wall_s is each run's own clock
+            rows = _rows(run)
+            assert all(float(r.pop("wall_s")) >= 0 for r in rows)
+            return rows
+
+        assert timeless(tmp_path / "trainer") == timeless(tmp_path / "node")
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

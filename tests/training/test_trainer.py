@@ -31,8 +31,12 @@ def tiny(method, **extra):
 
 
 def _rows(run):
+    """progress.csv without wall_s (each run's own clock; checked non-decreasing here)."""
     with (run / "progress.csv").open(newline="") as f:
-        return list(csv.DictReader(f))
+        rows = list(csv.DictReader(f))
+    walls = [float(r.pop("wall_s")) for r in rows]
+    assert walls == sorted(walls) and all(w >= 0 for w in walls)
+    return rows
 
 
 @pytest.mark.parametrize("method", list(METHODS))
@@ -40,7 +44,7 @@ def test_each_method_trains_one_episode(method, tmp_path):
     result = train(tiny(method), tmp_path, episodes=1, progress=False)
     assert result.episodes == 1 and result.env_steps >= 1
     rows = _rows(tmp_path)
-    assert len(rows) == 1 and tuple(rows[0]) == CSV_COLUMNS
+    assert len(rows) == 1 and (*rows[0], "wall_s") == CSV_COLUMNS
     assert load_checkpoint(tmp_path / "checkpoint").counters["episode"] == 1
     assert (tmp_path / "config.yaml").is_file()
 

@@ -25,7 +25,7 @@ BURN_IN="$OUT/scripted_yaw_5k.safetensors"
 from kuka_rl.config import load_config
 load_config('config/td3.yaml', {'sim_node.include_object_yaw': True, 'sim_node.physics': 'fast',
     'learner_node.tensorboard': False, 'learner_node.checkpoint_every': 500,
-    'learner_node.batch_size': 256}).save('$BASE')"
+    'learner_node.batch_size': 256, 'learner_node.snapshot_every': 100}).save('$BASE')"
 [ -f "$BURN_IN" ] || $KUKA burn-in --scripted --config "$BASE" --transitions 5000 --out "$BURN_IN"
 WITH_BURN_IN=(--set "learner_node.burn_in_file=\"$BURN_IN\"" --set learner_node.burn_in_transitions=5000
               --set learner_node.warmup_steps=0)
@@ -37,9 +37,12 @@ declare -A SETS=(
   [r5_n3_burnin_utd2]="--set learner_node.updates_per_step=2.0 --set learner_node.n_step=3"
   [r6_burnin_utd4_ln]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true"
   [r7_n3_burnin_utd4_ln]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3"
+  [r8_n3_burnin_utd4_ln_s03]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.noise_sigma=0.3"
+  [r9_n3_burnin_utd4_ln_s02]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.noise_sigma=0.2"
 )
 [ ${#VARIANTS[@]} -gt 0 ] || VARIANTS=(r1_burnin_utd2 r2_noburn_utd2 r3_mc_burnin_utd2 r4_mc_noburn_utd2 r5_n3_burnin_utd2
-                                        r6_burnin_utd4_ln r7_n3_burnin_utd4_ln)
+                                        r6_burnin_utd4_ln r7_n3_burnin_utd4_ln r8_n3_burnin_utd4_ln_s03
+                                        r9_n3_burnin_utd4_ln_s02)
 for v in "${VARIANTS[@]}"; do
   [ -n "${SETS[$v]+x}" ] || { echo "unknown variant $v; known: ${!SETS[*]}" >&2; exit 2; }
   run="$OUT/$v/seed$SEED"

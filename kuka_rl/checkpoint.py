@@ -26,7 +26,7 @@ import tempfile
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -35,6 +35,9 @@ from safetensors.numpy import load_file as load_numpy
 from safetensors.numpy import save as save_numpy_bytes
 from safetensors.torch import load_file as load_torch
 from safetensors.torch import save as save_torch_bytes
+
+if TYPE_CHECKING:
+    from kuka_rl.agents.base import Agent
 
 FORMAT = "kuka_rl.checkpoint"
 VERSION = 1
@@ -319,7 +322,15 @@ def export_policy(checkpoint_path: str | Path, out: str | Path, *, extra: Mappin
     Returns the sidecar path.
     """
     ckpt = load_checkpoint(checkpoint_path, load_buffer=False)
-    agent = restore_agent(ckpt)
+    return write_policy(out, restore_agent(ckpt), config=ckpt.config, counters=ckpt.counters,
+                        agent_hparams=ckpt.meta.get("agent_hparams"), ger=ckpt.meta.get("ger"),
+                        source=str(ckpt.path), extra=extra)
+
+
+def write_policy(out: str | Path, agent: Agent, *, config: Mapping[str, Any], counters: Mapping[str, int],
+                 agent_hparams: Mapping[str, Any] | None, ger: Mapping[str, Any] | None, source: str,
+                 extra: Mapping[str, Any] | None = None) -> Path:
+    """A policy file from a live agent (the learner's snapshots) or a checkpoint's (``export_policy``)."""
     out = Path(out)
     weights = out.with_suffix(".safetensors")
     data = save_torch_bytes(agent.policy_state_dict(), metadata={"format": POLICY_FORMAT})
@@ -328,11 +339,11 @@ def export_policy(checkpoint_path: str | Path, out: str | Path, *, extra: Mappin
         "format": POLICY_FORMAT,
         "version": VERSION,
         "file": {"name": weights.name, "bytes": len(data), "sha256": _sha256(data)},
-        "config": ckpt.config,
-        "counters": ckpt.counters,
-        "agent_hparams": ckpt.meta.get("agent_hparams"),
-        "ger": ckpt.meta.get("ger"),
-        "source_checkpoint": str(ckpt.path),
+        "config": dict(config),
+        "counters": dict(counters),
+        "agent_hparams": None if agent_hparams is None else dict(agent_hparams),
+        "ger": None if ger is None else dict(ger),
+        "source_checkpoint": source,
         "extra": dict(extra or {}),
     })
     sidecar = out.with_suffix(".json")

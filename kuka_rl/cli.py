@@ -233,6 +233,21 @@ def _run_evaluations(run: Path, trained: int) -> list[dict]:
     return records
 
 
+def cmd_select(args: argparse.Namespace) -> int:
+    """The best snapshot of the runs on validation scenes (training objects, training physics) as a policy file."""
+    from kuka_rl.training.selection import select_policy
+
+    for run in args.runs:
+        if not Path(run).is_dir():
+            raise ValueError(f"{run!r} is not a run directory")
+    best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out)
+    out = Path(args.out) if args.out else Path(args.runs[0]) / "selected_policy"
+    print(f"selected {best.path} (episode {best.episode}): {best.successes}/{best.episodes} validation "
+          f"successes, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
+          f"its evaluation: kuka_rl evaluate --checkpoint {out.with_suffix('.json')} --split default")
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     """A checkpoint's policy alone (actor or Q network) as <out>.safetensors + <out>.json, e.g. for shipping."""
     from kuka_rl.checkpoint import export_policy
@@ -520,6 +535,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON to FILE")
     _add_video_arguments(ev, "the first episodes")
     ev.set_defaults(func=cmd_evaluate)
+
+    se = sub.add_parser("select", help="pick the best policy snapshot of a run (or of several) on validation scenes")
+    se.add_argument("runs", nargs="+", metavar="RUN", help="run directories (learner_node.snapshot_every > 0)")
+    se.add_argument("--episodes", type=_positive_int, default=100, help="validation episodes per candidate")
+    se.add_argument("--seed", type=int, default=0)
+    se.add_argument("--out", default=None, help="policy path without suffix (default: <first RUN>/selected_policy)")
+    se.set_defaults(func=cmd_select)
 
     xp = sub.add_parser("export", help="write a checkpoint's policy alone (small safetensors + JSON sidecar)")
     xp.add_argument("--checkpoint", required=True, action="append",

@@ -179,6 +179,8 @@ class LearnerConfig(Section):
                                    "in from them; `kuka_rl train` and `kuka_rl launch` do it (ours)",
                                    json_schema_extra={"constraints": "continuous actions, burn_in_file ''"})
     checkpoint_every: int = Field(1_000, ge=1, description="episodes between checkpoints")
+    snapshot_every: int = Field(0, ge=0, description="episodes between policy snapshots in <out>/snapshots/ "
+                                "(policy files, what `kuka_rl select` picks from); 0 = none")
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads for learning (the SB3 comparisons "
                                "use 1 as well)")
     tensorboard: bool = Field(True, description="write TensorBoard scalars to <out>/tb")

@@ -143,7 +143,7 @@ def test_layered_method_file_gives_the_former_full_file(method):
     config = load_config(method_config_path(method))
     values = flat(config)
     new_keys = {"sim_node.physics": "exact", "learner_node.ger_min_sigma": 1e-3, "learner_node.per_alpha": 0.0,
-                "learner_node.n_step": 1, "learner_node.burn_in_scripted": False,
+                "learner_node.n_step": 1, "learner_node.burn_in_scripted": False, "learner_node.snapshot_every": 0,
                 "sim_node.future_tolerance_s": 2.0, "actor_node.future_tolerance_s": 2.0,
                 "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0}
     assert values == {**former_values(method), **new_keys}

@@ -93,27 +93,34 @@ def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 1
     ``recorder`` (``kuka_rl.video.VideoRecorder``) runs the episodes it records; results are the same.
     """
     config, agent, trained_episodes = _load(checkpoint_path)
+    return evaluate_policy(config, greedy_policy(config, agent), split, episodes, seed, reset=agent.reset,
+                           recorder=recorder, trained_episodes=trained_episodes)
+
+
+def greedy_policy(config: Config, agent: Any) -> Callable[[np.ndarray], Any]:
+    """The agent without exploration, on env features (HER's goal columns appended when it has them)."""
     goal_dim = len(goal_feature_names(config.sim.height_hack))
 
-    def greedy(obs: np.ndarray) -> np.ndarray:
+    def greedy(obs: np.ndarray) -> Any:
         return agent.act(agent_obs(config, obs, goal_dim), explore=False)
 
-    return evaluate_policy(config, greedy, split, episodes, seed, reset=agent.reset, recorder=recorder,
-                           trained_episodes=trained_episodes)
+    return greedy
 
 
 def evaluate_policy(config: Config, act: Callable[[np.ndarray], Any], split: str = "test", episodes: int = 100,
                     seed: int = 0, *, reset: Callable[[], None] = lambda: None,
-                    recorder: VideoRecorder | None = None, trained_episodes: int | None = None) -> EvalResult:
+                    recorder: VideoRecorder | None = None, trained_episodes: int | None = None,
+                    physics: str = "exact", seed_offset: int = EVAL_SEED_OFFSET) -> EvalResult:
     """Any policy on the env features (a kuka_rl agent, a Stable-Baselines3 model in bench/) on the same
-    evaluation scenes as ``evaluate``: the exact physics, seeds never used in training."""
-    env = make_env(config, objects=split, physics="exact")  # numbers are always of the exact physics
+    evaluation scenes as ``evaluate``: the exact physics, seeds never used in training. ``physics`` and
+    ``seed_offset`` are for policy selection only (kuka_rl.training.selection: its own scenes)."""
+    env = make_env(config, objects=split, physics=physics)  # numbers are always of the exact physics
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
     successes = 0
     run = recorder.rollout if recorder is not None else rollout
     try:
         for episode in range(episodes):
-            ep, _ = run(env, act, seed=episode_seed(seed + EVAL_SEED_OFFSET, episode), reset_policy=reset)
+            ep, _ = run(env, act, seed=episode_seed(seed + seed_offset, episode), reset_policy=reset)
             successes += int(ep.success)
             counts[ep.object_id][0] += int(ep.success)
             counts[ep.object_id][1] += 1

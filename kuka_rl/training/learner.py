@@ -50,6 +50,7 @@ from kuka_rl.checkpoint import (
     set_numpy_rng_state,
     set_torch_rng_state,
     torch_rng_state,
+    write_policy,
 )
 from kuka_rl.config import Config, config_from_dict
 from kuka_rl.envs.objects import resolve_object_ids
@@ -83,6 +84,7 @@ noise sigma (DDPG/TD3) or entropy temperature alpha (SAC); ``wall_s``: seconds o
 every session of a resumed run (curves against wall-clock)."""
 
 RUNNING_WINDOW = 100
+SNAPSHOTS = "snapshots"  # <out>/snapshots/policy-<episode>.json: learner_node.snapshot_every
 
 
 class ResumeError(ValueError):
@@ -222,7 +224,17 @@ class Learner:
         self._log_row(row)
         if self.episode % lc.checkpoint_every == 0:
             self.save()
+        if lc.snapshot_every and self.episode % lc.snapshot_every == 0:
+            self.snapshot()
         return row
+
+    def snapshot(self) -> Path:
+        """The policy as it is now, as a policy file in ``<out>/snapshots`` (``kuka_rl select`` picks one)."""
+        counters = {"episode": self.episode, "env_steps": self.env_steps, "updates": self.updates}
+        return write_policy(self.out / SNAPSHOTS / f"policy-{self.episode:07d}", self.agent,
+                            config=self.config.to_dict(), counters=counters, agent_hparams=self.agent.hparams(),
+                            ger=None if self.ger is None else self.ger.state_dict(),
+                            source=f"{self.out} episode {self.episode}")
 
     @property
     def success_rate(self) -> float:

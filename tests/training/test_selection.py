@@ -1,0 +1,73 @@
+"""Policy selection: snapshots are kept, every candidate is scored on validation scenes in the training
+physics, the best (the later on a tie) becomes the selected policy file, byte-for-byte its weights."""
+
+import json
+
+import pytest
+import torch
+
+from kuka_rl.checkpoint import load_policy
+from kuka_rl.cli import main
+from kuka_rl.training import selection
+from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, EvalResult
+
+torch.set_num_threads(1)
+
+SETS = ["--set", "learner_node.batch_size=4", "--set", "learner_node.warmup_steps=3",
+        "--set", "learner_node.tensorboard=false", "--set", "learner_node.agent_params.hidden_sizes=[8]",
+        "--set", "learner_node.snapshot_every=1", "--set", "sim_node.physics=fast"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sel") / "run"
+    assert main(["train", "--config", "config/td3.yaml", "--episodes", "3", "--out", str(out), *SETS]) == 0
+    return out
+
+
+def test_snapshots_and_the_checkpoint_are_the_candidates(run):
+    pool = selection.candidates(run)
+    assert [c.episode for c in pool] == [1, 2, 3]
+    assert [c.path.name for c in pool] == ["policy-0000001.json", "policy-0000002.json", "checkpoint"]
+
+
+def scored(monkeypatch, scores):
+    calls = []
+
+    def fake(config, act, split, episodes, seed, *, physics, seed_offset, **_):
+        calls.append((split, physics, seed_offset))
+        return EvalResult(episodes, scores[len(calls) - 1])
+
+    monkeypatch.setattr(selection, "evaluate_policy", fake)
+    return calls
+
+
+def test_the_best_candidate_wins_and_a_tie_goes_to_the_later(run, monkeypatch):
+    calls = scored(monkeypatch, [2, 3, 3])
+    best, _ = selection.select_policy(run, episodes=4, progress=False)
+    assert best.episode == 3 and best.path.name == "checkpoint"
+    assert set(calls) == {("default", "fast", selection.VALIDATION_SEED_OFFSET)}  # training objects and physics
+    assert selection.VALIDATION_SEED_OFFSET not in (0, EVAL_SEED_OFFSET, 2 * EVAL_SEED_OFFSET)
+
+    scored(monkeypatch, [3, 1, 2])
+    best, _ = selection.select_policy(run, episodes=4, progress=False)
+    assert best.episode == 1
+    meta, agent = load_policy(run / "selected_policy.json")
+    _, snapshot = load_policy(run / "snapshots" / "policy-0000001.json")
+    chosen, source = agent.policy_state_dict(), snapshot.policy_state_dict()
+    assert chosen.keys() == source.keys() and all(torch.equal(chosen[k], source[k]) for k in chosen)
+    assert meta["counters"]["episode"] == 1 and meta["extra"]["selection"]["selected_episode"] == 1
+    record = json.loads((run / "selection.json").read_text())
+    assert [(c["episode"], c["successes"], c["episodes"]) for c in record["candidates"]] == [
+        (1, 3, 4), (2, 1, 4), (3, 2, 4)]
+
+
+def test_select_runs_for_real_and_its_policy_evaluates(run, tmp_path, capsys):
+    out = tmp_path / "chosen"
+    assert main(["select", str(run), "--episodes", "2", "--out", str(out)]) == 0
+    assert "best of 3 candidates" in capsys.readouterr().out
+    assert main(["evaluate", "--checkpoint", str(out.with_suffix(".json")), "--split", "default",
+                 "--episodes", "1"]) == 0
+    with pytest.raises(SystemExit) as exc:
+        main(["select", str(tmp_path / "nothing")])
+    assert exc.value.code == 2 and "not a run directory" in capsys.readouterr().err

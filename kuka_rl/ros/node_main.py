@@ -14,10 +14,9 @@ from rclpy.node import Node
 
 from kuka_rl.ros.params import ParameterError
 
-#: Seconds the teardown (destroy the node, shut the context down, leave the interpreter) may take once the
-#: node's work is saved: past it the stacks go to stderr and the process exits with its own code; a second
-#: watchdog in C (it needs no GIL) exits with 1 after twice as long. A DDS teardown that hangs must not
-#: hold a launcher, or a test, forever.
+#: Seconds the teardown (destroy the node, shut the context down) may take once the node's work is saved:
+#: past it the stacks go to stderr and the process exits with its own code; a second watchdog in C (it needs
+#: no GIL) exits with 1 after twice as long. A DDS teardown that hangs must not hold a launcher or a test.
 TEARDOWN_GRACE_S = 15.0
 
 
@@ -52,22 +51,33 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
             code = 1
             raise
     finally:
-        _arm_teardown_watchdog(name, code)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        cancel = _arm_teardown_watchdog(name, code)
+        try:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            cancel()
     return code
 
 
-def _arm_teardown_watchdog(name: str, code: int) -> None:
-    """Not cancelled: it also covers interpreter exit; a process that exits in time takes it along."""
+def _arm_teardown_watchdog(name: str, code: int) -> Callable[[], None]:
+    """Returns its cancel (run_node also runs inside tests and tools that go on after it)."""
+    err = sys.__stderr__  # a real file descriptor, also under pytest's capture
+
     def expire() -> None:
         print(f"{name}: teardown took over {TEARDOWN_GRACE_S:g} s; exiting with {code} (its work is saved). "
-              "Where it hung:", file=sys.stderr, flush=True)
-        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+              "Where it hung:", file=err, flush=True)
+        faulthandler.dump_traceback(file=err, all_threads=True)
         os._exit(code)
 
     timer = threading.Timer(TEARDOWN_GRACE_S, expire)
     timer.daemon = True
     timer.start()
-    faulthandler.dump_traceback_later(2 * TEARDOWN_GRACE_S, exit=True, file=sys.stderr)
+    faulthandler.dump_traceback_later(2 * TEARDOWN_GRACE_S, exit=True, file=err)
+
+    def cancel() -> None:
+        timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
+
+    return cancel

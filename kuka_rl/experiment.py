@@ -10,6 +10,8 @@ Experiment file (``config/experiments/<name>.yaml``)::
     parallel: 2                   # optional: runs at once (default os.cpu_count())
     eval_episodes: 50             # optional: noise-free evaluation episodes per split after training (default 0)
     eval_splits: [default, test]  # optional: object sets to evaluate on (default: training objects, held-out)
+    select_episodes: 100          # optional: evaluate the run's best snapshot, chosen by `kuka_rl select` on this
+                                  # many validation episodes (needs learner_node.snapshot_every), not its last
     reference: {ddpg: "65-70 %"}  # optional: the report's figure per method, a column of the table
 
 Each pair runs as its own ``python -m kuka_rl.cli train`` process into ``<out>/<method>/seed<S>/``, its
@@ -21,6 +23,8 @@ spent in a run's training processes (summed over its sessions, interrupted ones 
 ``<run dir>/wallclock.json``. With ``eval_episodes``, each finished run's checkpoint is then evaluated without
 exploration (``kuka_rl evaluate --json``, evaluation seed 0: every run sees the same scenes) into
 ``<run dir>/eval_<split>.json``; an evaluation is redone only when it is missing or its checkpoint changed.
+With ``select_episodes``, ``kuka_rl select`` first picks the run's best snapshot on validation scenes of its
+own (kuka_rl.training.selection) and the evaluations are of ``<run dir>/selected_policy.json``.
 
 Aggregates, per method over seeds: final training success (the last 100 episodes' success rate; mean and
 sample sd over seeds), cumulative reward (sum of ``reward`` over the budget; mean over seeds), episodes to
@@ -47,10 +51,12 @@ from kuka_rl.config import METHODS, load_config, method_config_path
 from kuka_rl.devtools.supervise import ChildExit, Launcher, ProcessSpec
 from kuka_rl.envs.objects import OBJECT_SETS
 from kuka_rl.training.common import wilson_interval
+from kuka_rl.training.selection import SELECTED_POLICY, SELECTION_FILE
 
 WINDOW = 100  # episodes: the running-success window and the "final success" span
 THRESHOLDS = (0.5, 0.9)
-KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference")
+KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference",
+        "select_episodes")
 DEFAULT_EVAL_SPLITS = ("default", "test")
 WALLCLOCK = "wallclock.json"
 
@@ -66,6 +72,7 @@ class Experiment:
     eval_episodes: int = 0
     eval_splits: list[str] = field(default_factory=lambda: list(DEFAULT_EVAL_SPLITS))
     reference: dict[str, str] = field(default_factory=dict)
+    select_episodes: int = 0
 
     def workers(self) -> int:
         return self.parallel or os.cpu_count() or 1
@@ -126,8 +133,13 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
     extra = sorted(str(k) for k in reference if k not in methods)
     if extra:
         raise ValueError(f"{source}: 'reference' names methods not in 'methods': {', '.join(extra)}")
+    select_episodes = data.get("select_episodes", 0)
+    if not _is_int(select_episodes) or select_episodes < 0:
+        raise ValueError(f"{source}: 'select_episodes' must be an integer >= 0, got {select_episodes!r}")
+    if select_episodes and not eval_episodes:
+        raise ValueError(f"{source}: 'select_episodes' needs 'eval_episodes' (selection picks what is evaluated)")
     experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel,
-                            eval_episodes, list(splits), {k: str(v) for k, v in reference.items()})
+                            eval_episodes, list(splits), {k: str(v) for k, v in reference.items()}, select_episodes)
     if check_overrides:  # fail now, not in every child process
         for method in experiment.methods:
             try:
@@ -164,6 +176,7 @@ class Run:
     done: int = 0  # episodes already in the checkpoint
     note: str = ""
     evals: list[str] = field(default_factory=list)  # splits to evaluate once training is done
+    select: bool = False  # pick the best snapshot before the evaluations
 
     @property
     def log(self) -> Path:
@@ -204,9 +217,12 @@ def plan(experiment: Experiment, out: Path) -> list[Run]:
                     run.note = f"holds {done} episodes, more than the budget; the first {experiment.episodes} count"
             else:
                 run.action, run.done = "resume", done
+            if experiment.select_episodes:  # a new checkpoint or another validation size: select again
+                run.select = run.action != "skip" or selected_episode(run.dir, done, experiment.select_episodes) is None
             if experiment.eval_episodes:  # training changes the checkpoint: evaluate again; else only what is stale
-                run.evals = [s for s in experiment.eval_splits if run.action != "skip"
-                             or read_eval(run.dir, s, done, experiment.eval_episodes) is None]
+                trained = None if run.select else evaluated_episodes(experiment, run.dir, done)
+                run.evals = [s for s in experiment.eval_splits if run.action != "skip" or run.select
+                             or read_eval(run.dir, s, trained, experiment.eval_episodes) is None]
             runs.append(run)
     return runs
 
@@ -226,9 +242,35 @@ def read_eval(run_dir: Path, split: str, trained: int | None, episodes: int) -> 
     return record
 
 
+def selected_episode(run_dir: Path, trained: int | None, episodes: int) -> int | None:
+    """The selected policy's training episode, if ``kuka_rl select`` chose it among a checkpoint of ``trained``
+    episodes with ``episodes`` validation episodes each; else None (select again)."""
+    try:
+        record = json.loads((run_dir / SELECTION_FILE).read_text())
+        newest = max(int(c["episode"]) for c in record["candidates"])
+        chosen = int(record["selected_episode"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    fresh = newest == trained and record.get("episodes") == episodes and (run_dir / f"{SELECTED_POLICY}.json").is_file()
+    return chosen if fresh else None
+
+
+def evaluated_episodes(experiment: Experiment, run_dir: Path, trained: int | None) -> int | None:
+    """Training episodes of the policy the evaluations are of: the checkpoint's, or the selected snapshot's."""
+    if experiment.select_episodes:
+        return selected_episode(run_dir, trained, experiment.select_episodes)
+    return trained
+
+
 def eval_command(experiment: Experiment, run: Run, split: str) -> list[str]:
-    return [sys.executable, "-m", "kuka_rl.cli", "evaluate", "--checkpoint", str(run.dir), "--split", split,
+    policy = run.dir / f"{SELECTED_POLICY}.json" if experiment.select_episodes else run.dir
+    return [sys.executable, "-m", "kuka_rl.cli", "evaluate", "--checkpoint", str(policy), "--split", split,
             "--episodes", str(experiment.eval_episodes), "--seed", "0", "--json", str(eval_path(run.dir, split))]
+
+
+def select_command(experiment: Experiment, run: Run) -> list[str]:
+    return [sys.executable, "-m", "kuka_rl.cli", "select", str(run.dir), "--episodes",
+            str(experiment.select_episodes)]
 
 
 def command(experiment: Experiment, run: Run) -> list[str]:
@@ -264,8 +306,9 @@ def _thread_env() -> dict[str, str]:
 
 
 def _stages(experiment: Experiment, run: Run) -> list[tuple[str, list[str]]]:
-    """(stage, command) pairs for a run: its training (unless skipped), then its evaluations."""
+    """(stage, command) pairs for a run: its training (unless skipped), its selection, then its evaluations."""
     stages = [] if run.action == "skip" else [("train", command(experiment, run))]
+    stages += [("select", select_command(experiment, run))] if run.select else []
     return stages + [(f"eval {split}", eval_command(experiment, run, split)) for split in run.evals]
 
 
@@ -408,7 +451,7 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
             else:
                 entry["complete"] = False
             if experiment.eval_episodes and entry["complete"]:
-                trained = _checkpoint_episodes_or_none(run_dir)
+                trained = evaluated_episodes(experiment, run_dir, _checkpoint_episodes_or_none(run_dir))
                 entry["eval"] = {split: record for split in experiment.eval_splits
                                  if (record := read_eval(run_dir, split, trained, experiment.eval_episodes))}
             per_seed[str(seed)] = entry

@@ -279,3 +279,31 @@ def test_ctrl_c_stops_the_running_runs_starts_no_other_and_keeps_their_wallclock
     assert json.loads((out / "ddpg" / "seed0" / "wallclock.json").read_text())["seconds"] > 0
     assert not (out / "ddpg" / "seed1.log").exists()  # parallel 1: seed 1 was waiting and never started
     assert _processes_naming(str(out)) == []  # no train process left behind
+
+
+def test_with_select_episodes_the_selected_snapshot_is_evaluated_and_reselected_only_when_stale(tmp_path, capsys):
+    spec = tmp_path / "sel.yaml"
+    spec.write_text(yaml.safe_dump({**VALID, "methods": ["td3"], "seeds": [0], "episodes": 3, "eval_episodes": 2,
+                                    "eval_splits": ["default"], "select_episodes": 2,
+                                    "overrides": {**TINY, "learner_node.snapshot_every": 1}}))
+    out = tmp_path / "out"
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    run = out / "td3" / "seed0"
+    selection = json.loads((run / "selection.json").read_text())
+    assert [c["episode"] for c in selection["candidates"]] == [1, 2, 3] and selection["episodes"] == 2
+    record = json.loads((run / "eval_default.json").read_text())
+    assert record["checkpoint"] == str(run / "selected_policy.json")
+    assert record["trained_episodes"] == selection["selected_episode"]
+    summary = json.loads((out / "results.json").read_text())["methods"]["td3"]["summary"]
+    assert summary["eval"]["default"]["seeds"] == 1  # the record of the selected policy counts
+
+    capsys.readouterr()
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0  # nothing stale: nothing runs
+    printed = capsys.readouterr().out
+    assert "select in" not in printed and "eval default in" not in printed
+    spec.write_text(spec.read_text().replace("select_episodes: 2", "select_episodes: 3"))
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0  # another validation size: select again
+    printed = capsys.readouterr().out
+    assert "select in" in printed and "eval default in" in printed
+    with pytest.raises(ValueError, match="'select_episodes' needs 'eval_episodes'"):
+        parse_experiment({**VALID, "select_episodes": 5})

@@ -134,11 +134,11 @@ def former_values(method: str) -> dict:
             "learner_node.ger_mode": ger_mode, "learner_node.ger_dim": ger_dim}
 
 
-def test_former_table_covers_every_method():
-    assert set(FORMER_SPECIFIC) == set(METHODS)
+def test_former_table_covers_every_method_but_the_newer_recipe():
+    assert set(FORMER_SPECIFIC) == set(METHODS) - {"recipe"}
 
 
-@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("method", list(FORMER_SPECIFIC))
 def test_layered_method_file_gives_the_former_full_file(method):
     config = load_config(method_config_path(method))
     values = flat(config)
@@ -148,6 +148,15 @@ def test_layered_method_file_gives_the_former_full_file(method):
                 "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0}
     assert values == {**former_values(method), **new_keys}
     assert config.per_alpha == 0.4  # the former files' explicit 0.4 is the report scheme's own
+
+
+def test_the_recipe_is_td3_with_its_documented_ingredients():
+    config = load_config(method_config_path("recipe"))
+    s, lc = config.sim, config.learner
+    assert (lc.agent, lc.n_step, lc.updates_per_step, lc.warmup_steps, lc.episodes) == ("td3", 3, 4.0, 0, 1500)
+    assert lc.burn_in_scripted and lc.burn_in_transitions == 5000 and not lc.burn_in_file
+    assert lc.agent_params == {"hidden_sizes": [400, 300], "noise_sigma": 0.1, "critic_layer_norm": True}
+    assert s.include_object_yaw and s.physics == "fast" and lc.snapshot_every == 100 and lc.replay == "uniform"
 
 
 @pytest.mark.parametrize("method", list(METHODS))

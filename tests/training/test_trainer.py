@@ -23,6 +23,7 @@ TINY = {
     "learner_node.ger_refit_every": 1,
     "learner_node.tensorboard": False,
     "learner_node.agent_params.hidden_sizes": [8],
+    "learner_node.burn_in_transitions": 20,  # the recipe collects a scripted burn-in first
 }
 
 

@@ -1,0 +1,32 @@
+# recipe: the default job (`make run`) and the shipped policy's settings: TD3 that grasps >= 90 % of the
+# training objects within 1,500 episodes (docs/results.md "The recipe", its ablation and the SB3 comparison).
+# On config/base.yaml. Each ingredient, and what removing it costs (docs/results.md):
+#   object yaw   the policy sees sin/cos of the object's yaw relative to the gripper (the report's own
+#                diagnosis of its plateau, §6; a perception stack provides it)
+#   burn-in      5,000 transitions of the scripted controller (kuka_rl/envs/scripted.py: centre the gripper
+#                over the object) seed the replay buffer; no random warm-up (report §4.4, with a scripted source)
+#   3-step       n-step returns (Sutton & Barto 2018 §7.1) carry the final grasp reward back faster
+#   UTD 4        four gradient steps per environment step (the graph's learner has the idle time)
+#   LayerNorm    in the critics (DroQ, Hiraoka et al. 2022): keeps the high update ratio stable
+#   fast physics training in the fast profile (docs/environment.md); every evaluation runs the exact physics
+#   selection    a policy snapshot every 100 episodes; `kuka_rl select` keeps the best on validation scenes
+sim_node:
+  ros__parameters:
+    include_object_yaw: true
+    physics: fast
+learner_node:
+  ros__parameters:
+    method: recipe
+    agent: td3
+    agent_params:
+      noise_sigma: 0.1  # Fujimoto et al. 2018
+      critic_layer_norm: true
+    episodes: 1500
+    batch_size: 256
+    warmup_steps: 0
+    n_step: 3
+    updates_per_step: 4.0
+    burn_in_scripted: true
+    burn_in_transitions: 5000
+    checkpoint_every: 500
+    snapshot_every: 100

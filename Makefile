@@ -15,16 +15,19 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 
 install: $(STAMP)
 
-# The main job: DDPG + PER + GER trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs),
-# about 2 minutes of training here, then plots and a noise-free evaluation of the final policy.
-RUN_EPISODES ?= 600
+# The main job: the recipe (config/recipe.yaml: TD3 with a scripted burn-in, fast physics while training)
+# trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs) for 1,500 episodes, then the best policy
+# snapshot picked on validation scenes, plots, and a noise-free exact-physics evaluation on 100 scenes.
+RUN_EPISODES ?= 1500
 RUN_STAMP := $(shell date +%Y%m%d-%H%M%S)
 RUN_DIR ?= runs/make_run-$(RUN_STAMP)
 run: $(STAMP)
-	$(VENV)/bin/kuka_rl launch config/ddpg_per_ger.yaml --actors 2 --episodes $(RUN_EPISODES) --out $(RUN_DIR)
+	$(VENV)/bin/kuka_rl launch config/recipe.yaml --actors 2 --episodes $(RUN_EPISODES) --out $(RUN_DIR)
+	$(VENV)/bin/kuka_rl select $(RUN_DIR) --episodes 100
 	$(VENV)/bin/kuka_rl plot $(RUN_DIR) --out $(RUN_DIR)/plots
-	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/checkpoint --split default --episodes 20
-	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, plots/, tb/)"
+	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/selected_policy.json --split default --episodes 100 \
+		--json $(RUN_DIR)/eval_default.json
+	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, snapshots/, selected_policy.json, plots/)"
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
 # with a scripted burn-in (about 15 minutes), the shipped policy (scripted burn-in, 2 seeds x 2,500 episodes, about 40 minutes), the figures in docs/figures/

@@ -20,7 +20,11 @@ its agreement with exact is what a perturbation far below any policy's precision
       --candidate solver_iterations=30,settle_steps=150,grasp_close_steps=200  # try other settings
 
 Policies: "scripted" (`kuka_rl.envs.scripted`: move over the object), "random" (uniform actions,
-a fixed seed per scene), "shipped" (the packaged trained policy, greedy, on its own env settings).
+a fixed seed per scene), "shipped" (the packaged trained policy, greedy, on its own env settings), "trained"
+(``--trained PATH``: a run directory, checkpoint or policy file, greedy; e.g. a policy trained in the fast
+physics, for the issue's "within 3 points of its fast evaluation" check).
+
+  python bench/physics_fidelity.py --scenes 200 --policies trained --trained runs/.../selected_policy.json
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ import numpy as np
 
 from kuka_rl.envs.physics import PROFILES, PhysicsProfile, compare_outcomes
 
-POLICIES = ("scripted", "random", "shipped")
+POLICIES = ("scripted", "random", "shipped", "trained")
 REFERENCE = "exact"
 #: An object moving faster than this right after reset has not settled.
 AT_REST_SPEED = 0.01  # m/s
@@ -122,15 +126,24 @@ def _shipped_policy() -> tuple[Any, Any]:
     return config, agent
 
 
+def _trained_policy(path: str) -> tuple[Any, Any]:
+    """(config, agent) of a run directory, checkpoint or policy file, as `kuka_rl evaluate` loads it."""
+    from kuka_rl.training.evaluate import _load
+
+    config, agent, _ = _load(path)
+    return config, agent
+
+
 def _env_settings(policy: str, objects: str) -> dict[str, Any]:
-    if policy != "shipped":
+    if policy not in _WORKER["agents"]:
         return {"objects": objects}
-    sim = _WORKER["shipped"][0].sim
+    sim = _WORKER["agents"][policy][0].sim
     return {"height_hack": sim.height_hack, "action_type": sim.action_type, "objects": sim.objects,
             "num_objects": sim.num_objects, "include_object_yaw": sim.include_object_yaw}
 
 
-def _init_worker(variants: list[Variant], policies: list[str], objects: str, seed: int) -> None:
+def _init_worker(variants: list[Variant], policies: list[str], objects: str, seed: int,
+                 trained: str | None = None) -> None:
     import torch
 
     from kuka_rl.envs import KukaGraspEnv
@@ -138,8 +151,11 @@ def _init_worker(variants: list[Variant], policies: list[str], objects: str, see
     torch.set_num_threads(1)
     _WORKER["seed"] = seed
     _count_physics_steps()
+    _WORKER["agents"] = {}
     if "shipped" in policies:
-        _WORKER["shipped"] = _shipped_policy()
+        _WORKER["agents"]["shipped"] = _shipped_policy()
+    if "trained" in policies:
+        _WORKER["agents"]["trained"] = _trained_policy(trained)
     _WORKER["variants"] = variants
     _WORKER["envs"] = {(policy, i): KukaGraspEnv(physics=variant.profile, **_env_settings(policy, objects))
                        for policy in policies for i, variant in enumerate(variants)}
@@ -156,7 +172,7 @@ def _actor(policy: str, env, scene_rng: np.random.Generator):
     from kuka_rl.replay import goal_feature_names
     from kuka_rl.training.common import agent_obs
 
-    config, agent = _WORKER["shipped"]
+    config, agent = _WORKER["agents"][policy]
     agent.reset()
     goal_dim = len(goal_feature_names(env.height_hack))
     return lambda obs: agent.act(agent_obs(config, obs, goal_dim), explore=False)
@@ -253,9 +269,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--objects", default="default", help="object set of the scripted and random policies")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (this VM has 2 cores)")
     parser.add_argument("--chunk", type=int, default=10, help="scenes per work unit")
+    parser.add_argument("--trained", help="the 'trained' policy: run directory, checkpoint or policy .json")
     parser.add_argument("--json", help="write the results here as JSON")
     args = parser.parse_args(argv)
     policies = [name.strip() for name in args.policies.split(",") if name.strip()]
+    if args.trained is None and "trained" in policies:
+        if args.policies != parser.get_default("policies"):
+            parser.error("--policies trained needs --trained PATH")
+        policies.remove("trained")
     unknown = sorted(set(policies) - set(POLICIES))
     if unknown or not policies:
         parser.error(f"--policies: unknown {unknown}, expected a comma-separated subset of {POLICIES}")
@@ -286,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     context = multiprocessing.get_context("spawn")  # fresh pybullet and torch state per worker
     with context.Pool(args.workers, initializer=_init_worker,
-                      initargs=(variants, policies, args.objects, args.seed)) as pool:
+                      initargs=(variants, policies, args.objects, args.seed, args.trained)) as pool:
         for done, (policy, scenes, results) in enumerate(pool.imap_unordered(_run_scenes, tasks), 1):
             rows[policy].update(zip(scenes, results, strict=True))
             print(f"  {done}/{len(tasks)} work units, {time.perf_counter() - start:.0f} s", flush=True)

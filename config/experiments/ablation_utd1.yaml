@@ -1,0 +1,14 @@
+# Ablation of the recipe (docs/results.md): config/recipe.yaml with one update per environment step, all else equal
+# (3 seeds, 1,500 episodes, selection on 100 validation episodes, 200 exact-physics evaluation episodes per split).
+#   kuka_rl experiment config/experiments/ablation_utd1.yaml
+name: ablation_utd1
+methods: [recipe]
+seeds: [0, 1, 2]
+episodes: 1500
+overrides:
+  learner_node.tensorboard: false
+  learner_node.updates_per_step: 1.0
+parallel: 2
+eval_episodes: 200
+eval_splits: [default, test]
+select_episodes: 100

@@ -23,7 +23,7 @@ RUN_STAMP := $(shell date +%Y%m%d-%H%M%S)
 RUN_DIR ?= runs/make_run-$(RUN_STAMP)
 run: $(STAMP)
 	$(VENV)/bin/kuka_rl launch config/recipe.yaml --actors 2 --episodes $(RUN_EPISODES) --out $(RUN_DIR)
-	$(VENV)/bin/kuka_rl select $(RUN_DIR) --episodes 100
+	$(VENV)/bin/kuka_rl select $(RUN_DIR) --episodes 100 --last 5
 	$(VENV)/bin/kuka_rl plot $(RUN_DIR) --out $(RUN_DIR)/plots
 	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/selected_policy.json --split default --episodes 100 \
 		--json $(RUN_DIR)/eval_default.json

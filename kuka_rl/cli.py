@@ -240,7 +240,7 @@ def cmd_select(args: argparse.Namespace) -> int:
     for run in args.runs:
         if not Path(run).is_dir():
             raise ValueError(f"{run!r} is not a run directory")
-    best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out)
+    best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out, last=args.last)
     out = Path(args.out) if args.out else Path(args.runs[0]) / "selected_policy"
     print(f"selected {best.path} (episode {best.episode}): {best.successes}/{best.episodes} validation "
           f"successes, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
@@ -540,6 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("runs", nargs="+", metavar="RUN", help="run directories (learner_node.snapshot_every > 0)")
     se.add_argument("--episodes", type=_positive_int, default=100, help="validation episodes per candidate")
     se.add_argument("--seed", type=int, default=0)
+    se.add_argument("--last", type=_positive_int, default=None, help="only each run's last N candidates")
     se.add_argument("--out", default=None, help="policy path without suffix (default: <first RUN>/selected_policy)")
     se.set_defaults(func=cmd_select)
 

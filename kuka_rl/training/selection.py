@@ -53,15 +53,18 @@ def candidates(run: str | Path) -> list[Candidate]:
 
 
 def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed: int = 0, split: str = "default",
-                  out: str | Path | None = None, progress: bool = True) -> tuple[Candidate, list[Candidate]]:
-    """Scores every candidate of ``runs`` (one run, or several seeds to ship the best of) on the same
-    ``episodes`` validation scenes; the best (latest on a tie) is written as the policy file ``out``
-    (default ``<first run>/selected_policy``) and every score beside it (``selection.json``)."""
+                  out: str | Path | None = None, last: int | None = None,
+                  progress: bool = True) -> tuple[Candidate, list[Candidate]]:
+    """Scores every candidate of ``runs`` (one run, or several seeds to ship the best of; ``last``: only each
+    run's last ones) on the same ``episodes`` validation scenes; the best (latest on a tie) is written as the
+    policy file ``out`` (default ``<first run>/selected_policy``) and every score beside it (``selection.json``)."""
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    if last is not None and last < 1:
+        raise ValueError(f"--last must be >= 1, got {last}")
     runs = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
     out = runs[0] / SELECTED_POLICY if out is None else Path(out)
-    pool = [c for run in runs for c in candidates(run)]
+    pool = [c for run in runs for c in candidates(run)[-(last or 0):]]
     for candidate in pool:
         config, agent, _ = _load(candidate.path)
         result = evaluate_policy(config, greedy_policy(config, agent), split, episodes, seed, reset=agent.reset,

@@ -66,6 +66,9 @@ def test_select_runs_for_real_and_its_policy_evaluates(run, tmp_path, capsys):
     out = tmp_path / "chosen"
     assert main(["select", str(run), "--episodes", "2", "--out", str(out)]) == 0
     assert "best of 3 candidates" in capsys.readouterr().out
+    assert main(["select", str(run), "--episodes", "1", "--last", "2", "--out", str(out)]) == 0
+    assert "best of 2 candidates" in capsys.readouterr().out
+    assert [c["episode"] for c in json.loads((tmp_path / "selection.json").read_text())["candidates"]] == [2, 3]
     assert main(["evaluate", "--checkpoint", str(out.with_suffix(".json")), "--split", "default",
                  "--episodes", "1"]) == 0
     with pytest.raises(SystemExit) as exc:

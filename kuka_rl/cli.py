@@ -358,7 +358,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
     return launch_graph(args.config, actors=args.actors, episodes=args.episodes, dry_run=args.dry_run,
                         sigint_timeout=args.sigint_timeout, run_dir=args.out, record=args.record,
-                        discovery=args.discovery, run_key=args.run_key)
+                        discovery=args.discovery, run_key=args.run_key, resume=args.resume)
 
 
 def cmd_bag(args: argparse.Namespace) -> int:
@@ -476,6 +476,9 @@ def _add_ros_parsers(sub) -> None:
                     help="on Ctrl-C, seconds the nodes get to exit before SIGTERM (default %(default)s)")
     la.add_argument("--out", default=None,
                     help="the learner's run directory (checkpoint, progress.csv, summary.json; default runs/learner)")
+    la.add_argument("--resume", action="store_true",
+                    help="continue the run in --out from its checkpoint (without it, an --out holding a run "
+                         "is refused)")
     la.add_argument("--record", action="store_true",
                     help="also record /episodes, /learner/metrics and the arm topics into <out>/bag (kuka_rl bag)")
     la.add_argument("--discovery", choices=["localhost", "subnet"], default="localhost",

@@ -7,7 +7,7 @@ layout, fields, finite and plausible values, known object, duplicate seq, room f
 received transition (``Learner.train``) and publishes ``/policy_weights`` (latched, labelled with this
 process's learner session, version and stamp) every ``weights_every`` updates and again every
 ``weights_refresh_s``; ``/learner/metrics`` goes out every ``metrics_period_s``. Checkpoints every
-``checkpoint_every`` episodes, on ``~/save`` and at the end; ``resume:=true`` continues from
+``checkpoint_every`` episodes, on ``~/save``, at the end and on Ctrl-C / SIGTERM; ``resume:=true`` continues from
 ``<out>/checkpoint``. Once ``episodes`` are accepted (over resumes too) and their updates paid, it
 writes ``<out>/summary.json`` and exits. Parameters: the schema's learner_node section and node
 parameters (kuka_rl.config).
@@ -76,13 +76,11 @@ class LearnerNode(Node):
         self.learner.extra_state = self._checkpoint_extra
         self.session = secrets.token_hex(8)  # versions count within it; a resumed learner is a new session
         self.weights_refresh_s = own.weights_refresh_s
-        self.publish_lock = threading.Lock()
         self.latest_weights: tuple[int, bytes] | None = None
         self.last_weights_publish = -float("inf")
         self.training_errors = self.consecutive_errors = self.exit_code = 0
-        self.lock = threading.Lock()
-        self.wake = threading.Event()
-        self.stop = threading.Event()
+        self.lock, self.publish_lock = threading.Lock(), threading.Lock()
+        self.wake, self.stop = threading.Event(), threading.Event()
         self.drained = threading.Event()  # the budget is in and every update it owes is paid
         self.finished = self.budget_in = False
 
@@ -285,6 +283,8 @@ class LearnerNode(Node):
         self.stop.set()
         if self.thread.is_alive():
             self.thread.join(timeout=30.0)
+        if not self.finished and self.learner.episode > 0:  # Ctrl-C / SIGTERM: keep what was accepted
+            self.get_logger().info(f"stopped at episode {self.learner.episode}: checkpoint {self.save()}")
         self.learner.close()
         super().destroy_node()
 

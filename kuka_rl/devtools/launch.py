@@ -182,6 +182,17 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     return specs
 
 
+def check_resume(out_dir: Path, resume: bool) -> None:
+    """A run directory is continued only on purpose: relaunching on it would restart the learner's counters
+    and progress.csv from zero."""
+    holds = [name for name in ("checkpoint", "progress.csv") if (out_dir / name).exists()]
+    if holds and not resume:
+        raise ValueError(f"--out {str(out_dir)!r} already holds a run ({', '.join(holds)}); pass --resume to "
+                         "continue it, or choose another --out")
+    if resume and not (out_dir / "checkpoint").is_dir():
+        raise ValueError(f"--resume: no checkpoint in --out {str(out_dir)!r}")
+
+
 def _param_text(value: Any) -> str:
     """A ``-p name:=value`` value as ROS reads it back: YAML booleans, the rest as text."""
     return ("true" if value else "false") if isinstance(value, bool) else str(value)
@@ -233,10 +244,12 @@ def recorder_spec(bag_dir: str | Path, actors: int, python: str = sys.executable
 
 def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None = None, dry_run: bool = False,
                  out: TextIO | None = None, run_dir: str | Path | None = None, record: bool = False,
-                 discovery: str = "localhost", run_key: str | Path | None = None, **launcher_kwargs: Any) -> int:
+                 discovery: str = "localhost", run_key: str | Path | None = None, resume: bool = False,
+                 **launcher_kwargs: Any) -> int:
     """``kuka_rl launch``: validates the flags, the config and ``--out``, then runs the graph until the learner
     exits; ``record``: a bag of the run in ``<out>/bag`` (``recorder_spec``), started first. ``discovery`` and
-    ``run_key``: ``graph_network`` and ``prepare_run_key``; what they chose is printed first."""
+    ``run_key``: ``graph_network`` and ``prepare_run_key``; what they chose is printed first. ``resume``: the
+    learner continues from ``<out>/checkpoint``; without it an ``--out`` that holds a run is refused."""
     from kuka_rl.config import NODE_PARAMS, config_layers, load_config
     from kuka_rl.training.evaluate import SCRIPTED_BURN_IN_FILE, prepare_scripted_burn_in
 
@@ -248,6 +261,7 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
     config = load_config(config_path, overrides)  # a bad file fails here, naming the key, before anything starts
     out_dir = check_run_dir(run_dir if run_dir is not None else NODE_PARAMS["learner_node"]().out,
                             create=not dry_run)
+    check_resume(out_dir, resume)
     bag_dir = out_dir / "bag"
     if record and bag_dir.exists() and (not bag_dir.is_dir() or any(bag_dir.iterdir())):
         raise ValueError(f"--record: {str(bag_dir)!r} already holds a bag; choose another --out or remove it")
@@ -257,8 +271,8 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
         for directory in (out_dir, out_dir / "checkpoint"):
             remove_stale_temp_files(directory)
     network, notices = graph_network(discovery)
-    learner_params: dict[str, Any] = {}
-    if config.learner.burn_in_scripted:
+    learner_params: dict[str, Any] = {"resume": True} if resume else {}
+    if config.learner.burn_in_scripted and not resume:  # a resumed learner restores its buffer instead
         if dry_run:
             notices.append(f"would collect {config.learner.burn_in_transitions} scripted burn-in transitions into "
                            f"{out_dir / SCRIPTED_BURN_IN_FILE} first")

@@ -4,16 +4,19 @@ launch` collects a scripted burn-in before the graph starts."""
 
 import json
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8MultiArray
 
+from kuka_rl.checkpoint import load_checkpoint
 from kuka_rl.ros import qos
 from kuka_rl.ros.messages import pose_msg, status_from_msg, status_msg, weights_msg
 from tests.ros.graph import REPO, Graph, new_domain_id, ros_env
@@ -130,16 +133,50 @@ def test_actor_rejects_bad_input_times_out_on_a_silent_sim_and_resumes(tmp_path)
         assert "retrying the reset" in actor.log()
 
 
+def _launch(config: Path, out: Path, *flags: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "kuka_rl.cli", "launch", str(config), "--out", str(out), *flags],
+                          env=ros_env(new_domain_id()), cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True, timeout=300)
+
+
 def test_launch_collects_the_scripted_burn_in_before_the_graph_and_the_learner_starts_from_it(tmp_path):
     config = write_config(tmp_path, episodes=2, hidden=(16, 16), burn_in_scripted=True, burn_in_transitions=20,
                           warmup_steps=0)
     out = tmp_path / "run"
-    launch = subprocess.run([sys.executable, "-m", "kuka_rl.cli", "launch", str(config), "--out", str(out)],
-                            env=ros_env(new_domain_id()), cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, timeout=300)
+    launch = _launch(config, out)
     assert launch.returncode == 0, launch.stdout[-4000:]
     assert "scripted burn-in: 20 transitions" in launch.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes_received"] == 2 and summary["buffer_size"] == 20 + summary["env_steps"]
     saved = yaml.safe_load((out / "config.yaml").read_text())["learner_node"]["ros__parameters"]
     assert saved["burn_in_file"] == str(out / "burn_in.safetensors") and saved["burn_in_scripted"] is False
+
+    again = _launch(config, out)  # the same --out again: refused, nothing touched
+    assert again.returncode == 2 and "already holds a run" in again.stdout
+    resumed = _launch(config, out, "--resume", "--episodes", "4")
+    assert resumed.returncode == 0, resumed.stdout[-4000:]
+    assert "scripted burn-in" not in resumed.stdout and "resumed at episode 2" in resumed.stdout
+    assert load_checkpoint(out / "checkpoint").counters["episode"] == 4
+    rows = (out / "progress.csv").read_text().splitlines()[1:]
+    assert [int(row.split(",")[0]) for row in rows] == [1, 2, 3, 4]  # continued, none twice, none dropped
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
+def test_a_stopped_learner_checkpoints_what_it_accepted(tmp_path, stop_signal):
+    config = write_config(tmp_path, episodes=10_000, hidden=(16, 16), checkpoint_every=100_000)
+    out = tmp_path / "run"
+    with Graph() as g:
+        learner = g.start("learner_node.learner_node", params_file=config,
+                          params={"config": str(config), "out": str(out)})
+        g.start("sim_node.sim_node", namespace="/arm0", params_file=config, params={"config": str(config)})
+        actor = g.start("actor_node.actor_node", namespace="/arm0", params_file=config,
+                        params={"config": str(config)})
+        actor.wait_for_log(r"episode sent: seq=2\b", timeout=120)
+        learner.proc.send_signal(stop_signal)
+        assert learner.wait(timeout=60) == 0, learner.log()[-3000:]
+        stopped = re.search(r"stopped at episode (\d+): checkpoint (\S+)", learner.log())
+        assert stopped, learner.log()[-3000:]
+    episodes = int(stopped.group(1))
+    assert episodes >= 1 and load_checkpoint(out / "checkpoint").counters["episode"] == episodes
+    rows = (out / "progress.csv").read_text().splitlines()[1:]
+    assert len(rows) == episodes  # every accepted episode's row, and the checkpoint holds them all

@@ -272,7 +272,12 @@ def test_launch_flags_are_validated(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("learner_node:\n  ros__parameters:\n    no_such_key: 1\n")
     good = str(REPO / "config" / "ddpg.yaml")
+    held = tmp_path / "held"
+    held.mkdir()
+    (held / "progress.csv").write_text("episode\n1\n")
     cases = [([good, "--actors", "0"], "--actors: expected a positive integer"),
+             ([good, "--dry-run", "--out", str(held)], "already holds a run (progress.csv); pass --resume"),
+             ([good, "--dry-run", "--out", str(tmp_path / "empty"), "--resume"], "--resume: no checkpoint"),
              ([good, "--episodes", "0"], "--episodes: expected a positive integer"),
              ([str(tmp_path / "missing.yaml")], "does not exist"),
              ([str(bad)], "no_such_key")]

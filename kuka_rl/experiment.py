@@ -450,6 +450,8 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
                 entry["complete"] = entry["episodes"] >= experiment.episodes and entry.get("status") != "failed"
             else:
                 entry["complete"] = False
+            if experiment.select_episodes and entry["complete"]:
+                entry.update(validation_metrics(run_dir))
             if experiment.eval_episodes and entry["complete"]:
                 trained = evaluated_episodes(experiment, run_dir, _checkpoint_episodes_or_none(run_dir))
                 entry["eval"] = {split: record for split in experiment.eval_splits
@@ -470,6 +472,9 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
             reached = [e[key] for e in done if e[key] is not None]
             summary[f"{key}_mean"] = _mean_sd(reached)[0]
             summary[f"{key}_reached"] = len(reached)
+        for key in (f"validation_to_{round(t * 100)}" for t in THRESHOLDS) if experiment.select_episodes else ():
+            reached = [e[key] for e in done if e.get(key) is not None]
+            summary[f"{key}_mean"], summary[f"{key}_reached"] = _mean_sd(reached)[0], len(reached)
         if experiment.eval_episodes:
             summary["eval"] = {split: _eval_summary([e["eval"][split] for e in done if split in e.get("eval", {})])
                                for split in experiment.eval_splits}
@@ -479,6 +484,20 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
     return {"name": experiment.name, "episodes": experiment.episodes, "seeds": experiment.seeds,
             "overrides": experiment.overrides, "window": WINDOW, "eval_episodes": experiment.eval_episodes,
             "eval_splits": experiment.eval_splits if experiment.eval_episodes else [], "methods": methods}
+
+
+def validation_metrics(run_dir: Path) -> dict[str, Any]:
+    """From ``selection.json``: the greedy validation success of every snapshot (a learning curve without
+    exploration noise) and the first snapshot episode reaching each threshold (None: never)."""
+    try:
+        record = json.loads((run_dir / SELECTION_FILE).read_text())
+        curve = [(int(c["episode"]), int(c["successes"]) / int(c["episodes"])) for c in record["candidates"]]
+    except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
+        return {}
+    metrics: dict[str, Any] = {"validation_curve": curve}
+    for threshold in THRESHOLDS:
+        metrics[f"validation_to_{round(threshold * 100)}"] = next((e for e, r in curve if r >= threshold), None)
+    return metrics
 
 
 def _checkpoint_episodes_or_none(run_dir: Path) -> int | None:
@@ -520,6 +539,8 @@ def markdown_table(results: dict[str, Any]) -> str:
     header = ["method"] + (["report"] if with_reference else []) + ["seeds", "final training success (mean ± sd)"]
     header += [f"eval, {SPLIT_TITLES.get(split, split)}" for split in splits]
     header += ["cumulative reward", "episodes to 50 %", "episodes to 90 %", "wall-clock per run (s)"]
+    selected = any("validation_to_50_mean" in m["summary"] for m in results["methods"].values())
+    header += ["greedy validation: episodes to 50 % / 90 %"] if selected else []
     intro = (f"Experiment `{results['name']}`: {results['episodes']} episodes per run, seeds {results['seeds']}; "
              f"final training success over the last {results['window']} training episodes (with exploration), "
              f"episodes to reach a running {results['window']}-episode success rate.")
@@ -539,6 +560,10 @@ def markdown_table(results: dict[str, Any]) -> str:
         for key in ("episodes_to_50", "episodes_to_90"):
             row.append(_fmt_episodes(s[f"{key}_mean"], s[f"{key}_reached"], n) if n else "n/a")
         row.append("n/a" if s["wallclock_s_mean"] is None else f"{s['wallclock_s_mean']:.1f}")
+        if selected:
+            row.append(" / ".join(_fmt_episodes(s.get(f"validation_to_{t}_mean"),
+                                                s.get(f"validation_to_{t}_reached", 0), n) if n else "n/a"
+                                  for t in (50, 90)))
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 

@@ -294,8 +294,14 @@ def test_with_select_episodes_the_selected_snapshot_is_evaluated_and_reselected_
     record = json.loads((run / "eval_default.json").read_text())
     assert record["checkpoint"] == str(run / "selected_policy.json")
     assert record["trained_episodes"] == selection["selected_episode"]
-    summary = json.loads((out / "results.json").read_text())["methods"]["td3"]["summary"]
-    assert summary["eval"]["default"]["seeds"] == 1  # the record of the selected policy counts
+    results = json.loads((out / "results.json").read_text())["methods"]["td3"]
+    assert results["summary"]["eval"]["default"]["seeds"] == 1  # the record of the selected policy counts
+    curve = results["runs"]["0"]["validation_curve"]
+    assert [e for e, _ in curve] == [1, 2, 3] and all(r == c["successes"] / 2 for (_, r), c in
+                                                       zip(curve, selection["candidates"], strict=True))
+    first_50 = next((e for e, r in curve if r >= 0.5), None)
+    assert results["runs"]["0"]["validation_to_50"] == first_50
+    assert "greedy validation: episodes to 50 % / 90 %" in (out / "results.md").read_text()
 
     capsys.readouterr()
     assert main(["experiment", str(spec), "--out", str(out)]) == 0  # nothing stale: nothing runs

@@ -38,11 +38,17 @@ declare -A SETS=(
   [r6_burnin_utd4_ln]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true"
   [r7_n3_burnin_utd4_ln]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3"
   [r8_n3_burnin_utd4_ln_s03]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.noise_sigma=0.3"
+  [r11_r7_tn005_s005]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.target_noise=0.05 --set learner_node.agent_params.noise_sigma=0.05"
+  [r13_r7_buffer10k]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.buffer_capacity=10000"
+  [r14_r7_residual]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.residual=true"
+  [r15_r7_residual_noburn]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.residual=true --set learner_node.warmup_steps=0"
+  [r12_r7_tn005]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.target_noise=0.05"
   [r9_n3_burnin_utd4_ln_s02]="--set learner_node.updates_per_step=4.0 --set learner_node.agent_params.critic_layer_norm=true --set learner_node.n_step=3 --set learner_node.agent_params.noise_sigma=0.2"
 )
 [ ${#VARIANTS[@]} -gt 0 ] || VARIANTS=(r1_burnin_utd2 r2_noburn_utd2 r3_mc_burnin_utd2 r4_mc_noburn_utd2 r5_n3_burnin_utd2
                                         r6_burnin_utd4_ln r7_n3_burnin_utd4_ln r8_n3_burnin_utd4_ln_s03
-                                        r9_n3_burnin_utd4_ln_s02)
+                                        r9_n3_burnin_utd4_ln_s02 r11_r7_tn005_s005 r12_r7_tn005
+                                        r13_r7_buffer10k r14_r7_residual r15_r7_residual_noburn)
 for v in "${VARIANTS[@]}"; do
   [ -n "${SETS[$v]+x}" ] || { echo "unknown variant $v; known: ${!SETS[*]}" >&2; exit 2; }
   run="$OUT/$v/seed$SEED"

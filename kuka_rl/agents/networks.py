@@ -64,6 +64,37 @@ class DeterministicActor(nn.Module):
         return torch.tanh(self.net(obs))
 
 
+class ResidualActor(nn.Module):
+    """a(s) = clip(scripted(s) + mu(s)): the actor learns a correction to the scripted controller
+    (kuka_rl/envs/scripted.py: move over the object, no rotation), residual RL as in Johannink et al. 2019
+    and Silver et al. 2018. It starts near the controller's precise centring and learns the rotation and
+    the offsets on top. The base reads the feature observation's object_dx/dy columns (first in every
+    layout, kuka_rl.task); 3 action dims (dx, dy, da) with the height hack, 4 (dx, dy, dz, da) without,
+    where the base descends at full speed. The clip passes gradients straight through, so a correction
+    that pushes past the bound is still pulled back."""
+
+    def __init__(self, actor: nn.Module, action_dim: int) -> None:
+        super().__init__()
+        if action_dim not in (3, 4):
+            raise ValueError(f"a residual actor needs the continuous grasp actions (3 or 4 dims), got {action_dim}")
+        from kuka_rl.task import BASE_FEATURES, DV  # the task spec: no simulator
+
+        self.actor = actor
+        self.dx, self.dy = BASE_FEATURES.index("object_dx"), BASE_FEATURES.index("object_dy")
+        self.inv_dv, self.descend = 1.0 / DV, action_dim == 4
+
+    def base(self, obs: torch.Tensor) -> torch.Tensor:
+        xy = (obs[:, [self.dx, self.dy]] * self.inv_dv).clamp(-1.0, 1.0)
+        rest = torch.zeros(obs.shape[0], 2 if self.descend else 1, dtype=obs.dtype, device=obs.device)
+        if self.descend:
+            rest[:, 0] = -1.0
+        return torch.cat([xy, rest], dim=1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        raw = self.base(obs) + self.actor(obs)
+        return raw + (raw.clamp(-1.0, 1.0) - raw).detach()
+
+
 class QCritic(nn.Module):
     """Q(s, a) = MLP([s, a]) -> shape (batch,).
 

@@ -25,7 +25,7 @@ from kuka_rl.agents.base import (
     seeded_torch,
     weighted_mean,
 )
-from kuka_rl.agents.networks import DEFAULT_HIDDEN, DeterministicActor, TwinQCritic
+from kuka_rl.agents.networks import DEFAULT_HIDDEN, DeterministicActor, ResidualActor, TwinQCritic
 from kuka_rl.agents.noise import make_noise
 
 
@@ -42,6 +42,7 @@ class TD3Config:
     noise: str = "gaussian"  # exploration: "gaussian", "ou" or "none"
     noise_sigma: float = 0.1  # Fujimoto et al. 2018 (the report's DDPG used 1.0)
     critic_layer_norm: bool = False  # LayerNorm in the critics (DroQ, Hiraoka et al. 2022); off in Fujimoto et al.
+    residual: bool = False  # the actor corrects the scripted controller (networks.ResidualActor; ours)
 
 
 class TD3(NoisyDeterministicAgent):
@@ -63,6 +64,8 @@ class TD3(NoisyDeterministicAgent):
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
             self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes)
+            if cfg.residual:
+                self.actor = ResidualActor(self.actor, action_dim)
             self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm)
         self.actor.to(self.device)
         self.critic.to(self.device)

@@ -131,3 +131,47 @@ def test_critic_layer_norm_is_in_the_critics_only_and_survives_a_checkpoint(name
         q = agent.critic.q1(torch.from_numpy(obs), torch.zeros(5, 2))
         q_again = again.critic.q1(torch.from_numpy(obs), torch.zeros(5, 2))
     assert torch.equal(q, q_again)
+
+
+def test_a_residual_actor_starts_from_the_scripted_controller_and_learns_past_the_clip():
+    import numpy as np
+
+    from kuka_rl.agents.networks import ResidualActor
+    from kuka_rl.envs.scripted import scripted_action
+
+    class Fixed(torch.nn.Module):
+        def __init__(self, value: torch.Tensor) -> None:
+            super().__init__()
+            self.value = torch.nn.Parameter(value)
+
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            return self.value.expand(obs.shape[0], -1)
+
+    obs = np.random.default_rng(0).normal(0.0, 0.1, (64, 10)).astype(np.float32)
+    for hack, dims in ((True, 3), (False, 4)):
+        actor = ResidualActor(Fixed(torch.zeros(dims)), dims)
+        want = np.stack([scripted_action(o, height_hack=hack) for o in obs])
+        assert np.allclose(actor(torch.from_numpy(obs)).detach().numpy(), want, atol=1e-6)
+    push = Fixed(torch.full((3,), 2.5))  # far past the bound: the output is clipped, the gradient is not cut
+    actor = ResidualActor(push, 3)
+    out = actor(torch.from_numpy(obs))
+    assert out.max() <= 1.0 and out.min() >= -1.0
+    out.sum().backward()
+    assert torch.all(push.value.grad == obs.shape[0])
+    with pytest.raises(ValueError, match="3 or 4 dims"):
+        ResidualActor(push, 2)
+
+
+def test_td3_residual_acts_as_the_scripted_controller_plus_its_small_initial_correction():
+    import numpy as np
+
+    from kuka_rl.envs.scripted import scripted_action
+
+    obs = np.random.default_rng(1).normal(0.0, 0.1, 10).astype(np.float32)
+    agent = make_agent("td3", 10, 3, seed=0, residual=True)
+    plain = make_agent("td3", 10, 3, seed=0)
+    assert np.allclose(agent.act(obs, explore=False), np.clip(scripted_action(obs) + plain.act(obs, explore=False),
+                                                               -1, 1), atol=1e-6)
+    batch = Batch(np.tile(obs, (8, 1)), np.zeros((8, 3), np.float32), np.ones(8, np.float32), np.tile(obs, (8, 1)),
+                  np.ones(8, np.float32))
+    assert np.isfinite(agent.update(batch)["critic_loss"])

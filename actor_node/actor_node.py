@@ -52,7 +52,7 @@ from kuka_rl.ros.messages import (
 from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.ros.remote_arm import ArmResetFailed, ArmStopped, ArmTimeout, RemoteArm
-from kuka_rl.ros.weights import WeightsFollower
+from kuka_rl.ros.weights import WeightsFollower, probe_action
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode, rollout
 from kuka_rl.training.learning import layout_from_config
@@ -100,20 +100,19 @@ class ActorNode(Node):
         self.pub_episodes = self.create_publisher(Float32MultiArray, contract.EPISODES, qos.EPISODES)
         self.pub_status = self.create_publisher(DiagnosticArray, contract.ACTOR_STATUS, qos.STATUS)
 
-        self.state = "idle"  # idle (no sim yet / between episodes) -> running -> ... -> finished
+        self.state = "idle"  # idle (no sim yet / between episodes) -> running [-> waiting] -> ... -> finished
         self.outbox: deque[Episode] = deque(maxlen=OUTBOX_SIZE)
         self.outbox_lock = threading.Lock()
         self.next_seq = self.episodes_done = self.episodes_sent = self.episodes_dropped = self.steps = 0
         self.recent: deque[float] = deque(maxlen=100)
-        self.weights_version = self.weights_rejected = self.sim_timeouts = self.episode_errors = 0
-        self.pending_weights: tuple[int, dict] | None = None
-        self.probe = self.initial_probe = self._probe_action()
+        self.weights_version = self.weights_rejected = self.sim_timeouts = self.episode_errors = self.on_version = 0
+        self.pending_weights: tuple[int, dict] | None = None  # (version, state): loaded between episodes
+        self.probe = self.initial_probe = probe_action(self.agent, self.layout.obs_dim)
         self.last_progress: float | None = None  # monotonic time of the last finished episode (or first reset)
-        self.stalled = False
+        self.stalled, self.stop = False, threading.Event()
 
         self.create_timer(FLUSH_PERIOD_S, self._flush)
         self.create_timer(float(status_period), self._publish_status)
-        self.stop = threading.Event()
         self.thread = threading.Thread(target=self._episode_loop, name="actor-episodes", daemon=True)
         self.thread.start()
         self.get_logger().info(f"actor {self.actor_id!r} session {self.session}: agent {lc.agent}, "
@@ -129,6 +128,8 @@ class ActorNode(Node):
                 self.get_logger().info(f"episode budget reached: {self.episodes_done} episodes")
                 self._load_pending_weights()
                 return
+            if self._paced():
+                continue
             self._load_pending_weights()
             try:
                 episode, _ = rollout(self.arm, self._policy, reset_policy=self._on_episode_start)
@@ -148,6 +149,15 @@ class ActorNode(Node):
                 self.stop.wait(0.5)
             else:
                 self._finish_episode(episode)
+
+    def _paced(self) -> bool:
+        """``episodes_per_weights`` episodes on one policy version (``on_version``), then wait for the next."""
+        limit = self.config.actor.episodes_per_weights
+        if not limit or not self.weights_version or self.on_version < limit or self.pending_weights is not None:
+            return False
+        self.state = "waiting"
+        self.stop.wait(FLUSH_PERIOD_S)
+        return True
 
     def _on_episode_start(self) -> None:
         self.state = "running"
@@ -173,6 +183,7 @@ class ActorNode(Node):
         episode.actor_id, episode.seq, episode.session = self.actor_id, self.next_seq, self.session
         self.next_seq += 1
         self.episodes_done += 1
+        self.on_version += 1
         self.steps += len(episode)
         self.recent.append(float(episode.success))
         self.last_progress = time.monotonic()
@@ -198,13 +209,9 @@ class ActorNode(Node):
             weights = parse_weights(msg, self.run_key)
             check_stamp(weights.stamp_ns, self.get_clock().now().nanoseconds, self.config.actor.future_tolerance_s,
                         "weights")
-            verdict = self.follower.verdict(weights)
+            verdict = self.follower.check(weights)  # raises for another session, a stale or regressed version
             if verdict == "duplicate":
                 return  # the latched re-delivery
-            if verdict in ("other_session", "stale", "version_regressed"):
-                raise MessageRejected(verdict, f"version {weights.version} of learner session {weights.session}; "
-                                      f"following session {self.follower.session} at version "
-                                      f"{self.follower.version}")
             if verdict == "alive":
                 self.follower.take(weights)
                 return
@@ -227,22 +234,15 @@ class ActorNode(Node):
         pending, self.pending_weights = self.pending_weights, None
         if pending is None:
             return
-        version, state = pending
-        self.agent.load_policy_state_dict(state)
-        self.weights_version = version
-        self.probe = self._probe_action()
-
-    def _probe_action(self) -> list[float]:
-        """The greedy action at a fixed observation: shows which policy is loaded."""
-        action = self.agent.act(np.zeros(self.layout.obs_dim, dtype=np.float32), explore=False)
-        return [round(float(v), 6) for v in np.asarray(action, dtype=np.float64).reshape(-1)]
+        self.agent.load_policy_state_dict(pending[1])
+        self.weights_version, self.on_version = pending[0], 0
+        self.probe = probe_action(self.agent, self.layout.obs_dim)
 
     # ------------------------------------------------------------------------------------ status
 
     def _reject_weights(self, error: MessageRejected) -> None:
         self.weights_rejected += 1
-        reasons = self.weights_rejected_by_reason
-        reasons[error.reason] = reasons.get(error.reason, 0) + 1
+        self.weights_rejected_by_reason[error.reason] = self.weights_rejected_by_reason.get(error.reason, 0) + 1
         self._reject(contract.POLICY_WEIGHTS, error.reason, str(error))
 
     def _reject(self, topic: str, reason: str, detail: str = "") -> None:

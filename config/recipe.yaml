@@ -10,10 +10,15 @@
 #   LayerNorm    in the critics (DroQ, Hiraoka et al. 2022): keeps the high update ratio stable
 #   fast physics training in the fast profile (docs/environment.md); every evaluation runs the exact physics
 #   selection    a policy snapshot every 100 episodes; `kuka_rl select` keeps the best on validation scenes
+#   pacing       through the node graph, each actor runs one episode per policy version from the learner,
+#                so its episodes come from a current policy as in the in-process trainer
 sim_node:
   ros__parameters:
     include_object_yaw: true
     physics: fast
+actor_node:
+  ros__parameters:
+    episodes_per_weights: 1
 learner_node:
   ros__parameters:
     method: recipe

@@ -119,6 +119,10 @@ class ActorConfig(Section):
     weights_session_timeout_s: float = Field(30.0, gt=0, description="follow another learner session's weights only "
                                              "after the followed one has been silent this long (s): a restarted "
                                              "learner is followed, a forged session is not (ours)")
+    episodes_per_weights: int = Field(0, ge=0, description="at most this many episodes per policy version from the "
+                                      "learner, then wait for the next: paces actors to a learner that trains "
+                                      "slower than they act (a high update ratio), so episodes come from a current "
+                                      "policy as in the in-process trainer; 0 = no pacing (Ape-X style, ours)")
 
 
 class LearnerConfig(Section):

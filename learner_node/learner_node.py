@@ -5,12 +5,12 @@ layout, fields, finite and plausible values, known object, duplicate seq, room f
 (kuka_rl.ros.streams) - and rejects are counted by reason, never toward the budget; accepted ones go to
 ``Learner.add_episode``, the trainer's code. A thread pays ``updates_per_step`` gradient steps per
 received transition (``Learner.train``) and publishes ``/policy_weights`` (latched, labelled with this
-process's learner session, version and stamp) every ``weights_every`` updates and again every
-``weights_refresh_s``; ``/learner/metrics`` goes out every ``metrics_period_s``. Checkpoints every
-``checkpoint_every`` episodes, on ``~/save``, at the end and on Ctrl-C / SIGTERM; ``resume:=true`` continues from
-``<out>/checkpoint``. Once ``episodes`` are accepted (over resumes too) and their updates paid, it
-writes ``<out>/summary.json`` and exits. Parameters: the schema's learner_node section and node
-parameters (kuka_rl.config).
+process's learner session, version and stamp) every ``weights_every`` updates and once it has paid every
+update owed when actors are paced (``episodes_per_weights``: they wait for it), again every
+``weights_refresh_s``; ``/learner/metrics`` every ``metrics_period_s``. Checkpoints every
+``checkpoint_every`` episodes, on ``~/save``, at the end and on Ctrl-C / SIGTERM; ``resume:=true``
+continues from ``<out>/checkpoint``. Once ``episodes`` are accepted (over resumes too) and their updates
+paid, it writes ``<out>/summary.json`` and exits. Parameters: the learner_node section (kuka_rl.config).
 """
 
 from __future__ import annotations
@@ -78,11 +78,11 @@ class LearnerNode(Node):
         self.weights_refresh_s = own.weights_refresh_s
         self.latest_weights: tuple[int, bytes] | None = None
         self.last_weights_publish = -float("inf")
-        self.training_errors = self.consecutive_errors = self.exit_code = 0
+        self.training_errors = self.consecutive_errors = self.exit_code = self.versioned_updates = 0
         self.lock, self.publish_lock = threading.Lock(), threading.Lock()
         self.wake, self.stop = threading.Event(), threading.Event()
         self.drained = threading.Event()  # the budget is in and every update it owes is paid
-        self.finished = self.budget_in = False
+        self.finished, self.budget_in, self.paced = False, False, config.actor.episodes_per_weights > 0
 
         self.pub_weights = self.create_publisher(UInt8MultiArray, contract.POLICY_WEIGHTS, qos.LATCHED)
         self.pub_metrics = self.create_publisher(DiagnosticArray, contract.LEARNER_METRICS, qos.STATUS)
@@ -152,8 +152,10 @@ class LearnerNode(Node):
             payload = None
             with self.lock:
                 owed = self.learner.updates_owed() > 0
-                if owed and self._train_step() and self.learner.updates % self.weights_every == 0:
-                    self.weights_version += 1
+                made = owed and self._train_step()
+                caught_up = self.paced and not owed and self.learner.updates > self.versioned_updates
+                if (made and self.learner.updates % self.weights_every == 0) or caught_up:
+                    self.weights_version, self.versioned_updates = self.weights_version + 1, self.learner.updates
                     version, payload = self.weights_version, self._weights_payload()
             if payload is not None:
                 try:

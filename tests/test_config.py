@@ -145,7 +145,8 @@ def test_layered_method_file_gives_the_former_full_file(method):
     new_keys = {"sim_node.physics": "exact", "learner_node.ger_min_sigma": 1e-3, "learner_node.per_alpha": 0.0,
                 "learner_node.n_step": 1, "learner_node.burn_in_scripted": False, "learner_node.snapshot_every": 0,
                 "sim_node.future_tolerance_s": 2.0, "actor_node.future_tolerance_s": 2.0,
-                "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0}
+                "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0,
+                "actor_node.episodes_per_weights": 0}
     assert values == {**former_values(method), **new_keys}
     assert config.per_alpha == 0.4  # the former files' explicit 0.4 is the report scheme's own
 
@@ -157,6 +158,7 @@ def test_the_recipe_is_td3_with_its_documented_ingredients():
     assert lc.burn_in_scripted and lc.burn_in_transitions == 5000 and not lc.burn_in_file
     assert lc.agent_params == {"hidden_sizes": [400, 300], "noise_sigma": 0.1, "critic_layer_norm": True}
     assert s.include_object_yaw and s.physics == "fast" and lc.snapshot_every == 100 and lc.replay == "uniform"
+    assert config.actor.episodes_per_weights == 1
 
 
 @pytest.mark.parametrize("method", list(METHODS))

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
-from kuka_rl.ros.messages import Weights
+import numpy as np
+
+from kuka_rl.ros.messages import MessageRejected, Weights
+
+REFUSED = ("other_session", "stale", "version_regressed")
 
 
 class WeightsFollower:
@@ -36,7 +41,21 @@ class WeightsFollower:
             return "version_regressed"
         return "load" if weights.version > self.version else "alive"
 
+    def check(self, weights: Weights) -> str:
+        """``verdict``, with the refusals raised as ``MessageRejected`` (reason = the verdict)."""
+        verdict = self.verdict(weights)
+        if verdict in REFUSED:
+            raise MessageRejected(verdict, f"version {weights.version} of learner session {weights.session}; "
+                                  f"following session {self.session} at version {self.version}")
+        return verdict
+
     def take(self, weights: Weights) -> None:
         """Records an adopted, loaded or alive message as the followed session's latest."""
         self.session, self.version, self.stamp_ns = weights.session, weights.version, weights.stamp_ns
         self.heard = self.clock()
+
+
+def probe_action(agent: Any, obs_dim: int) -> list[float]:
+    """The greedy action at a fixed observation (zeros): actor_status shows which policy is loaded."""
+    action = agent.act(np.zeros(obs_dim, dtype=np.float32), explore=False)
+    return [round(float(v), 6) for v in np.asarray(action, dtype=np.float64).reshape(-1)]

@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test lint bench install clean results figures video
+.PHONY: run demo test lint bench install clean results figures video recipe
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ run: $(STAMP)
 	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/selected_policy.json --split default --episodes 100 \
 		--json $(RUN_DIR)/eval_default.json
 	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, snapshots/, selected_policy.json, plots/)"
+
+# The recipe's three seeds (docs/results.md "The recipe"): about 20 minutes per run, two at a time. Resumable.
+recipe: $(STAMP)
+	$(VENV)/bin/kuka_rl experiment config/experiments/recipe.yaml
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
 # with a scripted burn-in (about 15 minutes), the shipped policy (scripted burn-in, 2 seeds x 2,500 episodes, about 40 minutes), the figures in docs/figures/

@@ -62,9 +62,9 @@ def test_launch_removes_stale_temp_files_of_the_run(tmp_path, started):
              run / "checkpoint" / ".replay-000000010-1.safetensors.999999999.abcdefgh.tmp"]
     for path in stale:
         path.write_bytes(b"left by a learner killed while saving")
-    assert cli_main(["launch", CONFIG, "--out", str(run), "--dry-run"]) == 0
+    assert cli_main(["launch", CONFIG, "--out", str(run), "--dry-run", "--resume"]) == 0
     assert all(p.exists() for p in stale)  # a dry run changes nothing
-    assert cli_main(["launch", CONFIG, "--out", str(run)]) == 0
+    assert cli_main(["launch", CONFIG, "--out", str(run), "--resume"]) == 0  # the relaunch after the kill
     assert not any(p.exists() for p in stale)
 
 

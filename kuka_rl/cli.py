@@ -576,8 +576,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--window", type=_positive_int, default=100, help="moving-average window in episodes")
     pl.add_argument("--group", action="store_true",
                     help="one line per parent folder (an experiment's <method>/seed<S>): seed mean, min-max band")
-    pl.add_argument("--figures", default="curves,objects,rewards",
-                    help="comma-separated subset of curves, objects, rewards (default: all)")
+    pl.add_argument("--figures", default="curves,objects,rewards,success",
+                    help="comma-separated subset of curves, objects, rewards, success (training success against "
+                         "episodes and wall-clock) (default: all)")
     pl.add_argument("--prefix", default="", help="prepended to every PNG file name")
     pl.set_defaults(func=cmd_plot)
 

@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 
 NUMERIC = ("episode", "reward", "success", "object_id", "final_rel_x", "final_rel_y", "intrinsic_reward",
            "extrinsic_reward")
+OPTIONAL = ("wall_s",)  # read when present (older runs lack it)
 
 
 def read_progress(run: str | Path) -> dict[str, np.ndarray]:
@@ -40,7 +41,8 @@ def read_progress(run: str | Path) -> dict[str, np.ndarray]:
     missing = [c for c in NUMERIC if c not in rows[0]]
     if missing:
         raise ValueError(f"{str(path)!r} lacks columns {missing}")
-    return {c: np.array([float(r[c]) if r[c] != "" else np.nan for r in rows]) for c in NUMERIC}
+    columns = [*NUMERIC, *(c for c in OPTIONAL if c in rows[0])]
+    return {c: np.array([float(r[c]) if r[c] not in ("", None) else np.nan for r in rows]) for c in columns}
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:
@@ -51,7 +53,7 @@ def moving_average(x: np.ndarray, window: int) -> np.ndarray:
     return (c[n] - c[lo]) / (n - lo)
 
 
-FIGURES = ("curves", "objects", "rewards")
+FIGURES = ("curves", "objects", "rewards", "success")
 
 
 def run_labels(runs: Sequence[str | Path]) -> list[str]:
@@ -112,6 +114,29 @@ def plot_training_curves(groups: dict[str, list[dict[str, np.ndarray]]], out: Pa
     axes[0, 1].set_yscale("log")
     axes[1, 1].set_yscale("log")
     axes[0, 0].legend()
+    fig.tight_layout()
+    path = out / name
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_success(groups: dict[str, list[dict[str, np.ndarray]]], out: Path, window: int,
+                 name: str = "success_curves.png") -> Path:
+    """Training success (``window``-episode mean, band over seeds) against episodes and against training
+    wall-clock (``wall_s``, the seeds' mean at each episode): what a method costs, not only what it learns."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for label, seeds in groups.items():
+        avg = _stack([moving_average(d["success"], window) for d in seeds])
+        _band(axes[0], seeds[0]["episode"][: avg.shape[1]], avg, label)
+        if all("wall_s" in d and not np.isnan(d["wall_s"]).any() for d in seeds):
+            _band(axes[1], _stack([d["wall_s"] for d in seeds]).mean(0)[: avg.shape[1]], avg, label)
+    for ax, xlabel in zip(axes, ("episode", "training wall-clock (s)"), strict=True):
+        ax.set_title(f"training success ({window}-episode mean, with exploration)")
+        ax.set_xlabel(xlabel)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
     fig.tight_layout()
     path = out / name
     fig.savefig(path, dpi=100)
@@ -182,6 +207,8 @@ def plot_runs(runs: Sequence[str | Path], out: str | Path = "plots", window: int
     paths = []
     if "curves" in figures:
         paths.append(plot_training_curves(groups, out, window, f"{prefix}training_curves.png"))
+    if "success" in figures:
+        paths.append(plot_success(groups, out, window, f"{prefix}success_curves.png"))
     for label, seeds in groups.items():
         if "objects" in figures:
             pooled = {c: np.concatenate([d[c] for d in seeds]) for c in NUMERIC}

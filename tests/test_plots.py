@@ -20,7 +20,7 @@ def _fake_run(directory, n=50, seed=0):
             w.writerow({"episode": e, "reward": s, "success": s, "object_id": e % 4, "final_rel_x": rng.normal(0, .01),
                         "final_rel_y": rng.normal(0, .01), "final_rel_z": -0.2, "intrinsic_reward": s,
                         "extrinsic_reward": rng.random() * 3, "critic_loss": "", "actor_loss": "", "exploration": 1.0,
-                        "steps": 7, "env_steps": 7 * e, "updates": 0})
+                        "steps": 7, "env_steps": 7 * e, "updates": 0, "wall_s": 0.5 * e * (seed + 1)})
 
 
 def test_plot_writes_pngs(tmp_path):
@@ -28,7 +28,7 @@ def test_plot_writes_pngs(tmp_path):
     _fake_run(tmp_path / "ddpg_per_ger", seed=1)
     paths = plot_runs([tmp_path / "ddpg", tmp_path / "ddpg_per_ger"], tmp_path / "out", window=10)
     names = sorted(p.name for p in paths)
-    assert names == sorted(["training_curves.png", "ddpg_objects.png", "ddpg_rewards.png",
+    assert names == sorted(["training_curves.png", "success_curves.png", "ddpg_objects.png", "ddpg_rewards.png",
                             "ddpg_per_ger_objects.png", "ddpg_per_ger_rewards.png"])
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -87,3 +87,23 @@ def test_group_labels_keep_same_named_methods_of_two_experiments_apart(tmp_path)
             tmp_path / "ger3d_demo" / "ddpg_per_ger_3d" / "seed0"]
     assert group_labels(runs) == ["results/ddpg_per_ger_3d", "results/ddpg_per_ger_3d", "ger3d_demo/ddpg_per_ger_3d"]
     assert group_labels(runs[:2]) == ["ddpg_per_ger_3d", "ddpg_per_ger_3d"]
+
+
+def test_success_curves_go_against_episodes_and_the_seeds_mean_wall_clock(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from kuka_rl import plots
+
+    for seed in (0, 1):
+        _fake_run(tmp_path / f"seed{seed}", n=20, seed=seed)
+    seen = {}
+    monkeypatch.setattr(plt, "close", lambda fig: seen.setdefault("fig", fig))
+    [path] = plot_runs([tmp_path / "seed0", tmp_path / "seed1"], tmp_path / "out", window=5, group=True,
+                       figures=["success"])
+    assert path.name == "success_curves.png" and path.read_bytes()[:4] == b"\x89PNG"
+    by_episode, by_wall = seen["fig"].axes
+    np.testing.assert_allclose(by_episode.lines[0].get_xdata(), np.arange(1, 21))
+    np.testing.assert_allclose(by_wall.lines[0].get_xdata(), 0.75 * np.arange(1, 21))  # mean of 0.5e and 1.0e
+    runs = [plots.read_progress(tmp_path / f"seed{s}") for s in (0, 1)]
+    want = np.mean([plots.moving_average(r["success"], 5) for r in runs], axis=0)
+    np.testing.assert_allclose(by_wall.lines[0].get_ydata(), want)

@@ -235,13 +235,13 @@ def _run_evaluations(run: Path, trained: int) -> list[dict]:
 
 def cmd_select(args: argparse.Namespace) -> int:
     """The best snapshot of the runs on validation scenes (training objects, training physics) as a policy file."""
-    from kuka_rl.training.selection import select_policy
+    from kuka_rl.training.selection import SELECTED_POLICY, select_policy
 
     for run in args.runs:
         if not Path(run).is_dir():
             raise ValueError(f"{run!r} is not a run directory")
     best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out, last=args.last)
-    out = Path(args.out) if args.out else Path(args.runs[0]) / "selected_policy"
+    out = Path(args.out) if args.out else Path(args.runs[0]) / SELECTED_POLICY
     print(f"selected {best.path} (episode {best.episode}): {best.successes}/{best.episodes} validation "
           f"successes, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
           f"its evaluation: kuka_rl evaluate --checkpoint {out.with_suffix('.json')} --split default")

@@ -245,14 +245,23 @@ def read_eval(run_dir: Path, split: str, trained: int | None, episodes: int) -> 
 def selected_episode(run_dir: Path, trained: int | None, episodes: int) -> int | None:
     """The selected policy's training episode, if ``kuka_rl select`` chose it among a checkpoint of ``trained``
     episodes with ``episodes`` validation episodes each; else None (select again)."""
+    record = _read_selection(run_dir)
     try:
-        record = json.loads((run_dir / SELECTION_FILE).read_text())
         newest = max(int(c["episode"]) for c in record["candidates"])
         chosen = int(record["selected_episode"])
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None
     fresh = newest == trained and record.get("episodes") == episodes and (run_dir / f"{SELECTED_POLICY}.json").is_file()
     return chosen if fresh else None
+
+
+def _read_selection(run_dir: Path) -> dict[str, Any]:
+    """``selection.json`` of a run ({} when missing or unreadable)."""
+    try:
+        record = json.loads((run_dir / SELECTION_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+    return record if isinstance(record, dict) else {}
 
 
 def evaluated_episodes(experiment: Experiment, run_dir: Path, trained: int | None) -> int | None:
@@ -490,9 +499,9 @@ def validation_metrics(run_dir: Path) -> dict[str, Any]:
     """From ``selection.json``: the greedy validation success of every snapshot (a learning curve without
     exploration noise) and the first snapshot episode reaching each threshold (None: never)."""
     try:
-        record = json.loads((run_dir / SELECTION_FILE).read_text())
-        curve = [(int(c["episode"]), int(c["successes"]) / int(c["episodes"])) for c in record["candidates"]]
-    except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
+        curve = [(int(c["episode"]), int(c["successes"]) / int(c["episodes"]))
+                 for c in _read_selection(run_dir)["candidates"]]
+    except (ValueError, KeyError, TypeError, ZeroDivisionError):
         return {}
     metrics: dict[str, Any] = {"validation_curve": curve}
     for threshold in THRESHOLDS:

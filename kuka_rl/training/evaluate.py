@@ -114,7 +114,7 @@ def evaluate_policy(config: Config, act: Callable[[np.ndarray], Any], split: str
     """Any policy on the env features (a kuka_rl agent, a Stable-Baselines3 model in bench/) on the same
     evaluation scenes as ``evaluate``: the exact physics, seeds never used in training. ``physics`` and
     ``seed_offset`` are for policy selection only (kuka_rl.training.selection: its own scenes)."""
-    env = make_env(config, objects=split, physics=physics)  # numbers are always of the exact physics
+    env = make_env(config, objects=split, physics=physics)  # exact unless a selection asks for its own
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
     successes = 0
     run = recorder.rollout if recorder is not None else rollout

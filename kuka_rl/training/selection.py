@@ -43,7 +43,10 @@ def candidates(run: str | Path) -> list[Candidate]:
     run = Path(run)
     found: dict[int, Path] = {}
     for sidecar in sorted((run / SNAPSHOTS).glob("policy-*.json")):
-        found[int(json.loads(sidecar.read_text())["counters"]["episode"])] = sidecar
+        try:
+            found[int(json.loads(sidecar.read_text())["counters"]["episode"])] = sidecar
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise ValueError(f"snapshot {str(sidecar)!r} is unreadable ({error}); move it away to select") from None
     if (run / "checkpoint").is_dir():
         _, _, episode = _load(run / "checkpoint")
         found[int(episode or 0)] = run / "checkpoint"

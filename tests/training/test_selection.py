@@ -74,3 +74,9 @@ def test_select_runs_for_real_and_its_policy_evaluates(run, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["select", str(tmp_path / "nothing")])
     assert exc.value.code == 2 and "not a run directory" in capsys.readouterr().err
+    broken = tmp_path / "broken"
+    (broken / "snapshots").mkdir(parents=True)
+    (broken / "snapshots" / "policy-0000001.json").write_text("{not json")
+    with pytest.raises(SystemExit) as exc:
+        main(["select", str(broken)])
+    assert exc.value.code == 2 and "policy-0000001.json' is unreadable" in capsys.readouterr().err

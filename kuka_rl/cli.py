@@ -167,12 +167,19 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _policy_path(checkpoint: str) -> str:
+    """A --checkpoint argument: 'shipped' names the packaged policy."""
+    from kuka_rl.checkpoint import SHIPPED_POLICY
+
+    return str(SHIPPED_POLICY) if checkpoint == "shipped" else checkpoint
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Greedy evaluation of a checkpoint: success rate, Wilson 95 % interval, per-object success."""
-    from kuka_rl.checkpoint import SHIPPED_POLICY, atomic_write_bytes
+    from kuka_rl.checkpoint import atomic_write_bytes
     from kuka_rl.training import evaluate
 
-    checkpoint = SHIPPED_POLICY if args.checkpoint == "shipped" else args.checkpoint
+    checkpoint = _policy_path(args.checkpoint)
     recorder = _video_recorder(args)  # checked before any episode runs
     result = evaluate(checkpoint, split=args.split, episodes=args.episodes, seed=args.seed, recorder=recorder)
     print(result.report())
@@ -279,7 +286,8 @@ def cmd_burn_in(args: argparse.Namespace) -> int:
             raise ValueError("--scripted needs --config, the method file whose env the transitions are for")
         summary = collect_scripted_burn_in(load_config(args.config), args.transitions, args.out, seed=args.seed)
     else:
-        summary = collect_burn_in(args.checkpoint, args.transitions, args.out, explore=args.explore, seed=args.seed)
+        summary = collect_burn_in(_policy_path(args.checkpoint), args.transitions, args.out, explore=args.explore,
+                                  seed=args.seed, physics=args.physics)
     print(f"burn-in: {summary['transitions']} transitions from {summary['episodes']} episodes "
           f"({summary['successes']} successes) saved to {args.out}")
     return 0
@@ -560,13 +568,16 @@ def build_parser() -> argparse.ArgumentParser:
     xp.set_defaults(func=cmd_export)
 
     bi = sub.add_parser("burn-in", help="collect a trained agent's transitions into a burn-in file")
-    bi.add_argument("--checkpoint", default=None, help="the trained agent whose transitions are collected")
+    bi.add_argument("--checkpoint", default=None,
+                    help="the trained agent whose transitions are collected (a run, a policy .json or 'shipped')")
     bi.add_argument("--scripted", action="store_true",
                     help="collect from the scripted controller instead (needs --config)")
     bi.add_argument("--config", default=None, help="with --scripted: method file the env is built from")
     bi.add_argument("--transitions", type=_positive_int, default=10_000)
     bi.add_argument("--out", required=True, help="output file (.safetensors)")
     bi.add_argument("--explore", action="store_true", help="act with exploration noise")
+    bi.add_argument("--physics", choices=("exact", "fast"), default=None,
+                    help="with --checkpoint: the physics profile to collect in (default: the agent's own)")
     bi.add_argument("--seed", type=int, default=0)
     bi.set_defaults(func=cmd_burn_in)
 

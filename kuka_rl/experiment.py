@@ -7,6 +7,10 @@ Experiment file (``config/experiments/<name>.yaml``)::
     seeds: [0, 1, 2]              # every method runs once per seed
     episodes: 200                 # shared budget: episodes per run
     overrides: {learner_node.batch_size: 32}   # optional: dotted config keys applied to every run
+    method_overrides:             # optional: dotted config keys for one method's runs only (win over overrides)
+      ddpg_per_ger: {learner_node.burn_in_file: runs/burn_in.safetensors}
+    order: seed                   # optional: 'method' (default: every seed of a method, then the next method)
+                                  # or 'seed' (every method's first seed first: a partial study covers all methods)
     parallel: 2                   # optional: runs at once (default os.cpu_count())
     eval_episodes: 50             # optional: noise-free evaluation episodes per split after training (default 0)
     eval_splits: [default, test]  # optional: object sets to evaluate on (default: training objects, held-out)
@@ -56,7 +60,8 @@ from kuka_rl.training.selection import SELECTED_POLICY, SELECTION_FILE
 WINDOW = 100  # episodes: the running-success window and the "final success" span
 THRESHOLDS = (0.5, 0.9)
 KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference",
-        "select_episodes")
+        "select_episodes", "method_overrides", "order")
+ORDERS = ("method", "seed")
 DEFAULT_EVAL_SPLITS = ("default", "test")
 WALLCLOCK = "wallclock.json"
 
@@ -73,6 +78,8 @@ class Experiment:
     eval_splits: list[str] = field(default_factory=lambda: list(DEFAULT_EVAL_SPLITS))
     reference: dict[str, str] = field(default_factory=dict)
     select_episodes: int = 0
+    method_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    order: str = "method"
 
     def workers(self) -> int:
         return self.parallel or os.cpu_count() or 1
@@ -138,19 +145,34 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
         raise ValueError(f"{source}: 'select_episodes' must be an integer >= 0, got {select_episodes!r}")
     if select_episodes and not eval_episodes:
         raise ValueError(f"{source}: 'select_episodes' needs 'eval_episodes' (selection picks what is evaluated)")
+    method_overrides = _parse_method_overrides(data.get("method_overrides") or {}, methods, source)
+    order = data.get("order", "method")
+    if order not in ORDERS:
+        raise ValueError(f"{source}: 'order' must be one of {', '.join(ORDERS)}, got {order!r}")
     experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel,
-                            eval_episodes, list(splits), {k: str(v) for k, v in reference.items()}, select_episodes)
+                            eval_episodes, list(splits), {k: str(v) for k, v in reference.items()}, select_episodes,
+                            method_overrides, order)
     if check_overrides:  # fail now, not in every child process
         for method in experiment.methods:
             try:
-                load_config(method_config_path(method), _child_overrides(experiment, experiment.seeds[0]))
+                load_config(method_config_path(method), _child_overrides(experiment, method, experiment.seeds[0]))
             except ValueError as error:
                 raise ValueError(f"{source}: 'overrides' with method {method!r}: {error}") from None
     return experiment
 
 
-def _child_overrides(experiment: Experiment, seed: int) -> dict[str, Any]:
-    return {**experiment.overrides, "learner_node.seed": seed}
+def _parse_method_overrides(data: Any, methods: list[str], source: str) -> dict[str, dict[str, Any]]:
+    if not isinstance(data, dict) or not all(isinstance(v, dict) and all(isinstance(k, str) for k in v)
+                                             for v in data.values()):
+        raise ValueError(f"{source}: 'method_overrides' must map method names to {{dotted key: value}}, got {data!r}")
+    extra = sorted(str(k) for k in data if k not in methods)
+    if extra:
+        raise ValueError(f"{source}: 'method_overrides' names methods not in 'methods': {', '.join(extra)}")
+    return {str(k): dict(v) for k, v in data.items()}
+
+
+def _child_overrides(experiment: Experiment, method: str, seed: int) -> dict[str, Any]:
+    return {**experiment.overrides, **experiment.method_overrides.get(method, {}), "learner_node.seed": seed}
 
 
 def load_experiment(path: str | Path, *, check_overrides: bool = True) -> Experiment:
@@ -198,32 +220,37 @@ def checkpoint_episodes(run_dir: Path) -> int | None:
         raise ValueError(f"checkpoint in {str(run_dir)!r} is unreadable ({error}); move it away to rerun") from None
 
 
+def _pairs(experiment: Experiment) -> list[tuple[str, int]]:
+    if experiment.order == "seed":
+        return [(method, seed) for seed in experiment.seeds for method in experiment.methods]
+    return [(method, seed) for method in experiment.methods for seed in experiment.seeds]
+
+
 def plan(experiment: Experiment, out: Path) -> list[Run]:
     runs = []
-    for method in experiment.methods:
-        for seed in experiment.seeds:
-            run = Run(method, seed, out / method / f"seed{seed}")
-            try:
-                done = checkpoint_episodes(run.dir)
-            except ValueError as error:
-                run.action, run.note = "error", str(error)
-                runs.append(run)
-                continue
-            if done is None or done == 0:
-                run.action = "fresh"
-            elif done >= experiment.episodes:
-                run.action, run.done = "skip", done
-                if done > experiment.episodes:
-                    run.note = f"holds {done} episodes, more than the budget; the first {experiment.episodes} count"
-            else:
-                run.action, run.done = "resume", done
-            if experiment.select_episodes:  # a new checkpoint or another validation size: select again
-                run.select = run.action != "skip" or selected_episode(run.dir, done, experiment.select_episodes) is None
-            if experiment.eval_episodes:  # training changes the checkpoint: evaluate again; else only what is stale
-                trained = None if run.select else evaluated_episodes(experiment, run.dir, done)
-                run.evals = [s for s in experiment.eval_splits if run.action != "skip" or run.select
-                             or read_eval(run.dir, s, trained, experiment.eval_episodes) is None]
+    for method, seed in _pairs(experiment):
+        run = Run(method, seed, out / method / f"seed{seed}")
+        try:
+            done = checkpoint_episodes(run.dir)
+        except ValueError as error:
+            run.action, run.note = "error", str(error)
             runs.append(run)
+            continue
+        if done is None or done == 0:
+            run.action = "fresh"
+        elif done >= experiment.episodes:
+            run.action, run.done = "skip", done
+            if done > experiment.episodes:
+                run.note = f"holds {done} episodes, more than the budget; the first {experiment.episodes} count"
+        else:
+            run.action, run.done = "resume", done
+        if experiment.select_episodes:  # a new checkpoint or another validation size: select again
+            run.select = run.action != "skip" or selected_episode(run.dir, done, experiment.select_episodes) is None
+        if experiment.eval_episodes:  # training changes the checkpoint: evaluate again; else only what is stale
+            trained = None if run.select else evaluated_episodes(experiment, run.dir, done)
+            run.evals = [s for s in experiment.eval_splits if run.action != "skip" or run.select
+                         or read_eval(run.dir, s, trained, experiment.eval_episodes) is None]
+        runs.append(run)
     return runs
 
 
@@ -289,7 +316,8 @@ def command(experiment: Experiment, run: Run) -> list[str]:
         # `train --resume` uses the run's saved config (--config is required but not applied): pass the episodes to add
         return base + ["--resume", "--episodes", str(experiment.episodes - run.done)]
     cmd = base + ["--episodes", str(experiment.episodes), "--seed", str(run.seed)]
-    for key, value in experiment.overrides.items():
+    overrides = {**experiment.overrides, **experiment.method_overrides.get(run.method, {})}
+    for key, value in overrides.items():
         cmd += ["--set", f"{key}={json.dumps(value)}"]  # JSON is YAML: the CLI's yaml.safe_load reads it back
     return cmd
 
@@ -491,7 +519,8 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
             summary["reference"] = experiment.reference[method]
         methods[method] = {"summary": summary, "runs": per_seed}
     return {"name": experiment.name, "episodes": experiment.episodes, "seeds": experiment.seeds,
-            "overrides": experiment.overrides, "window": WINDOW, "eval_episodes": experiment.eval_episodes,
+            "overrides": experiment.overrides, "method_overrides": experiment.method_overrides,
+            "window": WINDOW, "eval_episodes": experiment.eval_episodes,
             "eval_splits": experiment.eval_splits if experiment.eval_episodes else [], "methods": methods}
 
 

@@ -55,6 +55,10 @@ VALID = {"name": "t", "methods": ["ddpg", "ddqn"], "seeds": [0, 1], "episodes": 
     ({"eval_splits": ["test", "test"]}, "'eval_splits' must be a non-empty list of distinct"),
     ({"reference": {"sac": "0.9"}}, "'reference' names methods not in 'methods': sac"),
     ({"reference": ["ddpg"]}, "'reference' must map method names to text"),
+    ({"method_overrides": {"sac": {"learner_node.batch_size": 8}}}, "'method_overrides' names methods not in"),
+    ({"method_overrides": {"ddpg": 3}}, "'method_overrides' must map method names"),
+    ({"method_overrides": {"ddqn": {"learner_node.batch_size": 0}}}, "'overrides' with method 'ddqn'.*batch_size"),
+    ({"order": "random"}, "'order' must be one of method, seed"),
 ])
 def test_validation_errors_name_the_key(change, match):
     with pytest.raises(ValueError, match=match):
@@ -233,6 +237,18 @@ def test_eval_aggregation_pools_episodes_and_ignores_stale_records(tmp_path):
         markdown_table(aggregate(experiment, tmp_path))
 
 
+def test_method_overrides_reach_only_their_method_and_seed_order_interleaves(tmp_path):
+    experiment = parse_experiment({**VALID, "order": "seed",
+                                   "method_overrides": {"ddpg": {"learner_node.batch_size": 8}}})
+    runs = plan(experiment, tmp_path)
+    assert [r.label for r in runs] == ["ddpg seed 0", "ddqn seed 0", "ddpg seed 1", "ddqn seed 1"]
+    ddpg, ddqn = command(experiment, runs[0]), command(experiment, runs[1])
+    assert "learner_node.batch_size=8" in ddpg and "learner_node.batch_size=4" not in ddpg  # the method's wins
+    assert "learner_node.batch_size=4" in ddqn and "learner_node.batch_size=8" not in ddqn
+    by_method = plan(parse_experiment(VALID), tmp_path)
+    assert [r.label for r in by_method] == ["ddpg seed 0", "ddpg seed 1", "ddqn seed 0", "ddqn seed 1"]
+
+
 def test_study_files_are_valid():
     study = load_experiment("config/experiments/results.yaml")
     assert len(study.methods) == 12 and len(study.seeds) >= 3 and study.eval_episodes > 0
@@ -241,6 +257,12 @@ def test_study_files_are_valid():
     assert shipped.overrides["learner_node.burn_in_file"].endswith(".safetensors") and shipped.eval_episodes >= 100
     demo = load_experiment("config/experiments/ger3d_demo.yaml", check_overrides=False)
     assert demo.methods == ["ddpg_per_ger_3d"] and demo.episodes == study.episodes and demo.seeds == study.seeds
+    report = load_experiment("config/experiments/report10k.yaml", check_overrides=False)  # its burn-in is made first
+    beyond = load_experiment("config/experiments/beyond10k.yaml", check_overrides=False)
+    assert report.methods == study.methods[:6] and beyond.methods == study.methods[6:]
+    assert report.episodes == beyond.episodes == 10_000 and len(report.seeds) == 3 and len(beyond.seeds) == 2
+    assert report.overrides["sim_node.physics"] == beyond.overrides["sim_node.physics"] == "fast"
+    assert report.eval_episodes >= 100 and beyond.eval_episodes >= 100
 
 
 def _processes_naming(text: str) -> list[int]:

@@ -130,20 +130,26 @@ def evaluate_policy(config: Config, act: Callable[[np.ndarray], Any], split: str
 
 
 def collect_burn_in(
-    checkpoint_path: str | Path, transitions: int, out: str | Path, *, explore: bool = False, seed: int = 0
+    checkpoint_path: str | Path, transitions: int, out: str | Path, *, explore: bool = False, seed: int = 0,
+    physics: str | None = None,
 ) -> dict[str, Any]:
     """Runs the saved agent until ``transitions`` transitions are collected and saves them (report §4.4).
 
     Transitions are stored without a HER goal; the trainer gives them priority = reward under PER.
+    ``physics`` collects in another profile than the agent's own (a burn-in for runs trained in ``fast``).
     Returns a summary (transitions, episodes, successes).
     """
     config, agent, _ = _load(checkpoint_path)
+    if physics is not None and physics != config.sim.physics:
+        data = config.to_dict()
+        data["sim_node"]["ros__parameters"]["physics"] = physics
+        config = config_from_dict(data, source=f"{checkpoint_path} with physics {physics!r}")
     goal_dim = len(goal_feature_names(config.sim.height_hack))
 
     def act(obs: np.ndarray) -> np.ndarray:
         return agent.act(agent_obs(config, obs, goal_dim), explore=explore)
 
-    source = {"checkpoint": str(checkpoint_path), "explore": explore}
+    source = {"checkpoint": str(checkpoint_path), "explore": explore, "physics": config.sim.physics}
     return _collect(config, act, agent.reset, transitions, out, seed, source)
 
 

@@ -39,7 +39,12 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
     burn = tmp_path / "burn.safetensors"
     assert main(["burn-in", "--checkpoint", str(run), "--transitions", "10", "--out", str(burn)]) == 0
     arrays, meta = load_burn_in(burn)
-    assert len(arrays["reward"]) == 10 and meta["action_type"] == "continuous"
+    assert len(arrays["reward"]) == 10 and meta["action_type"] == "continuous" and meta["physics"] == "exact"
+    fast = tmp_path / "fast.safetensors"  # the shipped policy's transitions, collected in the fast profile
+    assert main(["burn-in", "--checkpoint", "shipped", "--physics", "fast", "--transitions", "10", "--out",
+                 str(fast)]) == 0
+    _, meta = load_burn_in(fast)
+    assert meta["physics"] == "fast" and meta["checkpoint"].endswith("shipped_policy.json")
 
     assert main(["plot", str(run), "--out", str(tmp_path / "plots")]) == 0
     assert (tmp_path / "plots" / "training_curves.png").stat().st_size > 0

@@ -3,9 +3,11 @@
 An episode loop thread runs ``kuka_rl.training.episode.rollout`` (the trainer's) on a
 ``kuka_rl.ros.remote_arm.RemoteArm`` (reset = ``reset_episode`` + matched answers, step = ``ee_cmd`` +
 matched answers) and puts each finished episode on ``/episodes`` (seq 0, 1, ... per session) once the
-learner listens (at most ``OUTBOX_SIZE`` queued). It acts at random until the first weights arrive,
-then with ``Agent.act(obs, explore=actor_node.explore)``; weights are validated on arrival (size, run-key
-tag, label, stamp, names, shapes, finite values), taken from one learner session at a time
+learner listens, keeping it until ``/episode_acks`` say the learner stored it (kuka_rl.ros.delivery:
+resent after ``resend_after_s`` and after a cut or a learner restart, at most ``max_unacked`` kept); when
+the learner says its budget is done the node stops and exits 0. It acts at random until the first
+weights arrive, then with ``Agent.act(obs, explore=actor_node.explore)``; weights are validated on arrival
+(size, run-key tag, label, stamp, names, shapes, finite values), taken from one learner session at a time
 (``kuka_rl.ros.weights.WeightsFollower``) and loaded between episodes.
 
 It never hangs: an unanswered reset or command times out after ``sim_timeout_s`` (``sim_timeouts``),
@@ -29,26 +31,17 @@ import numpy as np
 import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 
 from kuka_rl.agents import make_agent
 from kuka_rl.config import agent_kwargs
 from kuka_rl.envs.objects import resolve_object_ids
-from kuka_rl.ros import contract, qos
-from kuka_rl.ros.auth import RunKeyError, read_run_key
-from kuka_rl.ros.messages import (
-    WEIGHTS_SIZE_SLACK,
-    MessageRejected,
-    bounded_subscription,
-    check_policy,
-    check_stamp,
-    decode_policy,
-    encode_policy,
-    episode_msg,
-    parse_weights,
-    status_msg,
-)
+from kuka_rl.ros import contract, messages, qos
+from kuka_rl.ros.auth import node_run_key
+from kuka_rl.ros.delivery import Outbox
+from kuka_rl.ros.messages import MessageRejected, bounded_subscription
 from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.ros.remote_arm import ArmResetFailed, ArmStopped, ArmTimeout, RemoteArm
@@ -57,7 +50,7 @@ from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode, rollout
 from kuka_rl.training.learning import layout_from_config
 
-OUTBOX_SIZE = 1000  # finished episodes kept while no learner listens
+SENDS_PER_FLUSH = 20  # episodes (re)sent per flush at most: after a cut the outbox drains at 1,000/s
 FLUSH_PERIOD_S = 0.02
 _ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
 
@@ -81,31 +74,28 @@ class ActorNode(Node):
         self.rng = np.random.default_rng(seed)
         self.session = secrets.token_hex(4)  # a respawned actor starts a new episode stream
         self.rejected: dict[str, int] = {}
-        try:
-            self.run_key = read_run_key(own.run_key_file) if own.run_key_file else None
-        except RunKeyError as error:
-            raise ParameterError(f"parameter 'run_key_file': {error}") from None
+        self.run_key = node_run_key(own.run_key_file)
         self.exit_on_stall, self.exit_code, self.episode_subscribers = own.exit_on_stall, 0, own.episode_subscribers
         self.arm = RemoteArm(self, height_hack=config.sim.height_hack, discrete=config.discrete,
-                             include_object_yaw=config.sim.include_object_yaw,
-                             timeout_s=config.actor.sim_timeout_s, on_reject=self._reject,
-                             future_tolerance_s=config.actor.future_tolerance_s,
+                             include_object_yaw=config.sim.include_object_yaw, timeout_s=config.actor.sim_timeout_s,
+                             on_reject=self._reject, future_tolerance_s=config.actor.future_tolerance_s,
                              object_ids=resolve_object_ids(config.sim.objects))
         self.follower = WeightsFollower(config.actor.weights_session_timeout_s)
-        self.weights_rejected_by_reason: dict[str, int] = {}
-        own_payload = encode_policy(self.agent.policy_state_dict(), 0, lc.agent)
+        own_payload = messages.encode_policy(self.agent.policy_state_dict(), 0, lc.agent)
         self.want_shapes = {k: tuple(v.shape) for k, v in self.agent.policy_state_dict().items()}
         bounded_subscription(self, UInt8MultiArray, contract.POLICY_WEIGHTS, self._on_weights, qos.LATCHED_READER,
-                             len(own_payload) + WEIGHTS_SIZE_SLACK, self._reject_weights)
+                             len(own_payload) + messages.WEIGHTS_SIZE_SLACK, self._reject_error)
+        bounded_subscription(self, UInt8MultiArray, contract.EPISODE_ACKS, self._on_acks, qos.ACKS,
+                             messages.max_acks_bytes(), lambda e: self._reject_error(e, contract.EPISODE_ACKS))
         self.pub_episodes = self.create_publisher(Float32MultiArray, contract.EPISODES, qos.EPISODES)
         self.pub_status = self.create_publisher(DiagnosticArray, contract.ACTOR_STATUS, qos.STATUS)
 
         self.state = "idle"  # idle (no sim yet / between episodes) -> running [-> waiting] -> ... -> finished
-        self.outbox: deque[Episode] = deque(maxlen=OUTBOX_SIZE)
-        self.outbox_lock = threading.Lock()
-        self.next_seq = self.episodes_done = self.episodes_sent = self.episodes_dropped = self.steps = 0
+        self.outbox, self.outbox_lock = Outbox(own.max_unacked, own.resend_after_s), threading.Lock()
+        self.matched = False  # the learner's subscription, at the last flush
+        self.next_seq = self.episodes_dropped = self.steps = 0  # next_seq: also the episodes finished
         self.recent: deque[float] = deque(maxlen=100)
-        self.weights_version = self.weights_rejected = self.sim_timeouts = self.episode_errors = self.on_version = 0
+        self.weights_version = self.sim_timeouts = self.episode_errors = self.on_version = 0
         self.pending_weights: tuple[int, dict] | None = None  # (version, state): loaded between episodes
         self.probe = self.initial_probe = probe_action(self.agent, self.layout.obs_dim)
         self.last_progress: float | None = None  # monotonic time of the last finished episode (or first reset)
@@ -123,9 +113,9 @@ class ActorNode(Node):
 
     def _episode_loop(self) -> None:
         while not self.stop.is_set():
-            if self.max_episodes and self.episodes_done >= self.max_episodes:
+            if (self.max_episodes and self.next_seq >= self.max_episodes) or self.outbox.learner_done:
                 self.state = "finished"
-                self.get_logger().info(f"episode budget reached: {self.episodes_done} episodes")
+                self.get_logger().info(f"stopping after {self.next_seq} episodes")
                 self._load_pending_weights()
                 return
             if self._paced():
@@ -160,16 +150,12 @@ class ActorNode(Node):
         return True
 
     def _on_episode_start(self) -> None:
-        self.state = "running"
-        if self.last_progress is None:  # the arm is reachable: the stall clock starts
-            self.last_progress = time.monotonic()
+        self.state, self.last_progress = "running", self.last_progress or time.monotonic()  # the stall clock
         self.agent.reset()
 
     def _policy(self, obs: np.ndarray) -> Any:
         if self.weights_version == 0:  # no policy from the learner yet: its warm-up, random actions
-            if self.config.discrete:
-                return np.int64(self.rng.integers(self.layout.action_dim))
-            return self.rng.uniform(-1.0, 1.0, self.layout.action_shape).astype(np.float32)
+            return self.layout.random_action(self.rng)
         return self.agent.act(agent_obs(self.config, obs, self.layout.goal_dim), explore=self.config.actor.explore)
 
     def _timeout(self, what: str) -> None:
@@ -182,48 +168,61 @@ class ActorNode(Node):
     def _finish_episode(self, episode: Episode) -> None:
         episode.actor_id, episode.seq, episode.session = self.actor_id, self.next_seq, self.session
         self.next_seq += 1
-        self.episodes_done += 1
         self.on_version += 1
         self.steps += len(episode)
         self.recent.append(float(episode.success))
         self.last_progress = time.monotonic()
-        self.outbox.append(episode)
+        with self.outbox_lock:
+            self.outbox.add(episode)
         self.state = "idle"
-        self._flush()
 
     def _flush(self) -> None:
+        """Sends what is due; a learner matched anew (after a cut) gets every unacknowledged episode again."""
         with self.outbox_lock:
-            if not self.outbox or self.pub_episodes.get_subscription_count() < self.episode_subscribers:
-                return
-            while self.outbox:
-                episode = self.outbox.popleft()
-                self.pub_episodes.publish(episode_msg(episode, self.run_key))
-                self.episodes_sent += 1
-                self.get_logger().info(f"episode sent: seq={episode.seq} steps={len(episode)} "
-                                       f"success={int(episode.success)} sent={self.episodes_sent}")
+            matched = self.pub_episodes.get_subscription_count() >= self.episode_subscribers
+            if matched and not self.matched:
+                self.outbox.rematch()
+            self.matched = matched
+            for episode in self.outbox.due(SENDS_PER_FLUSH) if matched else []:
+                self.pub_episodes.publish(messages.episode_msg(episode, self.run_key))
+                self.outbox.sent(episode)
+                self.get_logger().info(f"episode sent: seq={episode.seq} steps={len(episode)} success="
+                                       f"{int(episode.success)} unacked={len(self.outbox)}")
+
+    def _check_stamp(self, stamp_ns: int, what: str) -> None:
+        messages.check_stamp(stamp_ns, self.get_clock().now().nanoseconds, self.config.actor.future_tolerance_s, what)
+
+    def _on_acks(self, msg: UInt8MultiArray) -> None:
+        try:
+            acks = messages.parse_acks(msg, self.run_key)
+            self._check_stamp(acks.stamp_ns, "acks")
+        except MessageRejected as error:
+            self._reject_error(error, contract.EPISODE_ACKS)
+            return
+        if acks.stream in (f"{self.actor_id}/{self.session}", messages.ALL_STREAMS) and not self.outbox.learner_done:
+            with self.outbox_lock:
+                self.outbox.acknowledge(acks)
+            if self.outbox.learner_done:
+                self.get_logger().info(f"the learner has its episodes: stopping after {self.next_seq} episodes "
+                                       f"({self.outbox.lost.get('learner_done', 0)} unacknowledged ones not needed)")
 
     # ----------------------------------------------------------------------------------- weights
 
     def _on_weights(self, msg: UInt8MultiArray) -> None:
         try:
-            weights = parse_weights(msg, self.run_key)
-            check_stamp(weights.stamp_ns, self.get_clock().now().nanoseconds, self.config.actor.future_tolerance_s,
-                        "weights")
-            verdict = self.follower.check(weights)  # raises for another session, a stale or regressed version
-            if verdict == "duplicate":
-                return  # the latched re-delivery
-            if verdict == "alive":
-                self.follower.take(weights)
-                return
-            state = decode_policy(weights.payload)
-            check_policy(state, self.want_shapes)
+            weights = messages.parse_weights(msg, self.run_key)
+            self._check_stamp(weights.stamp_ns, "weights")
+            verdict, state = self.follower.receive(weights, self.want_shapes)  # refusals raise
         except MessageRejected as error:
-            self._reject_weights(error)
+            self._reject_error(error)
             return
         if verdict == "adopt" and self.follower.session is not None:
             self.get_logger().warning(f"learner session {self.follower.session} silent for "
                                       f"{self.follower.session_timeout_s:g} s: following session {weights.session}")
-        self.follower.take(weights)
+        if verdict != "duplicate":  # (the latched re-delivery)
+            self.follower.take(weights)
+        if state is None:
+            return
         self.pending_weights = (weights.version, state)
         self.get_logger().info(f"weights version {weights.version} received ({len(weights.payload)} bytes) from "
                                f"learner session {weights.session}", throttle_duration_sec=5.0)
@@ -238,12 +237,8 @@ class ActorNode(Node):
         self.weights_version, self.on_version = pending[0], 0
         self.probe = probe_action(self.agent, self.layout.obs_dim)
 
-    # ------------------------------------------------------------------------------------ status
-
-    def _reject_weights(self, error: MessageRejected) -> None:
-        self.weights_rejected += 1
-        self.weights_rejected_by_reason[error.reason] = self.weights_rejected_by_reason.get(error.reason, 0) + 1
-        self._reject(contract.POLICY_WEIGHTS, error.reason, str(error))
+    def _reject_error(self, error: MessageRejected, topic: str = contract.POLICY_WEIGHTS) -> None:
+        self._reject(topic, error.reason, str(error))
 
     def _reject(self, topic: str, reason: str, detail: str = "") -> None:
         key = f"{topic}:{reason}"
@@ -259,40 +254,45 @@ class ActorNode(Node):
         since, limit = self._seconds_since_episode(), self.config.actor.stall_timeout_s
         stalled = bool(limit) and since is not None and since >= limit and self.state != "finished"
         if stalled and self.stalled and self.exit_on_stall:  # a status saying so has gone out: exit now
-            self.get_logger().error(f"exiting with code {contract.EXIT_STALLED} so that the launcher restarts this "
-                                    "sim/actor pair")
             self.exit_code = contract.EXIT_STALLED
+            self.get_logger().error(f"exiting with code {self.exit_code}: the launcher restarts the sim/actor pair")
         elif stalled and not self.stalled:
             self.get_logger().error(f"stalled: no episode finished for {since:.1f} s (stall_timeout_s {limit:g})")
         self.stalled = stalled
 
     def _publish_status(self) -> None:
         self._check_stall()
-        since = self._seconds_since_episode()
+        since, prefix = self._seconds_since_episode(), contract.POLICY_WEIGHTS + ":"
+        weights_rejected = {k[len(prefix):]: n for k, n in self.rejected.items() if k.startswith(prefix)}
         values = {
-            "actor_id": self.actor_id, "session": self.session, "episodes_sent": self.episodes_sent,
+            "actor_id": self.actor_id, "session": self.session, **self.outbox.counts(),
             "next_seq": self.next_seq, "episodes_dropped": self.episodes_dropped, "steps": self.steps,
             "success_rate": float(np.mean(self.recent)) if self.recent else 0.0,
             "weights_version": self.weights_version, "weights_session": self.follower.session or "",
-            "weights_rejected": self.weights_rejected,
-            "weights_rejected_by_reason": dict(self.weights_rejected_by_reason),
+            "weights_rejected": sum(weights_rejected.values()), "weights_rejected_by_reason": weights_rejected,
             "sim_timeouts": self.sim_timeouts, "messages_rejected": dict(self.rejected),
             "probe_action": self.probe, "initial_probe_action": self.initial_probe, "state": self.state,
             "stalled": self.stalled, "seconds_since_episode": "" if since is None else round(since, 1),
         }
-        self.pub_status.publish(status_msg(contract.ACTOR_STATUS_NAME, values, self.get_clock().now().to_msg(),
-                                           hardware_id=self.actor_id))
+        stamp, name = self.get_clock().now().to_msg(), contract.ACTOR_STATUS_NAME
+        self.pub_status.publish(messages.status_msg(name, values, stamp, hardware_id=self.actor_id))
 
     def destroy_node(self) -> None:
         self.stop.set()
         self.arm.close()
         if self.thread.is_alive():
             self.thread.join(timeout=10.0)
+        if rclpy.ok():  # done (not interrupted): the last status, delivered before the node goes
+            self.state = "finished" if self.outbox.learner_done else self.state
+            self._publish_status()
+            self.pub_status.wait_for_all_acked(Duration(seconds=1.0))
+        if len(self.outbox):
+            self.get_logger().warning(f"stopping: {len(self.outbox)} episodes not acknowledged by the learner are lost")
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(ActorNode, "actor_node", args, done=lambda node: node.exit_code != 0,
+    return run_node(ActorNode, "actor_node", args, done=lambda node: bool(node.exit_code or node.outbox.learner_done),
                     exit_code=lambda node: node.exit_code)
 
 

@@ -238,6 +238,10 @@ class ActorNodeParams(Section):
                               "/policy_weights (HMAC-SHA256); '' = no authentication")
     episode_subscribers: int = Field(1, ge=1, le=16, description="send episodes once this many /episodes "
                                      "subscribers are matched (2 with a recorder: `kuka_rl launch --record`)")
+    resend_after_s: float = Field(5.0, gt=0, description="send an episode again when the learner has not "
+                                  "acknowledged it this long (s) after it was sent (/episode_acks)")
+    max_unacked: int = Field(1000, ge=1, description="episodes kept until the learner acknowledges them; beyond "
+                             "it the oldest is dropped and counted lost (outbox_full)")
 
 
 class LearnerNodeParams(Section):
@@ -253,6 +257,8 @@ class LearnerNodeParams(Section):
     max_streams: int = Field(128, ge=1, description="episode streams (actor/session) tracked at once; a new one "
                              "beyond it is refused unless the least recently active one is idle (stream_idle_s)")
     stream_idle_s: float = Field(300.0, gt=0, description="a stream silent this long (s) may make room for a new one")
+    ack_period_s: float = Field(0.5, gt=0, description="period (s) of /episode_acks for the streams that sent "
+                                "episodes since the last ones (every stream's go out every 5 s)")
     run_key_file: str = Field("", description="run key file (mode 0600): accept only tagged /episodes and tag "
                               "/policy_weights (HMAC-SHA256); '' = no authentication")
 

@@ -3,14 +3,16 @@
 ``/episodes`` (kuka_rl.ros.messages) are validated - size first, the run-key tag when there is a key,
 layout, fields, finite and plausible values, known object, duplicate seq, room for a new stream
 (kuka_rl.ros.streams) - and rejects are counted by reason, never toward the budget; accepted ones go to
-``Learner.add_episode``, the trainer's code. A thread pays ``updates_per_step`` gradient steps per
-received transition (``Learner.train``) and publishes ``/policy_weights`` (latched, labelled with this
-process's learner session, version and stamp) every ``weights_every`` updates and once it has paid every
-update owed when actors are paced (``episodes_per_weights``: they wait for it), again every
-``weights_refresh_s``; ``/learner/metrics`` every ``metrics_period_s``. Checkpoints every
-``checkpoint_every`` episodes, on ``~/save``, at the end and on Ctrl-C / SIGTERM; ``resume:=true``
-continues from ``<out>/checkpoint``. Once ``episodes`` are accepted (over resumes too) and their updates
-paid, it writes ``<out>/summary.json`` and exits. Parameters: the learner_node section (kuka_rl.config).
+``Learner.add_episode``, the trainer's code, which first appends them to ``<out>/episodes.log`` (replayed
+on resume: a crash loses nothing accepted); ``/episode_acks`` then tell the actors what is stored
+(kuka_rl.ros.delivery: they resend the rest; duplicates are dropped and acknowledged again). A thread
+pays ``updates_per_step`` gradient steps per received transition (``Learner.train``) and publishes
+``/policy_weights`` (kuka_rl.ros.weights) every ``weights_every`` updates and once it has paid every
+update owed when actors are paced (``episodes_per_weights``); ``/learner/metrics`` every
+``metrics_period_s``. Checkpoints at the start (a crash can always resume), every ``checkpoint_every``
+episodes, on ``~/save``, at the end and on Ctrl-C / SIGTERM; ``resume:=true`` continues from
+``<out>/checkpoint``. Once ``episodes`` are accepted (over resumes too) and their updates paid, it writes
+``<out>/summary.json``, tells every actor (``done`` acks) and exits. Parameters: the learner_node section.
 """
 
 from __future__ import annotations
@@ -24,26 +26,20 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 from std_srvs.srv import Trigger
 
 from kuka_rl.checkpoint import atomic_write_bytes
-from kuka_rl.ros import contract, qos
-from kuka_rl.ros.auth import RunKeyError, read_run_key
-from kuka_rl.ros.messages import (
-    EpisodeLayout,
-    MessageRejected,
-    bounded_subscription,
-    encode_policy,
-    episode_from_msg,
-    max_episode_bytes,
-    status_msg,
-    weights_msg,
-)
+from kuka_rl.ros import contract, messages, qos
+from kuka_rl.ros.auth import node_run_key
+from kuka_rl.ros.delivery import AckSender
+from kuka_rl.ros.messages import MessageRejected
 from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.ros.streams import EpisodeStreams
+from kuka_rl.ros.weights import WeightsPublisher
 from kuka_rl.training.learner import Learner, ResumeError
 
 PROGRESS_PERIOD_S = 10.0  # seconds between progress lines in the log
@@ -57,45 +53,46 @@ class LearnerNode(Node):
         config = self.config
         self.out, resume = Path(own.out), own.resume
         self.weights_every, metrics_period = own.weights_every, own.metrics_period_s
+        self.run_key = node_run_key(own.run_key_file)
         try:
-            self.run_key = read_run_key(own.run_key_file) if own.run_key_file else None
-        except RunKeyError as error:
-            raise ParameterError(f"parameter 'run_key_file': {error}") from None
-        try:
-            self.learner = Learner(config, self.out, resume=resume, log=self.get_logger().info)
+            self.learner = Learner(config, self.out, resume=resume, log=self.get_logger().info, episode_log=True)
         except ResumeError as error:
             raise ParameterError(f"parameter 'resume': {error}") from None
         layout = self.learner.layout
-        self.episode_layout = EpisodeLayout(len(layout.feature_names), 1 if config.discrete else layout.action_dim)
+        action_fields = 1 if config.discrete else layout.action_dim
+        self.episode_layout = messages.EpisodeLayout(len(layout.feature_names), action_fields)
         self.known_objects = frozenset(self.learner.object_ids)
         extra = self.learner.extra
         self.streams = EpisodeStreams(extra.get("actors"), extra.get("stream_ranges"), extra.get("retired_streams"),
-                                      max_streams=own.max_streams, idle_s=own.stream_idle_s)
+                                      max_streams=own.max_streams, idle_s=own.stream_idle_s,
+                                      replayed=self.learner.take_replayed())  # from the episode log
         self.rejected: dict[str, int] = dict(extra.get("rejected", {}))
         self.weights_version = int(extra.get("weights_version", 0)) or (1 if self.learner.updates else 0)
         self.learner.extra_state = self._checkpoint_extra
+        if not resume:
+            self.learner.save()  # so that a respawn with resume:=true always finds a checkpoint
         self.session = secrets.token_hex(8)  # versions count within it; a resumed learner is a new session
-        self.weights_refresh_s = own.weights_refresh_s
-        self.latest_weights: tuple[int, bytes] | None = None
-        self.last_weights_publish = -float("inf")
         self.training_errors = self.consecutive_errors = self.exit_code = self.versioned_updates = 0
-        self.lock, self.publish_lock = threading.Lock(), threading.Lock()
+        self.lock = threading.Lock()
         self.wake, self.stop = threading.Event(), threading.Event()
         self.drained = threading.Event()  # the budget is in and every update it owes is paid
         self.finished, self.budget_in, self.paced = False, False, config.actor.episodes_per_weights > 0
 
-        self.pub_weights = self.create_publisher(UInt8MultiArray, contract.POLICY_WEIGHTS, qos.LATCHED)
+        self.weights = WeightsPublisher(self, self.session, own.weights_refresh_s, self.run_key)
+        self.pub_acks = self.create_publisher(UInt8MultiArray, contract.EPISODE_ACKS, qos.ACKS)
+        self.acks = AckSender(self.session, lambda a: self.pub_acks.publish(messages.acks_msg(a, self.run_key)),
+                              lambda: self.get_clock().now().nanoseconds)
+        self.create_timer(own.ack_period_s, self._send_acks)
         self.pub_metrics = self.create_publisher(DiagnosticArray, contract.LEARNER_METRICS, qos.STATUS)
-        bounded_subscription(self, Float32MultiArray, contract.EPISODES, self._on_episode, qos.EPISODES,
-                             max_episode_bytes(self.episode_layout), self._on_bad_message)
+        messages.bounded_subscription(self, Float32MultiArray, contract.EPISODES, self._on_episode, qos.EPISODES,
+                                      messages.max_episode_bytes(self.episode_layout), self._on_bad_message)
         self.create_service(Trigger, contract.LEARNER_SAVE, self._on_save)
         self.create_timer(float(metrics_period), self._publish_metrics)
-        self.create_timer(min(1.0, self.weights_refresh_s), self._refresh_weights)
         self._rate_mark = (time.monotonic(), self.learner.updates)
         self.updates_per_s = 0.0
         self._progress_mark, self._progress_episodes = time.monotonic(), -1
         if self.weights_version > 0:  # resumed: actors get the policy at once
-            self._publish_weights(self._weights_payload(), self.weights_version)
+            self.weights.publish(self.weights_version, self._weights_payload())
         self.thread = threading.Thread(target=self._train_loop, name="learner-train", daemon=True)
         self.thread.start()
         lc = config.learner
@@ -120,27 +117,43 @@ class LearnerNode(Node):
         if self.budget_in:
             return
         try:
-            episode = episode_from_msg(msg, self.episode_layout, self.known_objects,
-                                       discrete_actions=self.learner.layout.action_dim if self.config.discrete else 0,
-                                       feature_names=self.learner.layout.feature_names, run_key=self.run_key)
+            episode = messages.episode_from_msg(
+                msg, self.episode_layout, self.known_objects, feature_names=self.learner.layout.feature_names,
+                discrete_actions=self.learner.layout.action_dim if self.config.discrete else 0, run_key=self.run_key)
         except MessageRejected as error:
             self._reject(error.reason, error.detail)
             return
         with self.lock:
             refused = self.streams.admit(episode)
             if refused is None:
-                self.streams.accept(episode)
-                self.learner.record_steps(len(episode))
-                self.learner.add_episode(episode)
+                refused = self._store(episode)
+            if refused in (None, "duplicate"):
+                self.acks.note(episode.stream)  # a duplicate is acknowledged again: its ack was lost
         if refused is not None:
-            detail = (f"episode {episode.stream} seq {episode.seq} was already received" if refused == "duplicate"
-                      else f"{self.streams.max_streams} streams are active; a new one needs one idle for "
-                      f"{self.streams.idle_s:g} s")
-            self._reject(refused, detail)
+            if refused != "storage":  # (counted already)
+                self._reject(refused, f"episode {episode.stream} seq {episode.seq} was already received"
+                             if refused == "duplicate" else f"{self.streams.max_streams} streams are active; a new "
+                             f"one needs one idle for {self.streams.idle_s:g} s")
             return
         if self.learner.episode >= self.config.learner.episodes:
             self.budget_in = True  # train on every accepted episode, as the trainer does, then finish
         self.wake.set()
+
+    def _store(self, episode) -> str | None:
+        """Into the episode log and the buffer (then it counts for its stream); "storage" if the disk refused."""
+        try:
+            self.learner.write_ahead(episode)
+        except OSError as error:
+            self._reject("storage", f"cannot append to the episode log: {error}; the actor will resend it")
+            return "storage"
+        self.streams.accept(episode)  # first: a checkpoint the episode triggers holds its stream's count too
+        self.learner.accept(episode)
+        return None
+
+    def _send_acks(self) -> None:
+        with self.lock:
+            ranges = self.streams.ranges()
+        self.acks.tick(ranges)
 
     def _checkpoint_extra(self) -> dict[str, Any]:
         return {"weights_version": self.weights_version, "rejected": dict(self.rejected),
@@ -159,7 +172,7 @@ class LearnerNode(Node):
                     version, payload = self.weights_version, self._weights_payload()
             if payload is not None:
                 try:
-                    self._publish_weights(payload, version)
+                    self.weights.publish(version, payload)
                 except Exception as error:  # the context is going down
                     if rclpy.ok():
                         self.get_logger().error(f"publishing weights failed: {error}")
@@ -190,26 +203,8 @@ class LearnerNode(Node):
         return made
 
     def _weights_payload(self) -> bytes:
-        return encode_policy(self.learner.agent.policy_state_dict(), self.weights_version, self.config.learner.agent)
-
-    def _publish_weights(self, payload: bytes, version: int) -> None:
-        """Publishes (and keeps, for ``_refresh_weights``) one version, stamped now."""
-        with self.publish_lock:
-            self._publish_locked(version, payload)
-
-    def _publish_locked(self, version: int, payload: bytes) -> None:
-        """One publisher at a time (training thread, refresh timer): stamps and versions rise together."""
-        self.latest_weights = (version, payload)
-        self.last_weights_publish = time.monotonic()
-        self.pub_weights.publish(weights_msg(payload, version, self.session, self.get_clock().now().nanoseconds,
-                                             self.run_key))
-
-    def _refresh_weights(self) -> None:
-        """The current version again, newly stamped, when none went out for ``weights_refresh_s``."""
-        with self.publish_lock:
-            if self.latest_weights is not None and (
-                    time.monotonic() - self.last_weights_publish >= self.weights_refresh_s):
-                self._publish_locked(*self.latest_weights)
+        state = self.learner.agent.policy_state_dict()
+        return messages.encode_policy(state, self.weights_version, self.config.learner.agent)
 
     # ------------------------------------------------------------------------- metrics, checkpoints
 
@@ -232,8 +227,9 @@ class LearnerNode(Node):
             self.updates_per_s = (self.learner.updates - u0) / (now - t0)
         self._rate_mark = (now, self.learner.updates)
         metrics = self.metrics()
-        self.pub_metrics.publish(status_msg(contract.LEARNER_STATUS_NAME, metrics, self.get_clock().now().to_msg(),
-                                            hardware_id=self.get_fully_qualified_name()))
+        self.pub_metrics.publish(messages.status_msg(contract.LEARNER_STATUS_NAME, metrics,
+                                                     self.get_clock().now().to_msg(),
+                                                     hardware_id=self.get_fully_qualified_name()))
         self._log_progress(metrics, now)
 
     def _log_progress(self, metrics: dict, now: float) -> None:
@@ -271,10 +267,11 @@ class LearnerNode(Node):
         self.stop.set()
         self.thread.join(timeout=30.0)
         path = self.save()
-        summary = self.metrics()
-        summary["checkpoint"] = str(path)
-        summary["actors"] = self.streams.summary(with_seqs=True)
+        summary = {**self.metrics(), "checkpoint": str(path), "actors": self.streams.summary(with_seqs=True)}
         atomic_write_bytes(self.out / "summary.json", json.dumps(summary, indent=1).encode())
+        with self.lock:
+            self.acks.finish(self.streams.ranges())  # the actors stop: the budget is in
+        self.pub_acks.wait_for_all_acked(Duration(seconds=2.0))  # delivered before this process is gone
         self.get_logger().info(
             f"budget of {self.config.learner.episodes} episodes reached: received {summary['episodes_received']} "
             f"(from {len(self.streams.streams)} actor streams), rejected {summary['episodes_rejected']}, success "

@@ -146,7 +146,10 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     progress.csv, summary.json). Sim k gets the episode seed ``100 * seed + k``: with one seed for all,
     every pair would replay the same episodes. Every process gets ``env`` (``graph_network``); the
     learner and the actors ``-p run_key_file:=...`` when given; each pair is a restart group: an actor
-    that exits stalled (``exit_on_stall``, code ``EXIT_STALLED``) takes its sim down and both respawn;
+    that exits stalled (``exit_on_stall``, code ``EXIT_STALLED``) takes its sim down and both respawn; an
+    actor that exits 0 (its learner has the budget) is not respawned. A learner that dies (killed, or an
+    error other than bad parameters, code 2) is respawned with ``resume:=true``: it continues from its
+    checkpoint and episode log, and the actors resend what it had not acknowledged.
     ``learner_params``: more ``-p name:=value`` for the learner (the launch's scripted burn-in file)."""
     if actors < 1:
         raise ValueError(f"--actors must be >= 1, got {actors}")
@@ -170,13 +173,15 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     key_args = [] if run_key_file is None else ["-p", f"run_key_file:={run_key_file}"]
     actor_args = key_args + (["-p", "exit_on_stall:=true"] if exit_on_stall else []) + (
         ["-p", f"episode_subscribers:={episode_subscribers}"] if episode_subscribers > 1 else [])
-    specs = [ProcessSpec("learner_node", node("learner_node", learner_args + key_args), required=True)]
+    learner_argv = node("learner_node", learner_args + key_args)
+    specs = [ProcessSpec("learner_node", learner_argv, required=True, respawn=True, final_codes=(0, 2),
+                         respawn_argv=[*learner_argv, "-p", "resume:=true"])]
     for k in range(actors):
         ns = ["-r", f"__ns:=/arm{k}", *params]
         sim_args = ["-p", f"seed:={100 * seed + k}"] + ([] if k == 0 else ["-p", "publish_clock:=false"])
         specs.append(ProcessSpec(f"arm{k}/sim_node", node("sim_node", ns + sim_args), respawn=True, group=f"arm{k}"))
         specs.append(ProcessSpec(f"arm{k}/actor_node", node("actor_node", ns + actor_args), respawn=True,
-                                 group=f"arm{k}", restart_group_on=(EXIT_STALLED,)))
+                                 group=f"arm{k}", restart_group_on=(EXIT_STALLED,), final_codes=(0,)))
     for spec in specs:
         spec.env = dict(env) if env is not None else None
     return specs

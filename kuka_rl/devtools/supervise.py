@@ -10,12 +10,15 @@ time, the others waiting in order) and then:
   the child leaves (a child's next stage: experiment's evaluations after its training);
 - respawns a child marked ``respawn`` when it dies, at most ``max_restarts`` times in a row, waiting
   ``respawn_delay`` seconds, doubling up to ``MAX_BACKOFF_S`` (a child that ran ``STABLE_S`` seconds
-  starts a new series); every death and restart is logged as ``[launch] ...``;
+  starts a new series), with ``respawn_argv`` when given (a learner restarts with resume:=true); an exit
+  code in ``final_codes`` is not a death but the end of its work: no respawn (an actor whose learner
+  has its episodes exits 0); every death and restart is logged as ``[launch] ...``;
 - restarts a child's whole ``group`` when the child exits with one of its ``restart_group_on`` codes: the
   other live members get SIGINT (SIGKILL after ``sigint_timeout``) and respawn as after any death (the
   node graph: an actor that reports its sim/actor pair stalled takes its sim with it);
-- ends the launch when a ``required`` child exits (the learner once its episode budget is spent) and
-  returns that child's exit code; also when every child has exited for good and none is waiting;
+- ends the launch when a ``required`` child exits for good (the learner once its episode budget is spent;
+  a required child with ``respawn`` is respawned unless its code is in ``final_codes``) and returns that
+  child's exit code; also when every child has exited for good and none is waiting;
 - on Ctrl-C (SIGINT) or SIGTERM: SIGINT to every child, ``sigint_timeout`` to exit (the nodes' shutdown
   idiom), then SIGTERM, ``sigterm_timeout``, then SIGKILL. A second Ctrl-C escalates at once. Returns 130
   (128 + the signal: 143 for SIGTERM).
@@ -64,6 +67,8 @@ class ProcessSpec:
     #: must be subscribed before anyone publishes), or after ``ready_timeout_s`` / its exit, whichever first
     ready_line: str = ""
     ready_timeout_s: float = 60.0
+    respawn_argv: list[str] | None = None  # the argv of a respawn (default: argv)
+    final_codes: tuple[int, ...] = ()  # exit codes that end this child's work: never respawned
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,6 +107,7 @@ class _Child:
     proc: subprocess.Popen | None = None
     started_at: float = 0.0
     restarts: int = 0  # consecutive restarts in the current series
+    starts: int = 0  # times it was started (a respawn is start 2, 3, ...)
     next_start: float | None = None  # pending respawn time
     kill_at: float | None = None  # asked to stop for its group's restart: SIGKILL if still alive then
     reader: threading.Thread | None = None
@@ -217,17 +223,17 @@ class Launcher:
                          f"{child.spec.ready_timeout_s:g} s: starting the others anyway")
                 return
 
-    def _popen(self, spec: ProcessSpec, env: dict[str, str]) -> subprocess.Popen:
+    def _popen(self, spec: ProcessSpec, env: dict[str, str], argv: list[str]) -> subprocess.Popen:
         options = dict(stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT, env=env, cwd=spec.cwd,
                        start_new_session=True, preexec_fn=self._preexec)
         if spec.log_file is None:
-            return subprocess.Popen(spec.argv, stdout=subprocess.PIPE, **options)
+            return subprocess.Popen(argv, stdout=subprocess.PIPE, **options)
         path = Path(spec.log_file)
         path.parent.mkdir(parents=True, exist_ok=True)
         with path.open("a") as log:  # the child keeps its own copy of the descriptor
-            log.write(f"\n$ {' '.join(spec.argv)}\n")
+            log.write(f"\n$ {' '.join(argv)}\n")
             log.flush()
-            return subprocess.Popen(spec.argv, stdout=log, **options)
+            return subprocess.Popen(argv, stdout=log, **options)
 
     def _start(self, child: _Child) -> None:
         spec = child.spec
@@ -235,7 +241,9 @@ class Launcher:
         env.setdefault("PYTHONUNBUFFERED", "1")  # children's lines arrive as they are written
         env.update(spec.env or {})
         try:
-            proc = self._popen(spec, env)
+            respawned = child.starts > 0 and spec.respawn_argv is not None
+            child.starts += 1
+            proc = self._popen(spec, env, spec.respawn_argv if respawned else spec.argv)
         except OSError as error:
             self.log(f"{spec.name}: cannot start {spec.argv[0]!r}: {error}")
             child.proc, child.done = None, True
@@ -276,19 +284,21 @@ class Launcher:
         if stopping:
             child.done = True
             return None
-        if spec.required:
+        final = not spec.respawn or code in spec.final_codes
+        if spec.required and final:
             child.done = True
             self.log(f"{spec.name} is required: stopping everything")
             return code if code >= 0 else 128 - code
-        if not spec.respawn:
+        if final:
             child.done = True
             return None
         if now - child.started_at >= self.stable_s:
             child.restarts = 0
         if child.restarts >= spec.max_restarts:
             child.done = True
-            self.log(f"{spec.name}: not respawning, it died {child.restarts + 1} times in a row")
-            return None
+            self.log(f"{spec.name}: not respawning, it died {child.restarts + 1} times in a row"
+                     + (": stopping everything" if spec.required else ""))
+            return (code if code >= 0 else 128 - code) if spec.required else None
         delay = min(spec.respawn_delay * 2 ** child.restarts, self.max_backoff)
         child.restarts += 1
         child.next_start = now + delay

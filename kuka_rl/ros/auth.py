@@ -69,3 +69,13 @@ def tag(key: bytes, domain: bytes, parts: Iterable[bytes]) -> str:
 
 def verify(key: bytes, domain: bytes, parts: Iterable[bytes], tag_hex: str) -> bool:
     return hmac.compare_digest(tag(key, domain, parts), tag_hex)
+
+
+def node_run_key(path: str) -> bytes | None:
+    """A node's ``run_key_file`` parameter: the key, None for '' (no authentication), or a ``ParameterError``."""
+    from kuka_rl.ros.params import ParameterError
+
+    try:
+        return read_run_key(path) if path else None
+    except RunKeyError as error:
+        raise ParameterError(f"parameter 'run_key_file': {error}") from None

@@ -50,6 +50,7 @@ ACTOR_STATUS = "actor_status"
 CLOCK = "/clock"
 EPISODES = "/episodes"
 POLICY_WEIGHTS = "/policy_weights"
+EPISODE_ACKS = "/episode_acks"
 LEARNER_METRICS = "/learner/metrics"
 LEARNER_SAVE = "~/save"  # /learner_node/save for the default node name
 
@@ -86,7 +87,8 @@ LEARNER_METRICS_KEYS = (
 )
 #: Keys of ``actor_status``.
 ACTOR_STATUS_KEYS = (
-    "actor_id", "session", "episodes_sent", "next_seq", "episodes_dropped", "steps", "success_rate", "weights_version",
+    "actor_id", "session", "episodes_sent", "episodes_resent", "episodes_acked", "episodes_unacked",
+    "episodes_lost", "next_seq", "episodes_dropped", "steps", "success_rate", "weights_version",
     "weights_session", "weights_rejected", "weights_rejected_by_reason", "sim_timeouts", "messages_rejected",
     "probe_action", "initial_probe_action", "state", "stalled", "seconds_since_episode",
 )
@@ -133,6 +135,10 @@ CONTRACT: tuple[Endpoint, ...] = (
              "latched", "every weights_every updates", "safetensors bytes of Agent.policy_state_dict(); "
              "layout.dim[0].label = 'version=N session=<hex> stamp=<ns>'; with a run key a second dim "
              "'hmac-sha256=<hex>'"),
+    Endpoint(EPISODE_ACKS, "std_msgs/msg/UInt8MultiArray", "topic", ("learner_node",), ("actor_node",), "acks",
+             "per stream every ack_period_s after new episodes, all every 5 s, done at the end",
+             "the seqs stored per actor stream as [start, end) int64 pairs; label 'acks learner=<hex> "
+             "stream=<actor/session>|* done=<0|1> stamp=<ns>'; with a run key a second dim 'hmac-sha256=<hex>'"),
     Endpoint(LEARNER_METRICS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("learner_node",), ("tools",),
              "status", "metrics_period_s", "one DiagnosticStatus 'learner': " + ", ".join(LEARNER_METRICS_KEYS)),
     Endpoint(LEARNER_SAVE, "std_srvs/srv/Trigger", "service", ("learner_node",), ("user",), "",

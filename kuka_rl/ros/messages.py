@@ -21,6 +21,14 @@ labelled ``hmac-sha256=<64 hex>`` (size 0), the HMAC of the other dims and the d
 checks it (``check_tag``) before it reads anything else of the message. Standard message types
 stay standard: nothing else changes.
 
+Acknowledgement message (``/episode_acks``, std_msgs/UInt8MultiArray), one per actor stream::
+
+    layout.dim[0]: label "acks learner=<hex> stream=<actor/session> done=<0|1> stamp=<ns>", size 16 R
+    data: R ranges [start, end) of the seqs the learner has stored, int64 little-endian pairs
+
+``stream=*`` (no ranges) with ``done=1`` tells every actor that the learner's budget is done. With a run
+key it carries the tag too: a forged ack could make an actor drop episodes the learner never stored.
+
 Hostile input: subscribers check the serialized size first (``bounded_subscription``), and every
 sender-controlled string that reaches a log is cut short (``clip``).
 """
@@ -52,10 +60,16 @@ _ID_RE = re.compile(r"^[A-Za-z0-9_./-]{1,64}$")
 _TRANSITIONS_RE = re.compile(r"^transitions actor=(\S{1,64}) session=([0-9a-f]{1,32}) seq=(\d{1,12})$")
 _FIELDS_RE = re.compile(r"^fields obs=(\d{1,4}) action=(\d{1,3})$")
 _WEIGHTS_RE = re.compile(r"^version=(\d{1,12}) session=([0-9a-f]{1,32}) stamp=(\d{1,20})$")
+_ACKS_RE = re.compile(r"^acks learner=([0-9a-f]{1,32}) stream=(\*|[A-Za-z0-9_./-]{1,64}/[0-9a-f]{1,32}) "
+                      r"done=([01]) stamp=(\d{1,20})$")
 TAG_PREFIX = "hmac-sha256="
 _TAG_RE = re.compile(r"^hmac-sha256=([0-9a-f]{64})$")
 EPISODES_TAG_DOMAIN = b"kuka_rl /episodes v1"
 WEIGHTS_TAG_DOMAIN = b"kuka_rl /policy_weights v1"
+ACKS_TAG_DOMAIN = b"kuka_rl /episode_acks v1"
+#: Ranges one ack message may carry (the learner keeps at most this many per stream: kuka_rl.ros.streams).
+MAX_ACK_RANGES = 64
+ALL_STREAMS = "*"
 #: Characters of a sender-controlled string that reach a log line.
 LOG_TEXT_CHARS = 120
 #: Slack on a weights message's size over the receiver's own policy payload (header, labels, tag).
@@ -535,3 +549,50 @@ def decode_policy(payload: bytes) -> dict[str, Any]:
         return load_torch_bytes(payload)
     except (SafetensorError, ValueError, RuntimeError, UnicodeDecodeError) as error:
         raise MessageRejected("safetensors", f"weights are not valid safetensors: {error}") from None
+
+
+# ------------------------------------------------------------------------------------------ acks
+
+
+@dataclass(frozen=True)
+class Acks:
+    """One ``/episode_acks`` message: the seqs of ``stream`` that learner session ``learner`` has stored
+    (``ranges``: sorted disjoint [start, end)); ``done``: its episode budget is in."""
+
+    learner: str
+    stream: str
+    done: bool
+    stamp_ns: int
+    ranges: tuple[tuple[int, int], ...]
+
+
+def max_acks_bytes() -> int:
+    return MAX_ACK_RANGES * 16 + 1024
+
+
+def acks_msg(acks: Acks, run_key: bytes | None = None) -> UInt8MultiArray:
+    msg = UInt8MultiArray()
+    data = np.asarray(acks.ranges, dtype="<i8").reshape(-1).tobytes()
+    label = f"acks learner={acks.learner} stream={acks.stream} done={int(acks.done)} stamp={int(acks.stamp_ns)}"
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(data), stride=len(data))]
+    msg.data = data
+    return msg if run_key is None else sign(msg, run_key, ACKS_TAG_DOMAIN)
+
+
+def parse_acks(msg: UInt8MultiArray, run_key: bytes | None = None) -> Acks:
+    """The tag first, then the label and the ranges (sorted, disjoint, non-negative, at most MAX_ACK_RANGES)."""
+    check_tag(msg, run_key, ACKS_TAG_DOMAIN)
+    dims = list(msg.layout.dim)
+    m = _ACKS_RE.match(dims[0].label) if len(dims) == 1 else None
+    if m is None:
+        raise MessageRejected("layout", "acks need one dim labelled 'acks learner=<hex> stream=<actor/session> "
+                              "done=<0|1> stamp=<ns>'")
+    data = msg.data.tobytes() if isinstance(msg.data, array.array) else bytes(msg.data)
+    if len(data) != dims[0].size or len(data) % 16 or len(data) > MAX_ACK_RANGES * 16:
+        raise MessageRejected("length", f"{len(data)} bytes: at most {MAX_ACK_RANGES} pairs of int64 (layout says "
+                              f"{dims[0].size})")
+    flat = np.frombuffer(data, dtype="<i8")
+    ranges = tuple((int(a), int(b)) for a, b in flat.reshape(-1, 2))
+    if any(a < 0 or b <= a for a, b in ranges) or any(ranges[i][1] > ranges[i + 1][0] for i in range(len(ranges) - 1)):
+        raise MessageRejected("ranges", "ack ranges must be sorted, disjoint, non-negative [start, end) pairs")
+    return Acks(m.group(1), m.group(2), m.group(3) == "1", int(m.group(4)), ranges)

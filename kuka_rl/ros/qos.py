@@ -7,6 +7,8 @@
   ``LATCHED_READER`` (keep last 4) is the actor's side: with several publishers on the topic (the
   learner's refresh and anyone else) a depth of 1 would let one message overwrite another before the
   actor's callback sees it, so a forged message could hide the real one or go uncounted.
+- ``acks``: reliable, volatile, keep last 200: one message per actor stream; lost ones are repeated (every
+  stream's acks go out again every few seconds), so volatile is enough.
 - ``clock``: reliable, keep last 1 (matches best-effort /clock subscribers too).
 - ``status``: reliable, volatile, keep last 10.
 """
@@ -26,11 +28,13 @@ COMMAND = _profile(10)
 EPISODES = _profile(1000)
 LATCHED = _profile(1, DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED_READER = _profile(4, DurabilityPolicy.TRANSIENT_LOCAL)
+ACKS = _profile(200)
 CLOCK = _profile(1)
 STATUS = _profile(10)
 
 PROFILES: dict[str, QoSProfile] = {
-    "state": STATE, "command": COMMAND, "episodes": EPISODES, "latched": LATCHED, "clock": CLOCK, "status": STATUS,
+    "state": STATE, "command": COMMAND, "episodes": EPISODES, "latched": LATCHED, "acks": ACKS, "clock": CLOCK,
+    "status": STATUS,
 }
 
 

@@ -72,7 +72,7 @@ class EpisodeStreams:
 
     def __init__(self, saved: dict[str, Any] | None = None, ranges: dict[str, list[list[int]]] | None = None,
                  retired: dict[str, int] | None = None, max_streams: int = 128, idle_s: float = 300.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, replayed: list[Episode] | None = None) -> None:
         self.max_streams, self.idle_s, self.clock = max_streams, idle_s, clock
         self.streams: dict[str, dict[str, Any]] = {}
         self.retired = {"streams": 0, "received": 0, "missing": 0, **(retired or {})}
@@ -82,6 +82,8 @@ class EpisodeStreams:
             seqs = SeqRanges(saved_ranges if saved_ranges is not None else [[q, q + 1] for q in s.get("seqs", [])])
             self.streams[key] = {"received": s["received"], "next_seq": s["next_seq"], "missing": s["missing"],
                                  "seqs": seqs, "active": now}
+        for episode in replayed or []:  # accepted after the saved state (``replayed`` by the episode log)
+            self.accept(episode)
 
     def admit(self, episode: Episode) -> str | None:
         """None if the episode may be accepted, else the reject reason (``duplicate``, ``too_many_streams``);

@@ -21,6 +21,8 @@ Run directory (``out``)::
     tb/             TensorBoard scalars (``learner_node.tensorboard``)
     ger.json        the GER fit, readable without loading the checkpoint
     checkpoint/     the latest checkpoint (kuka_rl.checkpoint)
+    episodes.log    with ``episode_log`` (learner_node): the episodes accepted since that checkpoint
+                    (kuka_rl.training.episode_log), replayed on resume
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ from kuka_rl.config import Config, config_from_dict
 from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode
+from kuka_rl.training.episode_log import EpisodeLog
 from kuka_rl.training.learning import (
     agent_hyperparams,
     base_gamma,
@@ -85,6 +88,7 @@ every session of a resumed run (curves against wall-clock)."""
 
 RUNNING_WINDOW = 100
 SNAPSHOTS = "snapshots"  # <out>/snapshots/policy-<episode>.json: learner_node.snapshot_every
+EPISODE_LOG = "episodes.log"
 
 
 class ResumeError(ValueError):
@@ -101,10 +105,13 @@ def checkpoint_config(out: str | Path) -> Config:
 
 
 class Learner:
-    """Builds everything ``config`` describes in ``out``; ``resume`` continues from ``out/checkpoint``."""
+    """Builds everything ``config`` describes in ``out``; ``resume`` continues from ``out/checkpoint``.
+
+    ``episode_log`` (learner_node, whose episodes cannot be played again): every added episode is first
+    appended to ``out/episodes.log``; a resume replays the ones after the checkpoint (``replayed``)."""
 
     def __init__(self, config: Config, out: str | Path, *, resume: bool = False,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None, episode_log: bool = False) -> None:
         self.config = config
         self.out = Path(out)
         self.log = log or (lambda text: print(text, file=sys.stderr))
@@ -136,6 +143,9 @@ class Learner:
         self.extra: dict[str, Any] = {}  # the shell's own checkpointed state, as restored (learner_node: streams)
         #: called at each save for the shell's current state (only then: not on every episode)
         self.extra_state: Callable[[], dict[str, Any]] | None = None
+        self.episode_log = EpisodeLog(self.out / EPISODE_LOG) if episode_log else None
+        self.replayed: list[Episode] = []  # episodes the resume took from the episode log (the shell's streams)
+        self._replaying = False
 
         if resume:
             self.restore()
@@ -154,6 +164,10 @@ class Learner:
             from torch.utils.tensorboard import SummaryWriter
 
             self.writer = SummaryWriter(str(self.out / "tb"), purge_step=self.episode + 1 if resume else None)
+        if self.episode_log is not None and resume:
+            self._replay_log()
+        elif self.episode_log is not None:
+            self.episode_log.clear()
 
     # ------------------------------------------------------------------------------------ acting
 
@@ -164,9 +178,7 @@ class Learner:
         return self.agent.act(agent_obs(self.config, obs, self.layout.goal_dim), explore=self.config.actor.explore)
 
     def random_action(self) -> Any:
-        if self.config.discrete:
-            return np.int64(self.rng.integers(self.layout.action_dim))
-        return self.rng.uniform(-1.0, 1.0, self.layout.action_shape).astype(np.float32)
+        return self.layout.random_action(self.rng)
 
     # ---------------------------------------------------------------------------------- training
 
@@ -200,6 +212,17 @@ class Learner:
 
     # ---------------------------------------------------------------------------------- episodes
 
+    def write_ahead(self, episode: Episode) -> None:
+        """An episode played elsewhere (learner_node), into the episode log before anything else sees it
+        (an ``OSError`` here leaves everything unchanged); then ``accept`` it."""
+        if self.episode_log is not None:
+            self.episode_log.append(episode, self.episode + 1)
+
+    def accept(self, episode: Episode) -> dict[str, Any]:
+        """A remote episode: its env steps, then ``add_episode``. Returns its progress row."""
+        self.record_steps(len(episode))
+        return self.add_episode(episode)
+
     def add_episode(self, episode: Episode) -> dict[str, Any]:
         """Stores one finished episode; returns (and logs) its progress row."""
         lc = self.config.learner
@@ -222,7 +245,7 @@ class Learner:
             "env_steps": self.env_steps, "updates": self.updates, "wall_s": round(self.wall_s(), 3),
         }
         self._log_row(row)
-        if self.episode % lc.checkpoint_every == 0:
+        if self.episode % lc.checkpoint_every == 0 and not self._replaying:  # (the shell's state is not restored yet)
             self.save()
         if lc.snapshot_every and self.episode % lc.snapshot_every == 0:
             self.snapshot()
@@ -282,7 +305,13 @@ class Learner:
     # ---------------------------------------------------------------------------- checkpointing
 
     def save(self) -> Path:
-        """Checkpoint (atomic), and the GER parameters as ger.json."""
+        """Checkpoint (atomic), and the GER parameters as ger.json; then the episode log, all in it, is emptied."""
+        path = self._save_checkpoint()
+        if self.episode_log is not None:
+            self.episode_log.clear()
+        return path
+
+    def _save_checkpoint(self) -> Path:
         lc = self.config.learner
         if self.ger is not None:
             atomic_write_bytes(self.out / "ger.json", json.dumps(self.ger.state_dict(), indent=1).encode())
@@ -321,6 +350,28 @@ class Learner:
             extra.pop(key, None)
         self.extra = extra
 
+    def take_replayed(self) -> list[Episode]:
+        """The episodes the resume replayed from the episode log (once): the shell counts them for their streams."""
+        replayed, self.replayed = self.replayed, []
+        return replayed
+
+    def _replay_log(self) -> None:
+        """The episodes accepted after the checkpoint, from the episode log, added again in their order."""
+        records = [(index, ep) for index, ep in self.episode_log.records() if index > self.episode]
+        if self.episode_log.torn_bytes:
+            self.log(f"episode log: cut off a torn last record ({self.episode_log.torn_bytes} bytes, never "
+                     "acknowledged)")
+        if not records:
+            return
+        self._replaying = True
+        for _, episode in records:
+            self.record_steps(len(episode))
+            self.add_episode(episode)
+            self.replayed.append(episode)
+        self._replaying = False
+        self.log(f"episode log: replayed {len(records)} episodes accepted after the checkpoint (now at episode "
+                 f"{self.episode})")
+
     def _load_fitting_checkpoint(self) -> tuple[Checkpoint, Any]:
         path = self.out / "checkpoint"
         try:
@@ -344,6 +395,8 @@ class Learner:
         }
 
     def close(self) -> None:
+        if self.episode_log is not None:
+            self.episode_log.close()
         if self.writer is not None:
             self.writer.close()
             self.writer = None

@@ -42,6 +42,12 @@ class Layout:
     action_shape: tuple[int, ...]
     action_dtype: type
 
+    def random_action(self, rng: np.random.Generator) -> Any:
+        """Uniform random: a discrete index, or a continuous action in [-1, 1] (warm-up, before any weights)."""
+        if not self.action_shape:
+            return np.int64(rng.integers(self.action_dim))
+        return rng.uniform(-1.0, 1.0, self.action_shape).astype(np.float32)
+
 
 def goal_columns_for(feature_names: tuple[str, ...], height_hack: bool) -> list[int]:
     """Feature columns of the achieved goal / relative position: (dx, dy), or (dx, dy, dz) without the hack."""

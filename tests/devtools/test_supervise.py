@@ -138,3 +138,32 @@ def test_children_after_a_ready_line_start_once_it_is_printed(tmp_path):
                          required=True)
     assert Launcher([first, second], out=io.StringIO()).run(install_signal_handlers=False) == 0
     assert marks.read_text().split() == ["first", "second"]
+
+
+def test_a_required_child_that_crashes_is_respawned_with_its_respawn_argv_and_a_final_code_ends_it(tmp_path):
+    """The learner's shape: killed -> restarted with respawn_argv (resume:=true); exit 0 -> the launch ends.
+    And a respawning child whose exit code is final (an actor told to stop) is not started again."""
+    marks = tmp_path / "marks.txt"
+    # first start: record argv and die by SIGKILL; the respawn (argv ends with 'resumed'): record and exit 0
+    script = ("import os, signal, sys, time; open(sys.argv[1], 'a').write(' '.join(sys.argv[2:]) + '\\n'); "
+              "sys.exit(0) if sys.argv[-1] == 'resumed' else os.kill(os.getpid(), signal.SIGKILL)")
+    learner = ProcessSpec("learner", [sys.executable, "-c", script, str(marks), "fresh"], required=True,
+                          respawn=True, respawn_delay=0.05, final_codes=(0, 2),
+                          respawn_argv=[sys.executable, "-c", script, str(marks), "fresh", "resumed"])
+    stopper = ProcessSpec("actor", [sys.executable, "-c", f"open({str(marks)!r}, 'a').write('actor\\n')"],
+                          respawn=True, respawn_delay=0.05, final_codes=(0,))
+    sleeper = ProcessSpec("sim", [*PROC, "--sleep", "30"], respawn=True)
+    out = io.StringIO()
+    assert Launcher([stopper, sleeper, learner], out=out, sigint_timeout=2.0).run() == 0
+    lines = marks.read_text().splitlines()
+    assert lines.count("actor") == 1  # exit 0 was final: never respawned
+    assert [line for line in lines if line != "actor"] == ["fresh", "fresh resumed"]
+    assert "learner (pid" in out.getvalue() and "killed by SIGKILL" in out.getvalue()
+
+
+def test_a_required_child_that_keeps_dying_ends_the_launch_with_its_code():
+    spec = ProcessSpec("learner", [sys.executable, "-c", "import sys; sys.exit(1)"], required=True, respawn=True,
+                       respawn_delay=0.01, max_restarts=2, final_codes=(0, 2))
+    out = io.StringIO()
+    assert Launcher([spec], out=out).run() == 1
+    assert "not respawning, it died 3 times in a row: stopping everything" in out.getvalue()

@@ -69,11 +69,12 @@ def _param_text(value: Any) -> str:
 class NodeProcess:
     """One node as a child process; output goes to a log file (no pipe to fill up)."""
 
-    def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str], log_dir: Path, name: str) -> None:
+    def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str], log_dir: Path, name: str,
+                 prefix: Sequence[str] = ()) -> None:
         self.name = name
         self.log_path = log_dir / f"{name}.log"
         self._log = self.log_path.open("wb")
-        self.proc = subprocess.Popen([sys.executable, "-m", module, *args], env=dict(env), cwd=str(REPO),
+        self.proc = subprocess.Popen([*prefix, sys.executable, "-m", module, *args], env=dict(env), cwd=str(REPO),
                                      stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
 
     def log(self) -> str:
@@ -137,8 +138,10 @@ class Graph:
         self.processes: list[NodeProcess] = []
 
     def start(self, module: str, *, namespace: str = "", params: Mapping[str, Any] | None = None,
-              params_file: str | Path | None = None, name: str | None = None) -> NodeProcess:
-        """``module`` e.g. "sim_node.sim_node"; params become ``-p name:=value``."""
+              params_file: str | Path | None = None, name: str | None = None,
+              prefix: Sequence[str] = ()) -> NodeProcess:
+        """``module`` e.g. "sim_node.sim_node"; params become ``-p name:=value``; ``prefix`` runs it through a
+        command that then execs it, keeping its pid (``ip netns exec <ns>``: the node in a network namespace)."""
         args = ["--ros-args"]
         if namespace:
             args += ["-r", f"__ns:={namespace}"]
@@ -147,7 +150,7 @@ class Graph:
         for key, value in (params or {}).items():
             args += ["-p", _param_arg(key, value)]
         label = name or (module.split(".")[-1] + namespace.replace("/", "_"))
-        process = NodeProcess(module, args, self.env, self.dir, f"{label}-{len(self.processes)}")
+        process = NodeProcess(module, args, self.env, self.dir, f"{label}-{len(self.processes)}", prefix)
         self.processes.append(process)
         return process
 

@@ -184,7 +184,7 @@ def test_a_stopped_learner_checkpoints_what_it_accepted(tmp_path, stop_signal):
 
 def test_paced_actors_wait_for_each_new_policy_and_the_learner_sends_one_when_caught_up(tmp_path):
     """episodes_per_weights 1 with weights_every far beyond the run: only the learner's caught-up versions
-    let the actor go on, so finishing the budget shows both halves."""
+    let the actor go on, so finishing the budget shows both halves; then the learner's done acks stop it."""
     config = write_config(tmp_path, episodes=6, hidden=(16, 16), updates_per_step=2.0)
     data = yaml.safe_load(config.read_text())
     data["actor_node"]["ros__parameters"]["episodes_per_weights"] = 1
@@ -194,13 +194,18 @@ def test_paced_actors_wait_for_each_new_policy_and_the_learner_sends_one_when_ca
         learner = g.start("learner_node.learner_node", params_file=config,
                           params={"config": str(config), "out": str(out), "weights_every": 100_000})
         g.start("sim_node.sim_node", namespace="/arm0", params_file=config, params={"config": str(config)})
-        g.start("actor_node.actor_node", namespace="/arm0", params_file=config,
-                params={"config": str(config), "status_period_s": 0.05})
+        actor = g.start("actor_node.actor_node", namespace="/arm0", params_file=config,
+                        params={"config": str(config), "status_period_s": 0.05})
         with g.client() as c:
             status = c.collect(DiagnosticArray, "/arm0/actor_status", qos.STATUS)
             assert c.spin_until(lambda: not learner.alive(), 120), learner.log()[-3000:]
         assert learner.wait(timeout=5) == 0
+        assert actor.wait(timeout=30) == 0, actor.log()[-2000:]  # told by the learner's done acks
+        assert "the learner has its episodes: stopping" in actor.log()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes_received"] == 6 and summary["episodes_rejected"] == 0
     assert summary["weights_version"] >= 3  # no version from weights_every: each one came when it caught up
-    assert "waiting" in {v["state"] for v in _values(status)}  # and the actor did wait for them
+    loaded = [(int(v["next_seq"]), int(v["weights_version"])) for v in _values(status) if v["weights_version"] != "0"]
+    assert loaded and loaded[-1][1] >= 3  # the actor followed the caught-up versions
+    lead = loaded[0][0] - loaded[0][1]  # episodes ahead of the version count when the first weights came
+    assert max(seq - version for seq, version in loaded) <= lead + 1  # at most one episode per version after

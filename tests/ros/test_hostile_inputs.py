@@ -33,6 +33,8 @@ from kuka_rl.agents import make_agent
 from kuka_rl.config import agent_kwargs, load_config
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
+    Acks,
+    acks_msg,
     action_to_twist,
     bounded_subscription,
     encode_policy,
@@ -149,7 +151,8 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
                     "weights": node.create_publisher(UInt8MultiArray, contract.POLICY_WEIGHTS, qos.LATCHED),
                     "cmd": node.create_publisher(TwistStamped, f"{NS}/ee_cmd", qos.COMMAND),
                     "gripper": node.create_publisher(PoseStamped, f"{NS}/gripper_pose", qos.STATE),
-                    "status": node.create_publisher(DiagnosticArray, f"{NS}/episode_status", qos.STATE)}
+                    "status": node.create_publisher(DiagnosticArray, f"{NS}/episode_status", qos.STATE),
+                    "acks": node.create_publisher(UInt8MultiArray, contract.EPISODE_ACKS, qos.ACKS)}
             watch.until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
                         and watch.actor()["weights_version"] >= 1 and watch.actor()["next_seq"] >= 2
                         and watch.sim(), 90, "the graph was not up and training", logs)
@@ -192,6 +195,24 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
                             60, f"forged weights ({reason}) not counted", logs)
             watch.until(lambda: version_before < watch.actor()["weights_version"] < 999_999_999_999
                         and watch.actor()["weights_session"] == session, 60, "the actor left the learner", logs)
+
+            # ---- /episode_acks that would make the actor drop what the learner never stored: oversized, another
+            # layout, overlapping ranges, stamped 10^6 s ahead; the actor's outbox keeps its episodes
+            stream = f"arm0/{watch.actor()['session']}"
+            everything = Acks(session, stream, True, now_ns(c), ((0, 10**9),))
+            bad_acks = {"oversize": acks_msg(Acks(session, stream, False, now_ns(c),
+                                                  tuple((2 * i, 2 * i + 1) for i in range(400)))),
+                        "layout": acks_msg(everything), "ranges": acks_msg(Acks(session, stream, True, now_ns(c),
+                                                                                 ((0, 5), (3, 9)))),
+                        "future_stamp": acks_msg(Acks(session, stream, True, now_ns(c) + FUTURE_NS, ((0, 10**9),)))}
+            bad_acks["layout"].layout.dim[0].label = f"acks stream={stream} done=1"
+            for msg in bad_acks.values():
+                pubs["acks"].publish(msg)
+            want_acks = {f"{contract.EPISODE_ACKS}:{reason}": 1 for reason in bad_acks}
+            watch.until(lambda: all(watch.actor()["messages_rejected"].get(k) == n for k, n in want_acks.items()), 60,
+                        "forged acks not counted", logs)
+            assert watch.actor()["episodes_lost"] == {} and watch.actor()["state"] != "finished"
+            episodes_go_on()
 
             # ---- ee_cmd stamped 10^6 s ahead, then 1 s ahead (inside the tolerance), and a 5 MB frame_id
             timeouts, refused = watch.actor()["sim_timeouts"], watch.sim()["commands_refused"]
@@ -240,7 +261,7 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
         assert summary["updates"] > updates_after_attacks
         assert {k: summary["rejected_by_reason"][k] for k in ("implausible", "too_many_streams", "oversize")} == {
             "implausible": 1, "too_many_streams": 68, "oversize": 1}
-        assert sim.alive() and actor.alive()
+        assert sim.alive() and actor.wait(timeout=30) == 0  # through every attack; the learner's done acks end it
         for process in logs:  # nothing crashed, no sender string was logged whole
             text = process.log()
             assert "Traceback" not in text, text[-3000:]
@@ -308,6 +329,13 @@ def test_a_default_launch_is_private_authenticated_and_restarts_a_stalled_pair(t
             pub_episodes.publish(episode_msg(forged_success(0, session="abc"), b"w" * 64))
             watch.until(lambda: watch.learner()["rejected_by_reason"] == {"untagged": 70, "bad_tag": 1}, 60,
                         "forged episodes not refused")
+            # an untagged ack saying the learner has everything and is done: refused, the actor goes on
+            pub_acks = c.node.create_publisher(UInt8MultiArray, contract.EPISODE_ACKS, qos.ACKS)
+            forged_done = Acks(session, f"arm0/{watch.actor()['session']}", True, now_ns(c), ((0, 10**9),))
+            watch.until(lambda: pub_acks.get_subscription_count() > 0, 30, "no ack subscriber")
+            pub_acks.publish(acks_msg(forged_done))
+            watch.until(lambda: watch.actor()["messages_rejected"].get(f"{contract.EPISODE_ACKS}:untagged") == 1, 60,
+                        "a forged ack was not refused")
 
             # the hung sim: the actor reports the stall, exits, and the launcher restarts the pair
             watch.until(lambda: watch.actor()["stalled"] is True, 60, "no stall reported")

@@ -222,12 +222,14 @@ def test_graph_specs_namespaces_params_and_episodes():
     assert [s.name for s in specs] == ["learner_node", "arm0/sim_node", "arm0/actor_node", "arm1/sim_node",
                                        "arm1/actor_node"]
     learner = specs[0]
-    assert learner.required and not learner.respawn
+    assert learner.required and learner.respawn and learner.final_codes == (0, 2)  # a crash respawns it, resumed
     assert learner.argv == ["py", "-m", "kuka_rl.cli", "run", "learner_node", "--ros-args", "--params-file",
                             "/tmp/p.yaml", "-p", "config:=/c/m.yaml", "-p", "episodes:=7"]
+    assert learner.respawn_argv == [*learner.argv, "-p", "resume:=true"]
     assert specs[3].argv[-10:] == ["-r", "__ns:=/arm1", "--params-file", "/tmp/p.yaml", "-p", "config:=/c/m.yaml",
                                    "-p", "seed:=1", "-p", "publish_clock:=false"]  # own episodes; one /clock
     assert all(s.respawn and not s.required for s in specs[1:])
+    assert [s.final_codes for s in specs[1:]] == [(), (0,), (), (0,)]  # an actor the learner stopped stays stopped
     assert "-p" not in launch.graph_specs("/tmp/p.yaml", actors=1)[0].argv
     for bad in [{"actors": 0}, {"actors": 1, "episodes": 0}]:
         with pytest.raises(ValueError):

@@ -1,6 +1,7 @@
 """Conversions of the contract, no processes: the actor composes the in-process env's observation."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -219,3 +220,10 @@ def test_parameters_come_from_params_files_for_namespaced_nodes_and_nested_agent
         bare.destroy_node()
     finally:
         ctx.try_shutdown()
+
+
+def test_the_interfaces_doc_shows_the_contract_table_of_the_code():
+    from kuka_rl.ros.contract import markdown_table
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "interfaces.md").read_text()
+    assert markdown_table().strip() in doc, "docs/interfaces.md: paste kuka_rl.ros.contract.markdown_table()"

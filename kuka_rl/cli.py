@@ -159,8 +159,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """Run every (method, seed) pair of an experiment file (parallel, resumable), then aggregate; 1 if any failed."""
-    from kuka_rl.experiment import run_experiment
+    from kuka_rl.experiment import report_experiment, run_experiment
 
+    if args.report:
+        report_experiment(args.file, out=args.out)
+        return 0
     _, failed = run_experiment(args.file, out=args.out, parallel=args.parallel)
     if failed:
         print(f"kuka_rl experiment: {failed} run(s) failed; see the logs above", file=sys.stderr)
@@ -533,6 +536,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("experiment", help="train (method, seed) pairs from an experiment file, then aggregate")
     ex.add_argument("file", help="experiment YAML, e.g. config/experiments/report_smoke.yaml")
     ex.add_argument("--out", default=None, help="output folder (default runs/experiments/<name>)")
+    ex.add_argument("--report", action="store_true",
+                    help="run nothing: show each run's progress and write results.json/md from what is done")
     ex.add_argument("--parallel", type=_positive_int, default=None,
                     help="runs at once (default: the file's parallel, else the core count)")
     ex.set_defaults(func=cmd_experiment)

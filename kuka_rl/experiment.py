@@ -473,6 +473,40 @@ def _mean_sd(values: list[float]) -> tuple[float | None, float | None]:
     return mean, sd
 
 
+def mean_interval(values: list[float], level: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): Student's t interval of the mean over seeds (n >= 2; a width-0 interval for n = 1
+    would claim a certainty one seed does not give, so ValueError)."""
+    from scipy import stats
+
+    n = len(values)
+    if n < 2:
+        raise ValueError(f"an interval over seeds needs at least 2 values, got {n}")
+    mean = sum(values) / n
+    half = stats.t.ppf(0.5 + level / 2, n - 1) * _sample_sd(values) / math.sqrt(n)
+    return mean, mean - half, mean + half
+
+
+def difference_interval(a: list[float], b: list[float], level: float = 0.95) -> tuple[float, float, float]:
+    """(mean(b) - mean(a), low, high): Welch's t interval for a difference of means over seeds (unequal
+    variances, Welch-Satterthwaite degrees of freedom); both groups need >= 2 values."""
+    from scipy import stats
+
+    if len(a) < 2 or len(b) < 2:
+        raise ValueError(f"a difference interval needs >= 2 values per group, got {len(a)} and {len(b)}")
+    va, vb = _sample_sd(a) ** 2 / len(a), _sample_sd(b) ** 2 / len(b)
+    diff = sum(b) / len(b) - sum(a) / len(a)
+    if va + vb == 0:
+        return diff, diff, diff
+    df = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+    half = stats.t.ppf(0.5 + level / 2, df) * math.sqrt(va + vb)
+    return diff, diff - half, diff + half
+
+
+def _sample_sd(values: list[float]) -> float:
+    mean = sum(values) / len(values)
+    return math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
+
+
 def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     status = status or {}
     methods: dict[str, Any] = {}
@@ -630,3 +664,24 @@ def run_experiment(path: str | Path, out: str | Path | None = None, parallel: in
     log(f"results: {out / 'results.md'}, {out / 'results.json'}")
     failed = sum(s["status"] == "failed" for s in status.values())
     return results, failed
+
+
+def report_experiment(path: str | Path, out: str | Path | None = None, log=print) -> dict[str, Any]:
+    """Aggregates what an experiment has so far without running anything (a study that runs for days):
+    one line per run (episodes done of the budget, evaluated or not), then results.json/md as far as done."""
+    experiment = load_experiment(path, check_overrides=False)
+    out = Path(out) if out else Path("runs") / "experiments" / experiment.name
+    results = aggregate(experiment, out)
+    complete = 0
+    for method, entry in results["methods"].items():
+        for seed, run in entry["runs"].items():
+            done = run.get("episodes", 0)
+            complete += bool(run["complete"])
+            evals = ", evaluated" if run.get("eval") and len(run["eval"]) == len(experiment.eval_splits) else ""
+            log(f"{method} seed {seed}: {done}/{experiment.episodes} episodes"
+                + (f" in {run['wallclock_s']:.0f} s" if run.get("wallclock_s") else "") + evals)
+    total = len(experiment.methods) * len(experiment.seeds)
+    log(f"{complete}/{total} runs complete")
+    log(write_results(results, out))
+    return results
+

@@ -17,9 +17,11 @@ from kuka_rl.experiment import (
     Experiment,
     aggregate,
     command,
+    difference_interval,
     episodes_to_reach,
     load_experiment,
     markdown_table,
+    mean_interval,
     parse_experiment,
     plan,
     run_metrics,
@@ -108,6 +110,14 @@ def test_tiny_experiment_runs_aggregates_and_skips_on_rerun(tmp_path, capsys):
     assert printed.count("skip ") == 4
     assert {p: p.stat().st_mtime_ns for p in out.glob("*/seed*/progress.csv")} == mtimes
     assert all(len(_csv_rows(p)) == 2 for p in mtimes)
+
+    bigger = tmp_path / "bigger.yaml"  # --report: a budget the runs have not reached yet; nothing runs
+    bigger.write_text(yaml.safe_dump({**VALID, "episodes": 5}))
+    assert main(["experiment", str(bigger), "--out", str(out), "--report"]) == 0
+    printed = capsys.readouterr().out
+    assert "ddpg seed 0: 2/5 episodes in" in printed and "0/4 runs complete" in printed
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/seed*/progress.csv")} == mtimes
+    assert "| ddpg | 0/2 |" in (out / "results.md").read_text()
 
 
 def test_plan_resumes_short_runs_and_starts_others_fresh(tmp_path):
@@ -335,3 +345,13 @@ def test_with_select_episodes_the_selected_snapshot_is_evaluated_and_reselected_
     assert "select in" in printed and "eval default in" in printed
     with pytest.raises(ValueError, match="'select_episodes' needs 'eval_episodes'"):
         parse_experiment({**VALID, "select_episodes": 5})
+
+
+def test_intervals_over_seeds_match_textbook_values():
+    mean, low, high = mean_interval([0.6, 0.7, 0.8])  # sd 0.1, n 3: t(0.975, 2) = 4.303
+    assert mean == pytest.approx(0.7) and high - mean == pytest.approx(4.3027 * 0.1 / 3 ** 0.5, rel=1e-4)
+    diff, low, high = difference_interval([0.1, 0.2, 0.3], [0.5, 0.6, 0.7])  # equal sds: Welch df = 4
+    assert diff == pytest.approx(0.4) and high - diff == pytest.approx(2.7764 * (2 * 0.01 / 3) ** 0.5, rel=1e-4)
+    assert difference_interval([0.5, 0.5], [0.6, 0.6]) == pytest.approx((0.1, 0.1, 0.1))
+    with pytest.raises(ValueError, match="at least 2"):
+        mean_interval([0.5])

@@ -1,0 +1,47 @@
+"""bench/report_claims.py: the verdict rules on synthetic finished runs."""
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("report_claims", REPO / "bench" / "report_claims.py")
+claims = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(claims)
+
+
+def _run(root: Path, method: str, seed: int, rate: float, greedy: float, episodes: int = claims.BUDGET) -> None:
+    run = root / method / f"seed{seed}"
+    run.mkdir(parents=True)
+    with (run / "progress.csv").open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["episode", "success"])
+        for k in range(episodes):  # the last 1,000 episodes succeed at `rate`
+            writer.writerow([k + 1, int((k % 1000) < rate * 1000)])
+    (run / "eval_default.json").write_text(json.dumps({"success_rate": greedy}))
+
+
+@pytest.mark.parametrize("kind, low, high, target, want", [
+    ("above", 0.01, 0.2, 0.0, "holds"), ("above", -0.2, -0.01, 0.0, "does not hold"),
+    ("above", -0.1, 0.1, 0.0, "undecided"), ("near", 0.6, 0.7, 0.65, "holds"),
+    ("near", 0.8, 0.9, 0.65, "does not hold"), ("near", 0.5, 0.7, 0.65, "undecided"),
+    ("exceeds", 0.91, 0.95, 0.9, "holds"), ("exceeds", 0.7, 0.8, 0.9, "does not hold"),
+])
+def test_verdict_rules(kind, low, high, target, want):
+    assert claims.verdict(kind, low, high, target) == want
+
+
+def test_claims_from_runs_use_only_finished_seeds(tmp_path):
+    for seed, (low, high) in enumerate([(0.30, 0.60), (0.32, 0.62), (0.34, 0.64)]):
+        _run(tmp_path, "ddqn", seed, low, 0.3)
+        _run(tmp_path, "ddqn_per", seed, high, 0.6)
+    _run(tmp_path, "ddpg", 0, 0.65, 0.6)
+    _run(tmp_path, "ddpg", 1, 0.9, 0.9, episodes=500)  # unfinished: not counted
+    values = {m: claims.run_values(tmp_path, m, 1000) for m in ("ddqn", "ddqn_per", "ddpg")}
+    assert values["ddqn"]["train"] == pytest.approx([0.30, 0.32, 0.34]) and len(values["ddpg"]["train"]) == 1
+    above = claims.judge(claims.CLAIMS[0], values, "train")
+    assert above["verdict"] == "holds" and above["value"] == pytest.approx(0.30)
+    assert claims.judge(claims.CLAIMS[2], values, "train")["verdict"] == "pending"  # one finished DDPG seed

@@ -494,25 +494,37 @@ class Weights:
     payload: bytes
 
 
-def weights_msg(payload: bytes, version: int, session: str = "0", stamp_ns: int = 0,
-                run_key: bytes | None = None) -> UInt8MultiArray:
+def _labelled_bytes(label: str, data: bytes, run_key: bytes | None, domain: bytes) -> UInt8MultiArray:
+    """A UInt8MultiArray of one dim labelled ``label`` holding ``data`` (tagged with a run key)."""
     msg = UInt8MultiArray()
-    label = f"version={int(version)} session={session} stamp={int(stamp_ns)}"
-    msg.layout.dim = [MultiArrayDimension(label=label, size=len(payload), stride=len(payload))]
-    msg.data = payload
-    return msg if run_key is None else sign(msg, run_key, WEIGHTS_TAG_DOMAIN)
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(data), stride=len(data))]
+    msg.data = data
+    return msg if run_key is None else sign(msg, run_key, domain)
 
 
-def parse_weights(msg: UInt8MultiArray, run_key: bytes | None = None) -> Weights:
-    """The tag first (``check_tag``), then the label and the length; the payload is not decoded here."""
-    check_tag(msg, run_key, WEIGHTS_TAG_DOMAIN)
+def _read_labelled(msg: UInt8MultiArray, run_key: bytes | None, domain: bytes, label_re: re.Pattern,
+                   expected: str) -> tuple[re.Match, bytes]:
+    """The tag first (``check_tag``), then one dim whose label matches ``label_re`` and a length that agrees."""
+    check_tag(msg, run_key, domain)
     dims = list(msg.layout.dim)
-    m = _WEIGHTS_RE.match(dims[0].label) if len(dims) == 1 else None
+    m = label_re.match(dims[0].label) if len(dims) == 1 else None
     if m is None:
-        raise MessageRejected("layout", "weights need one dim labelled 'version=N session=<hex> stamp=<ns>'")
+        raise MessageRejected("layout", f"expected one dim labelled {expected!r}")
     data = msg.data.tobytes() if isinstance(msg.data, array.array) else bytes(msg.data)
     if len(data) != dims[0].size:
         raise MessageRejected("length", f"{len(data)} bytes, layout says {dims[0].size}")
+    return m, data
+
+
+def weights_msg(payload: bytes, version: int, session: str = "0", stamp_ns: int = 0,
+                run_key: bytes | None = None) -> UInt8MultiArray:
+    label = f"version={int(version)} session={session} stamp={int(stamp_ns)}"
+    return _labelled_bytes(label, payload, run_key, WEIGHTS_TAG_DOMAIN)
+
+
+def parse_weights(msg: UInt8MultiArray, run_key: bytes | None = None) -> Weights:
+    """The tag, the label and the length; the payload is not decoded here."""
+    m, data = _read_labelled(msg, run_key, WEIGHTS_TAG_DOMAIN, _WEIGHTS_RE, "version=N session=<hex> stamp=<ns>")
     return Weights(int(m.group(1)), m.group(2), int(m.group(3)), data)
 
 
@@ -571,26 +583,17 @@ def max_acks_bytes() -> int:
 
 
 def acks_msg(acks: Acks, run_key: bytes | None = None) -> UInt8MultiArray:
-    msg = UInt8MultiArray()
     data = np.asarray(acks.ranges, dtype="<i8").reshape(-1).tobytes()
     label = f"acks learner={acks.learner} stream={acks.stream} done={int(acks.done)} stamp={int(acks.stamp_ns)}"
-    msg.layout.dim = [MultiArrayDimension(label=label, size=len(data), stride=len(data))]
-    msg.data = data
-    return msg if run_key is None else sign(msg, run_key, ACKS_TAG_DOMAIN)
+    return _labelled_bytes(label, data, run_key, ACKS_TAG_DOMAIN)
 
 
 def parse_acks(msg: UInt8MultiArray, run_key: bytes | None = None) -> Acks:
-    """The tag first, then the label and the ranges (sorted, disjoint, non-negative, at most MAX_ACK_RANGES)."""
-    check_tag(msg, run_key, ACKS_TAG_DOMAIN)
-    dims = list(msg.layout.dim)
-    m = _ACKS_RE.match(dims[0].label) if len(dims) == 1 else None
-    if m is None:
-        raise MessageRejected("layout", "acks need one dim labelled 'acks learner=<hex> stream=<actor/session> "
-                              "done=<0|1> stamp=<ns>'")
-    data = msg.data.tobytes() if isinstance(msg.data, array.array) else bytes(msg.data)
-    if len(data) != dims[0].size or len(data) % 16 or len(data) > MAX_ACK_RANGES * 16:
-        raise MessageRejected("length", f"{len(data)} bytes: at most {MAX_ACK_RANGES} pairs of int64 (layout says "
-                              f"{dims[0].size})")
+    """The tag, the label, then the ranges (sorted, disjoint, non-negative, at most MAX_ACK_RANGES)."""
+    m, data = _read_labelled(msg, run_key, ACKS_TAG_DOMAIN, _ACKS_RE,
+                             "acks learner=<hex> stream=<actor/session> done=<0|1> stamp=<ns>")
+    if len(data) % 16 or len(data) > MAX_ACK_RANGES * 16:
+        raise MessageRejected("length", f"{len(data)} bytes: at most {MAX_ACK_RANGES} pairs of int64")
     flat = np.frombuffer(data, dtype="<i8")
     ranges = tuple((int(a), int(b)) for a, b in flat.reshape(-1, 2))
     if any(a < 0 or b <= a for a, b in ranges) or any(ranges[i][1] > ranges[i + 1][0] for i in range(len(ranges) - 1)):

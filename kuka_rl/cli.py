@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -127,6 +128,10 @@ def _config_overrides(args: argparse.Namespace) -> dict:
     return overrides
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     """Train a method from its config file; `--resume` continues the run in --out from its checkpoint."""
     from pathlib import Path
@@ -151,6 +156,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path("runs") / config.learner.method
         if (out / "checkpoint").exists():
             raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
+    signal.signal(signal.SIGTERM, _interrupt)  # a supervisor's SIGTERM checkpoints like Ctrl-C
     result = train(config, out, episodes=args.episodes, resume=args.resume)
     print(f"{config.learner.method}: {result.episodes} episodes, {result.env_steps} env steps, "
           f"{result.updates} updates; success {result.success_rate:.3f} this session; run in {result.out}")

@@ -75,6 +75,11 @@ class Trainer:
                 successes += int(learner.add_episode(episode)["success"])
                 bar.update(1)
                 bar.set_postfix(success=f"{learner.success_rate:.2f}", steps=learner.env_steps)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (`kuka_rl train`): keep every finished episode
+            bar.close()
+            print(f"interrupted: checkpoint at episode {learner.episode} in {learner.save()} (the unfinished "
+                  "episode is dropped; --resume continues)", file=sys.stderr)
+            raise
         finally:
             bar.close()
         learner.save()

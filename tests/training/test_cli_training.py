@@ -1,6 +1,11 @@
 """CLI: train, resume, evaluate, burn-in and plot, on tiny settings."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +16,7 @@ from kuka_rl.cli import main
 from kuka_rl.training.common import load_burn_in
 
 torch.set_num_threads(1)
+REPO = Path(__file__).resolve().parents[2]
 
 SETS = ["--set", "learner_node.batch_size=4", "--set", "learner_node.warmup_steps=3",
         "--set", "learner_node.tensorboard=false", "--set", "learner_node.agent_params.hidden_sizes=[8]"]
@@ -218,3 +224,25 @@ def test_burn_in_scripted_collects_the_runs_transitions_once_and_trains_from_the
         with pytest.raises(SystemExit) as exc:
             main(["train", "--config", config, "--out", str(tmp_path / "bad"), *scripted, *sets])
         assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_train_checkpoints_every_finished_episode(tmp_path, sig):
+    """Ctrl-C, or a supervisor's SIGTERM: the checkpoint holds the episodes in progress.csv, and resume goes on."""
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "kuka_rl.cli", "train", "--config", "config/ddpg.yaml",
+                             "--episodes", "100000", "--out", str(run), *SETS], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    progress = run / "progress.csv"
+    deadline = time.monotonic() + 120
+    while not (progress.is_file() and len(progress.read_text().splitlines()) > 3):
+        assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read() if proc.poll() else ""
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    rows = len(progress.read_text().splitlines()) - 1
+    assert load_checkpoint(run / "checkpoint").counters["episode"] == rows >= 3
+    assert f"interrupted: checkpoint at episode {rows}" in err
+    assert main(["train", "--resume", "--out", str(run), "--episodes", "2"]) == 0
+    assert len(progress.read_text().splitlines()) - 1 == rows + 2

@@ -137,6 +137,8 @@ class LearnerNode(Node):
             return
         if self.learner.episode >= self.config.learner.episodes:
             self.budget_in = True  # train on every accepted episode, as the trainer does, then finish
+            with self.lock:
+                self.acks.finish(self.streams.ranges())  # the actors stop now: their episodes are not needed
         self.wake.set()
 
     def _store(self, episode) -> str | None:
@@ -269,9 +271,7 @@ class LearnerNode(Node):
         path = self.save()
         summary = {**self.metrics(), "checkpoint": str(path), "actors": self.streams.summary(with_seqs=True)}
         atomic_write_bytes(self.out / "summary.json", json.dumps(summary, indent=1).encode())
-        with self.lock:
-            self.acks.finish(self.streams.ranges())  # the actors stop: the budget is in
-        self.pub_acks.wait_for_all_acked(Duration(seconds=2.0))  # delivered before this process is gone
+        self.pub_acks.wait_for_all_acked(Duration(seconds=2.0))  # the done acks delivered before this process goes
         self.get_logger().info(
             f"budget of {self.config.learner.episodes} episodes reached: received {summary['episodes_received']} "
             f"(from {len(self.streams.streams)} actor streams), rejected {summary['episodes_rejected']}, success "

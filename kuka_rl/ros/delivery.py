@@ -107,8 +107,8 @@ def _covered(seq: int, starts: list[int], ranges: tuple[tuple[int, int], ...]) -
 class AckSender:
     """Which acks learner_node publishes and when: ``note`` a stream that stored (or refused as duplicate) an
     episode; ``tick`` (a timer every ack period) sends the noted streams, and all of them every
-    ``refresh_s``; ``finish`` sends every stream's last acks with ``done`` and one ``*`` for actors that
-    have sent nothing yet."""
+    ``refresh_s``; ``finish`` (the budget is in) sends every stream's acks with ``done`` and one ``*`` for
+    actors that have sent nothing yet, and from then on every refresh repeats them (a late actor hears it)."""
 
     def __init__(self, learner_session: str, publish: Callable[[Acks], None], now_ns: Callable[[], int],
                  refresh_s: float = 5.0, clock: Callable[[], float] = time.monotonic) -> None:
@@ -116,6 +116,7 @@ class AckSender:
         self.refresh_s, self.clock = refresh_s, clock
         self.noted: set[str] = set()
         self.last_refresh = -float("inf")
+        self.done = False
 
     def note(self, stream: str) -> None:
         self.noted.add(stream)
@@ -129,13 +130,15 @@ class AckSender:
             streams = [s for s in self.noted if s in ranges]
         self.noted.clear()
         for stream in streams:
-            self._send(stream, ranges[stream], done=False)
+            self._send(stream, ranges[stream], done=self.done)
+        if self.done and len(streams) == len(ranges):
+            self._send(ALL_STREAMS, (), done=True)
         return len(streams)
 
     def finish(self, ranges: Mapping[str, Iterable[Iterable[int]]]) -> None:
-        for stream, stream_ranges in ranges.items():
-            self._send(stream, stream_ranges, done=True)
-        self._send(ALL_STREAMS, (), done=True)
+        self.done = True
+        self.last_refresh = -float("inf")
+        self.tick(ranges)
 
     def _send(self, stream: str, ranges: Iterable[Iterable[int]], done: bool) -> None:
         pairs = tuple((int(a), int(b)) for a, b in ranges)

@@ -94,6 +94,12 @@ def test_ack_sender_sends_noted_streams_then_all_every_refresh_and_done_at_the_e
     assert sender.tick(ranges) == 2
     sender.finish(ranges)
     assert [(a.stream, a.done) for a in sent[-3:]] == [("arm0/ab", True), ("arm1/cd", True), (ALL_STREAMS, True)]
+    count = len(sent)
+    clock.t = 6.0
+    assert sender.tick(ranges) == 0 and len(sent) == count  # nothing new, no refresh due
+    clock.t = 10.0  # every refresh repeats done, "*" included: an actor that starts late stops too
+    sender.tick(ranges)
+    assert [(a.stream, a.done) for a in sent[count:]] == [("arm0/ab", True), ("arm1/cd", True), (ALL_STREAMS, True)]
 
 
 def test_learner_streams_and_outbox_agree_on_exactly_once():

@@ -40,11 +40,11 @@ def _values(msgs: list) -> list[dict]:
 
 
 def test_every_episode_sent_is_received_once_and_weights_change_the_actions(tmp_path):
-    per_actor, arms = 4, ("arm0", "arm1")
-    episodes = per_actor * len(arms)
+    episodes, arms = 12, ("arm0", "arm1")
     config = write_config(tmp_path, episodes)
     out = tmp_path / "run"
-    with Graph() as g:
+    with Graph() as g, g.client() as c:  # the client listens before the nodes start: it hears every status
+        status = {arm: c.collect(DiagnosticArray, f"/{arm}/actor_status", qos.STATUS) for arm in arms}
         learner = g.start("learner_node.learner_node", params_file=config,
                           params={"config": str(config), "out": str(out), "weights_every": 5})
         actors = {}
@@ -52,13 +52,14 @@ def test_every_episode_sent_is_received_once_and_weights_change_the_actions(tmp_
             g.start("sim_node.sim_node", namespace=f"/{arm}", params_file=config,
                     params={"config": str(config), "seed": i, "publish_clock": i == 0})
             actors[arm] = g.start("actor_node.actor_node", namespace=f"/{arm}", params_file=config,
-                                  params={"config": str(config), "episodes": per_actor, "status_period_s": 0.2})
-        with g.client() as c:
-            status = {arm: c.collect(DiagnosticArray, f"/{arm}/actor_status", qos.STATUS) for arm in arms}
-            assert c.spin_until(lambda: not learner.alive(), 90), learner.log()[-3000:]
-            assert c.spin_until(lambda: all(any(v["state"] == "finished" for v in _values(status[arm]))
-                                            for arm in arms), 10)
+                                  params={"config": str(config), "status_period_s": 0.2})
+        assert c.spin_until(lambda: not learner.alive() and all(  # and each actor's last status
+            any(v["state"] == "finished" for v in _values(status[arm])) for arm in arms), 90), (
+            {arm: [v["state"] for v in _values(status[arm])][-4:] for arm in arms},
+            [a.log()[-1500:] for a in actors.values()])
         assert learner.wait(timeout=5) == 0
+        for actor in actors.values():  # the learner's done acks ended them
+            assert actor.wait(timeout=30) == 0, actor.log()[-2000:]
 
         summary = json.loads((out / "summary.json").read_text())
         assert summary["episodes_received"] == episodes and summary["episodes_rejected"] == 0
@@ -66,11 +67,15 @@ def test_every_episode_sent_is_received_once_and_weights_change_the_actions(tmp_
         assert (out / "checkpoint" / "checkpoint.json").exists() and (out / "progress.csv").exists()
         assert len(summary["actors"]) == len(arms)  # one episode stream per actor process
         for arm in arms:
-            sent = [int(s) for s in re.findall(r"episode sent: seq=(\d+)", actors[arm].log())]
-            assert sent == list(range(per_actor))  # each episode sent once, in order
-            session = re.search(r"session ([0-9a-f]+)", actors[arm].log()).group(1)
-            assert summary["actors"][f"{arm}/{session}"] == {"received": per_actor, "next_seq": per_actor,
-                                                             "missing": 0, "seqs": list(range(per_actor))}
+            log = actors[arm].log()
+            sent = [int(s) for s in re.findall(r"episode sent: seq=(\d+)", log)]
+            assert sent == list(range(len(sent)))  # each episode sent once, in order: nothing needed a resend
+            finished, not_needed = map(int, re.search(
+                r"stopping after (\d+) episodes \((\d+) unacknowledged", log).groups())
+            session = re.search(r"session ([0-9a-f]+)", log).group(1)
+            stored = summary["actors"][f"{arm}/{session}"]
+            assert stored["seqs"] == list(range(stored["received"])) and stored["missing"] == 0
+            assert stored["received"] + not_needed == finished  # stored once, or not needed by the budget
 
             # weights arrived (a ~0.5 MB message, default Fast DDS transports) and changed the policy
             sizes = [int(s) for s in re.findall(r"weights version \d+ received \((\d+) bytes\)", actors[arm].log())]

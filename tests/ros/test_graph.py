@@ -195,15 +195,15 @@ def test_paced_actors_wait_for_each_new_policy_and_the_learner_sends_one_when_ca
     data["actor_node"]["ros__parameters"]["episodes_per_weights"] = 1
     config.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"
-    with Graph() as g:
+    with Graph() as g, g.client() as c:  # listening before the nodes start
+        status = c.collect(DiagnosticArray, "/arm0/actor_status", qos.STATUS)
         learner = g.start("learner_node.learner_node", params_file=config,
                           params={"config": str(config), "out": str(out), "weights_every": 100_000})
         g.start("sim_node.sim_node", namespace="/arm0", params_file=config, params={"config": str(config)})
         actor = g.start("actor_node.actor_node", namespace="/arm0", params_file=config,
                         params={"config": str(config), "status_period_s": 0.05})
-        with g.client() as c:
-            status = c.collect(DiagnosticArray, "/arm0/actor_status", qos.STATUS)
-            assert c.spin_until(lambda: not learner.alive(), 120), learner.log()[-3000:]
+        assert c.spin_until(lambda: not learner.alive() and any(
+            v["state"] == "finished" for v in _values(status)), 120), learner.log()[-3000:]
         assert learner.wait(timeout=5) == 0
         assert actor.wait(timeout=30) == 0, actor.log()[-2000:]  # told by the learner's done acks
         assert "the learner has its episodes: stopping" in actor.log()

@@ -157,6 +157,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if (out / "checkpoint").exists():
             raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
     signal.signal(signal.SIGTERM, _interrupt)  # a supervisor's SIGTERM checkpoints like Ctrl-C
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # also when started with SIGINT ignored (`cmd &`)
     result = train(config, out, episodes=args.episodes, resume=args.resume)
     print(f"{config.learner.method}: {result.episodes} episodes, {result.env_steps} env steps, "
           f"{result.updates} updates; success {result.success_rate:.3f} this session; run in {result.out}")

@@ -83,6 +83,9 @@ class LearnerNode(Node):
         self.acks = AckSender(self.session, lambda a: self.pub_acks.publish(messages.acks_msg(a, self.run_key)),
                               lambda: self.get_clock().now().nanoseconds)
         self.create_timer(own.ack_period_s, self._send_acks)
+        if self.learner.episode >= config.learner.episodes:  # resumed with its budget in (a crash while draining)
+            self.budget_in = True
+            self.acks.finish(self.streams.ranges())
         self.pub_metrics = self.create_publisher(DiagnosticArray, contract.LEARNER_METRICS, qos.STATUS)
         messages.bounded_subscription(self, Float32MultiArray, contract.EPISODES, self._on_episode, qos.EPISODES,
                                       messages.max_episode_bytes(self.episode_layout), self._on_bad_message)

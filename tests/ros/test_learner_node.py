@@ -78,3 +78,22 @@ def test_learner_rejects_malformed_episodes_keeps_running_and_resumes(tmp_path):
             lrn.pub.publish(episode_msg(_episode(0, session="b2")))  # a respawned actor: a new stream
             want["duplicate"] = 2
             assert c.spin_until(lambda: lrn.counts() == (3, want), 15), lrn.counts()
+
+
+def test_a_learner_resumed_with_its_budget_in_says_done_and_finishes(tmp_path):
+    """A learner that crashed after its last episode (while paying its owed updates) and is respawned must
+    not wait for episodes the actors, told "done", will never send."""
+    config = write_config(tmp_path, episodes=2, hidden=(16, 16))
+    params = {"config": str(config), "out": str(tmp_path / "run"), "metrics_period_s": 0.2}
+    with Graph() as g:
+        learner = g.start("learner_node.learner_node", params_file=config, params=params)
+        learner.wait_for_log("learner: ", timeout=30)
+        with g.client() as c:
+            lrn = _Learner(c)
+            for seq in range(2):
+                lrn.pub.publish(episode_msg(_episode(seq)))
+            assert c.spin_until(lambda: not learner.alive(), 60), learner.log()[-2000:]
+        assert learner.wait(timeout=5) == 0
+        resumed = g.start("learner_node.learner_node", params_file=config, params={**params, "resume": True})
+        assert resumed.wait(timeout=60) == 0, resumed.log()[-2000:]  # without an episode: its budget was in
+        assert "budget of 2 episodes reached" in resumed.log()

@@ -9,6 +9,7 @@ import argparse
 import json
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -128,8 +129,19 @@ def _config_overrides(args: argparse.Namespace) -> dict:
     return overrides
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+def _stop_on_signals() -> threading.Event:
+    """Ctrl-C / SIGTERM set the event (the trainer checkpoints after the episode in progress and stops); a
+    second one stops at once. SIGINT too when the process was started with it ignored (a background job)."""
+    stop = threading.Event()
+
+    def request(signum: int, frame: object) -> None:
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, request)
+    return stop
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -156,9 +168,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path("runs") / config.learner.method
         if (out / "checkpoint").exists():
             raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
-    signal.signal(signal.SIGTERM, _interrupt)  # a supervisor's SIGTERM checkpoints like Ctrl-C
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # also when started with SIGINT ignored (`cmd &`)
-    result = train(config, out, episodes=args.episodes, resume=args.resume)
+    result = train(config, out, episodes=args.episodes, resume=args.resume, stop=_stop_on_signals())
     print(f"{config.learner.method}: {result.episodes} episodes, {result.env_steps} env steps, "
           f"{result.updates} updates; success {result.success_rate:.3f} this session; run in {result.out}")
     return 0

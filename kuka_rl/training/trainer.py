@@ -23,6 +23,7 @@ When the GER is fitted (kuka_rl/training/learning.py ``maybe_fit_ger``):
 from __future__ import annotations
 
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,8 +57,11 @@ class Trainer:
         self.learner = Learner(config, out, resume=resume)
         self.out = self.learner.out
 
-    def train(self, episodes: int | None = None) -> TrainResult:
-        """Runs ``episodes`` more episodes (default: up to ``learner_node.episodes`` in total)."""
+    def train(self, episodes: int | None = None, stop: threading.Event | None = None) -> TrainResult:
+        """Runs ``episodes`` more episodes (default: up to ``learner_node.episodes`` in total). ``stop`` set
+        (`kuka_rl train`'s Ctrl-C / SIGTERM): after the episode in progress, a checkpoint of every finished
+        episode, then ``KeyboardInterrupt`` - never mid-episode, where counters, buffer and progress.csv
+        would disagree."""
         learner, lc = self.learner, self.config.learner
         n = max(0, lc.episodes - learner.episode) if episodes is None else int(episodes)
         successes = 0
@@ -75,11 +79,11 @@ class Trainer:
                 successes += int(learner.add_episode(episode)["success"])
                 bar.update(1)
                 bar.set_postfix(success=f"{learner.success_rate:.2f}", steps=learner.env_steps)
-        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (`kuka_rl train`): keep every finished episode
-            bar.close()
-            print(f"interrupted: checkpoint at episode {learner.episode} in {learner.save()} (the unfinished "
-                  "episode is dropped; --resume continues)", file=sys.stderr)
-            raise
+                if stop is not None and stop.is_set():
+                    bar.close()
+                    print(f"interrupted: checkpoint at episode {learner.episode} in {learner.save()} "
+                          "(--resume continues)", file=sys.stderr)
+                    raise KeyboardInterrupt
         finally:
             bar.close()
         learner.save()
@@ -99,10 +103,10 @@ class Trainer:
 
 
 def train(config: Config, out: str | Path, *, episodes: int | None = None, resume: bool = False,
-          progress: bool = True) -> TrainResult:
+          progress: bool = True, stop: threading.Event | None = None) -> TrainResult:
     """Builds a ``Trainer``, runs it and closes it."""
     trainer = Trainer(config, out, resume=resume, progress=progress)
     try:
-        return trainer.train(episodes)
+        return trainer.train(episodes, stop)
     finally:
         trainer.close()

@@ -242,7 +242,8 @@ def test_an_interrupted_train_checkpoints_every_finished_episode(tmp_path, sig):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-2000:]
     rows = len(progress.read_text().splitlines()) - 1
-    assert load_checkpoint(run / "checkpoint").counters["episode"] == rows >= 3
-    assert f"interrupted: checkpoint at episode {rows}" in err
+    assert load_checkpoint(run / "checkpoint").counters["episode"] == rows >= 3  # at an episode's end:
+    assert f"interrupted: checkpoint at episode {rows}" in err  # counters, buffer and rows agree
+    assert [int(line.split(",")[0]) for line in progress.read_text().splitlines()[1:]] == list(range(1, rows + 1))
     assert main(["train", "--resume", "--out", str(run), "--episodes", "2"]) == 0
     assert len(progress.read_text().splitlines()) - 1 == rows + 2

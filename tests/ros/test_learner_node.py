@@ -40,12 +40,21 @@ class _Learner:
         return int(values["episodes_received"]), json.loads(values["rejected_by_reason"])
 
 
+def _learner_config(tmp_path, episodes: int) -> tuple:
+    config = write_config(tmp_path, episodes=episodes, hidden=(16, 16))
+    return config, {"config": str(config), "out": str(tmp_path / "run"), "metrics_period_s": 0.2}
+
+
+def _start_learner(g: Graph, config, params: dict):
+    learner = g.start("learner_node.learner_node", params_file=config, params=params)
+    learner.wait_for_log("learner: ", timeout=30)
+    return learner
+
+
 def test_learner_rejects_malformed_episodes_keeps_running_and_resumes(tmp_path):
-    config = write_config(tmp_path, episodes=50, hidden=(16, 16))
-    params = {"config": str(config), "out": str(tmp_path / "run"), "metrics_period_s": 0.2}
+    config, params = _learner_config(tmp_path, episodes=50)
     with Graph() as g:
-        learner = g.start("learner_node.learner_node", params_file=config, params=params)
-        learner.wait_for_log("learner: ", timeout=30)
+        learner = _start_learner(g, config, params)
         with g.client() as c:
             lrn = _Learner(c)
             short = episode_msg(_episode(0))
@@ -83,11 +92,9 @@ def test_learner_rejects_malformed_episodes_keeps_running_and_resumes(tmp_path):
 def test_a_learner_resumed_with_its_budget_in_says_done_and_finishes(tmp_path):
     """A learner that crashed after its last episode (while paying its owed updates) and is respawned must
     not wait for episodes the actors, told "done", will never send."""
-    config = write_config(tmp_path, episodes=2, hidden=(16, 16))
-    params = {"config": str(config), "out": str(tmp_path / "run"), "metrics_period_s": 0.2}
+    config, params = _learner_config(tmp_path, episodes=2)
     with Graph() as g:
-        learner = g.start("learner_node.learner_node", params_file=config, params=params)
-        learner.wait_for_log("learner: ", timeout=30)
+        learner = _start_learner(g, config, params)
         with g.client() as c:
             lrn = _Learner(c)
             for seq in range(2):

@@ -39,9 +39,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from kuka_rl.training.episode import rollout
 
     recorder = _video_recorder(args)  # checked before any episode runs
-    env = KukaGraspEnv(objects=args.objects, num_objects=args.num_objects)
+    env = KukaGraspEnv(objects=args.objects, num_objects=args.num_objects, include_object_footprint=args.footprint)
     rng = np.random.default_rng(args.seed)
-    policies = {"scripted": scripted_action, "random": lambda obs: rng.uniform(-1.0, 1.0, 3)}
+    policies = {"scripted": lambda obs: scripted_action(obs, True, env.feature_names),
+                "random": lambda obs: rng.uniform(-1.0, 1.0, 3)}
     results = {}
     for name, policy in policies.items():
         run = recorder.rollout if recorder is not None and name == "scripted" else rollout
@@ -536,6 +537,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--objects", default="default", help="default | train | test")
     demo.add_argument("--num-objects", type=_positive_int, default=1)
+    demo.add_argument("--footprint", action="store_true",
+                      help="the scripted policy also sees the object's footprint: it turns the gripper square to "
+                      "the footprint's long side (the recipe's burn-in source)")
     _add_video_arguments(demo, "the scripted policy's first episodes")
     demo.set_defaults(func=cmd_demo)
 

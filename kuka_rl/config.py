@@ -98,6 +98,10 @@ class SimConfig(Section):
                              "the report's Fig. 2 is per object)")
     include_object_yaw: bool = Field(False, description="add the object's yaw relative to the gripper to the "
                                      "features (beyond the report: its §2 finds nothing indicated the rotation)")
+    include_object_footprint: bool = Field(
+        False, description="add the object's footprint to the features: the rectangle around its top-down "
+        "silhouette (centre, long-axis angle, length, width) relative to the gripper, what a top-down "
+        "camera's segmentation gives; a real driver publishes it on /object_footprint")
     physics: Literal["exact", "fast"] = Field(
         "exact", description="'exact': the stock env's physics, bit for bit; 'fast': a cheaper training profile "
         "(kuka_rl/envs/physics.py); evaluate under 'exact'")

@@ -19,6 +19,11 @@ gripper_x/y/z      m      end-effector link (iiwa link 7 flange, the IK target) 
 gripper_yaw        rad    heading of the gripper link's x axis in the world xy plane, in (-pi, pi]
 object_dx/dy/dz    m      target object base position minus end-effector position
 object_yaw_sin/cos  -     (optional) sin/cos of object yaw minus gripper yaw; the report lacked it
+footprint_dx/dy    m      (optional) centre of the object's footprint minus end-effector position
+footprint_axis_*   -      (optional) sin/cos of twice (footprint long-axis yaw minus gripper yaw): a
+                          rectangle and a two-finger gripper look the same turned by pi
+footprint_length   m      (optional) the footprint's long side
+footprint_width    m      (optional) the footprint's short side
 steps_left         -      (max_steps - steps taken) / max_steps, in [0, 1]; makes the horizon visible
 =================  =====  ==========================================================================
 """
@@ -71,6 +76,13 @@ BASE_FEATURES = (
     "gripper_x", "gripper_y", "gripper_z", "gripper_yaw", "object_dx", "object_dy", "object_dz",
 )
 YAW_FEATURES = ("object_yaw_sin", "object_yaw_cos")
+#: The object's footprint: the rectangle a top-down perception fits around its silhouette
+#: (`footprint_rectangle`), in the gripper's frame.
+FOOTPRINT_FEATURES = (
+    "footprint_dx", "footprint_dy", "footprint_axis_sin2", "footprint_axis_cos2", "footprint_length", "footprint_width",
+)
+#: A footprint side longer than this (m) is not an object this gripper can grasp: refused as input.
+MAX_FOOTPRINT_SIDE = 1.0
 TIME_FEATURES = ("steps_left",)
 RELATIVE_FEATURES = ("object_dx", "object_dy", "object_dz")
 #: Observation-space bounds per feature; positions get a wide +-5 m box.
@@ -79,12 +91,19 @@ FEATURE_RANGES: dict[str, tuple[float, float]] = {
     "gripper_yaw": (-math.pi, math.pi),
     "object_yaw_sin": (-1.0, 1.0),
     "object_yaw_cos": (-1.0, 1.0),
+    "footprint_dx": (-5.0, 5.0),
+    "footprint_dy": (-5.0, 5.0),
+    "footprint_axis_sin2": (-1.0, 1.0),
+    "footprint_axis_cos2": (-1.0, 1.0),
+    "footprint_length": (0.0, MAX_FOOTPRINT_SIDE),
+    "footprint_width": (0.0, MAX_FOOTPRINT_SIDE),
     "steps_left": (0.0, 1.0),
 }
 
 
-def feature_names(include_object_yaw: bool = False) -> tuple[str, ...]:
-    return BASE_FEATURES + (YAW_FEATURES if include_object_yaw else ()) + TIME_FEATURES
+def feature_names(include_object_yaw: bool = False, include_object_footprint: bool = False) -> tuple[str, ...]:
+    return (BASE_FEATURES + (YAW_FEATURES if include_object_yaw else ())
+            + (FOOTPRINT_FEATURES if include_object_footprint else ()) + TIME_FEATURES)
 
 
 def feature_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -114,6 +133,43 @@ def wrap_angle(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
+def footprint_rectangle(points_xy: np.ndarray) -> np.ndarray:
+    """The rectangle (4 x 2 corners, world xy) around ``points_xy`` along their principal axes.
+
+    What a top-down camera's segmentation gives a grasp planner; the simulator feeds it the object's
+    mesh vertices. Corners run c0 -> c1 along the long side, c1 -> c2 along the short side; float32,
+    as a geometry_msgs/Polygon carries them, so the features from a message equal the env's bit for bit.
+    """
+    points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    mean = points.mean(axis=0)
+    _, axes = np.linalg.eigh(np.cov((points - mean).T))
+    long_axis, short_axis = axes[:, 1], axes[:, 0]
+    along, across = (points - mean) @ long_axis, (points - mean) @ short_axis
+    if along.max() - along.min() < across.max() - across.min():  # degenerate spreads: keep long >= short
+        long_axis, short_axis, along, across = short_axis, long_axis, across, along
+    a0, a1, b0, b1 = along.min(), along.max(), across.min(), across.max()
+    corners = [mean + a * long_axis + b * short_axis for a, b in ((a0, b0), (a1, b0), (a1, b1), (a0, b1))]
+    return np.asarray(corners, dtype=np.float32)
+
+
+def rectangle_geometry(corners: np.ndarray) -> tuple[float, float, float, float, float]:
+    """(centre x, centre y, long-side yaw, length, width) of 4 corners in order around a rectangle."""
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    centre = c.mean(axis=0)
+    first, second = c[1] - c[0], c[2] - c[1]
+    if np.hypot(*second) > np.hypot(*first):
+        first, second = second, first
+    return (float(centre[0]), float(centre[1]), math.atan2(first[1], first[0]),
+            float(np.hypot(*first)), float(np.hypot(*second)))
+
+
+def footprint_features(corners: np.ndarray, gripper_position: Sequence[float], gripper_yaw: float) -> list[float]:
+    """The `FOOTPRINT_FEATURES` of a footprint rectangle, seen from the gripper."""
+    cx, cy, yaw, length, width = rectangle_geometry(corners)
+    relative = 2.0 * (yaw - gripper_yaw)
+    return [cx - gripper_position[0], cy - gripper_position[1], math.sin(relative), math.cos(relative), length, width]
+
+
 def compose_features(
     gripper_position: Sequence[float],
     gripper_orientation: Sequence[float],
@@ -122,8 +178,11 @@ def compose_features(
     steps_taken: int,
     max_steps: int,
     include_object_yaw: bool = False,
+    footprint: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The feature vector of `feature_names(include_object_yaw)`, as float32.
+    """The feature vector of `feature_names(include_object_yaw, footprint is not None)`, as float32.
+
+    ``footprint``: the object's footprint rectangle (4 x 2 world-xy corners, `footprint_rectangle`).
 
     Written once: ``KukaGraspEnv`` calls it with PyBullet's poses, ``actor_node`` with the poses of
     the arm's messages, so in-process and ROS training see identical observations.
@@ -138,5 +197,7 @@ def compose_features(
     if include_object_yaw:
         relative_yaw = wrap_angle(yaw_from_quaternion(object_orientation) - gripper_yaw)
         values += [math.sin(relative_yaw), math.cos(relative_yaw)]
+    if footprint is not None:
+        values += footprint_features(footprint, gripper_position, gripper_yaw)
     values.append((max_steps - steps_taken) / max_steps)
     return np.asarray(values, dtype=np.float32)

@@ -11,6 +11,16 @@ def test_demo_prints_success_rates(capsys):
     assert "scripted policy: success" in out and "random policy: success" in out
 
 
+def test_demo_footprint_turns_the_gripper_and_grasps_more(capsys):
+    def scripted_success(*flags):
+        assert main(["demo", "--episodes", "10", *flags]) == 0
+        line = next(x for x in capsys.readouterr().out.splitlines() if "scripted policy" in x)
+        return float(line.split("success ")[1].split()[0])
+
+    # the same 10 exact-physics scenes: turning square to the footprint grasps one that centring alone drops
+    assert scripted_success("--footprint") > scripted_success()
+
+
 @pytest.mark.parametrize("argv", [["demo", "--episodes", "0"], ["demo", "--episodes", "x"], ["fly"]])
 def test_bad_flags_exit_with_usage_error(argv, capsys):
     with pytest.raises(SystemExit) as excinfo:

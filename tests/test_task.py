@@ -47,3 +47,49 @@ def test_relative_columns():
     names = task.feature_names(True)
     cols = task.relative_columns(names)
     assert [names[c] for c in cols] == ["object_dx", "object_dy", "object_dz"]
+
+
+def _rectangle_points(centre, yaw, length, width):
+    """A grid filling a rectangle of the given pose and size (a stand-in for mesh vertices)."""
+    grid = np.stack(np.meshgrid(np.linspace(-0.5, 0.5, 7), np.linspace(-0.5, 0.5, 5)), axis=-1).reshape(-1, 2)
+    local = grid * [length, width]
+    c, s = np.cos(yaw), np.sin(yaw)
+    return local @ np.array([[c, s], [-s, c]]) + centre
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.4, -1.2, 2.9])
+def test_footprint_rectangle_recovers_a_rotated_rectangle(yaw):
+    corners = task.footprint_rectangle(_rectangle_points([0.5, -0.1], yaw, 0.08, 0.03))
+    assert corners.dtype == np.float32 and corners.shape == (4, 2)
+    cx, cy, long_yaw, length, width = task.rectangle_geometry(corners)
+    assert (cx, cy) == pytest.approx((0.5, -0.1), abs=1e-6)
+    assert (length, width) == pytest.approx((0.08, 0.03), abs=1e-6)
+    assert np.sin(2 * (long_yaw - yaw)) == pytest.approx(0.0, abs=1e-5)  # the axis, up to a half turn
+    assert np.cos(2 * (long_yaw - yaw)) == pytest.approx(1.0, abs=1e-5)
+
+
+def test_footprint_features_are_seen_from_the_gripper_and_blind_to_a_half_turn():
+    corners = task.footprint_rectangle(_rectangle_points([0.55, 0.02], 0.7, 0.1, 0.04))
+    features = task.footprint_features(corners, (0.5, 0.0, 0.3), gripper_yaw=0.2)
+    dx, dy, sin2, cos2, length, width = features
+    assert (dx, dy) == pytest.approx((0.05, 0.02), abs=1e-6)
+    assert (sin2, cos2) == pytest.approx((np.sin(1.0), np.cos(1.0)), abs=1e-5)
+    assert (length, width) == pytest.approx((0.1, 0.04), abs=1e-6)
+    turned = task.footprint_features(corners, (0.5, 0.0, 0.3), gripper_yaw=0.2 + np.pi)
+    assert turned == pytest.approx(features, abs=1e-6)
+
+
+def test_compose_features_appends_the_footprint_in_name_order():
+    corners = task.footprint_rectangle(_rectangle_points([0.6, 0.1], 0.3, 0.09, 0.05))
+    gripper, down = (0.5, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0)
+    names = task.feature_names(include_object_yaw=True, include_object_footprint=True)
+    obs = task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, True, corners)
+    assert len(obs) == len(names) and obs.dtype == np.float32
+    values = dict(zip(names, obs, strict=True))
+    expected = task.footprint_features(corners, gripper, task.yaw_from_quaternion(down))
+    assert [values[n] for n in task.FOOTPRINT_FEATURES] == pytest.approx(expected, abs=1e-6)
+    assert values["steps_left"] == pytest.approx(0.75)
+    plain = task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, True)
+    assert len(plain) == len(task.feature_names(include_object_yaw=True))
+    low, high = task.feature_bounds(names)
+    assert np.all(obs >= low) and np.all(obs <= high)

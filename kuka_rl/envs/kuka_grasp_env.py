@@ -45,7 +45,7 @@ from gymnasium import spaces
 
 from kuka_rl.envs import arm as arm_model
 from kuka_rl.envs.arm import KukaArm
-from kuka_rl.envs.objects import object_urdf_path, resolve_object_ids
+from kuka_rl.envs.objects import object_mesh_vertices, object_urdf_path, resolve_object_ids
 from kuka_rl.envs.physics import REST_CHECK_EVERY, PhysicsProfile, at_rest, resolve_physics
 from kuka_rl.task import (  # the task spec: control, action tables, features (pybullet-free)
     ACTION_REPEAT,
@@ -60,6 +60,7 @@ from kuka_rl.task import (  # the task spec: control, action tables, features (p
     discrete_actions,
     feature_bounds,
     feature_names,
+    footprint_rectangle,
     relative_columns,
 )
 from kuka_rl.task import DROP_SPREAD as BLOCK_RANDOM
@@ -95,6 +96,8 @@ class KukaGraspEnv(gym.Env):
         num_objects: objects dropped into the tray per episode (the stock default is 5; the
             report's per-object statistics use 1). Features describe the first one.
         include_object_yaw: add sin/cos of the object yaw relative to the gripper.
+        include_object_footprint: add the object's footprint (the rectangle around its top-down
+            silhouette, fitted to its mesh in its settled pose) relative to the gripper.
         skip_futile_grasp: skip grasp steps that cannot change the outcome (see module doc).
         physics: "exact" (the stock env's physics, bit for bit) or "fast" (a cheaper training
             profile, statistically equal; `kuka_rl.envs.physics.PROFILES`). A `PhysicsProfile`
@@ -112,6 +115,7 @@ class KukaGraspEnv(gym.Env):
         objects: str | Sequence[int] = "default",
         num_objects: int = 1,
         include_object_yaw: bool = False,
+        include_object_footprint: bool = False,
         skip_futile_grasp: bool = True,
         physics: str | PhysicsProfile = "exact",
         render_mode: str | None = None,
@@ -131,9 +135,10 @@ class KukaGraspEnv(gym.Env):
         self.object_ids = resolve_object_ids(objects)
         self.num_objects = int(num_objects)
         self.include_object_yaw = bool(include_object_yaw)
+        self.include_object_footprint = bool(include_object_footprint)
         self.skip_futile_grasp = bool(skip_futile_grasp)
         self.render_mode = render_mode
-        self.feature_names = feature_names(self.include_object_yaw)
+        self.feature_names = feature_names(self.include_object_yaw, self.include_object_footprint)
         self._relative_columns = relative_columns(self.feature_names)
 
         if action_type == "discrete":
@@ -157,6 +162,9 @@ class KukaGraspEnv(gym.Env):
         self._attempted_grasp = False
         #: (end-effector position, gripper orientation, object position, object orientation) of the last observation
         self.observed_poses: tuple | None = None
+        #: The footprint corners (4 x 2, world xy) of the last observation, with include_object_footprint
+        self.observed_footprint: np.ndarray | None = None
+        self._mesh_vertices: dict[int, np.ndarray] = {}
         self._view_matrix = p.computeViewMatrixFromYawPitchRoll([0.23, 0.2, 0.54], 1.0, 245, -56, 0, 2)
         self._projection_matrix = p.computeProjectionMatrixFOV(20.0, 1.0, 0.01, 10.0)
         self.stats = {"grasps": 0, "closes_skipped": 0, "lifts_skipped": 0}
@@ -413,10 +421,21 @@ class KukaGraspEnv(gym.Env):
         end_effector_position = self.arm.end_effector_position()
         # what the features were composed from: sim_node publishes exactly these poses
         self.observed_poses = (end_effector_position, gripper_orientation, object_position, object_orientation)
+        if self.include_object_footprint:
+            self.observed_footprint = self._footprint(object_position, object_orientation)
         return compose_features(
             end_effector_position, gripper_orientation, object_position, object_orientation,
-            self._env_step, MAX_STEPS, self.include_object_yaw,
+            self._env_step, MAX_STEPS, self.include_object_yaw, self.observed_footprint,
         )
+
+    def _footprint(self, position, orientation) -> np.ndarray:
+        """The footprint rectangle of the first object: its mesh in its current pose, seen from above."""
+        object_id = self._episode_object_ids[0]
+        if object_id not in self._mesh_vertices:
+            self._mesh_vertices[object_id] = object_mesh_vertices(object_id, self._data_path)
+        rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+        world = self._mesh_vertices[object_id] @ rotation.T + np.asarray(position)
+        return footprint_rectangle(world[:, :2])
 
     def _observation(self, features: np.ndarray):
         if self.observation_type == "image":

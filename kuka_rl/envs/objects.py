@@ -41,6 +41,18 @@ def object_urdf_path(object_id: int, data_path: str | None = None) -> str:
     return os.path.join(root, "random_urdfs", f"{object_id:03d}", f"{object_id:03d}.urdf")
 
 
+#: Every `random_urdfs` object's URDF scales its mesh by this (collision and visual, origin at the base).
+MESH_SCALE = 0.015
+
+
+def object_mesh_vertices(object_id: int, data_path: str | None = None) -> np.ndarray:
+    """The object's mesh vertices (N x 3, metres, in its base frame): what its footprint is fitted to."""
+    obj_path = object_urdf_path(object_id, data_path)[: -len(".urdf")] + ".obj"
+    with open(obj_path, encoding="ascii") as handle:
+        rows = [line.split()[1:4] for line in handle if line.startswith("v ")]
+    return np.asarray(rows, dtype=np.float64) * MESH_SCALE
+
+
 def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
     """Turn an object-set name or an explicit id list into validated ids.
 

@@ -15,6 +15,7 @@ from kuka_rl.checkpoint import atomic_write_bytes
 from kuka_rl.config import Config
 from kuka_rl.envs.physics import wilson_interval  # noqa: F401  (one Wilson interval; evaluation imports it here)
 from kuka_rl.replay import goal_conditioned
+from kuka_rl.task import feature_names
 
 BURN_IN_FORMAT = "kuka_rl.burn_in"
 TRANSITION_KEYS = ("obs", "action", "reward", "next_obs", "done", "object_id")
@@ -32,8 +33,14 @@ def make_env(config: Config, objects: str | None = None, physics: str | None = N
         objects=s.objects if objects is None else objects,
         num_objects=s.num_objects,
         include_object_yaw=s.include_object_yaw,
+        include_object_footprint=s.include_object_footprint,
         physics=s.physics if physics is None else physics,
     )
+
+
+def sim_feature_names(config: Config) -> tuple[str, ...]:
+    """The observation features the config's sim (env or sim_node + actor) produces, in order."""
+    return feature_names(config.sim.include_object_yaw, config.sim.include_object_footprint)
 
 
 def agent_obs(config: Config, obs: np.ndarray, goal_dim: int) -> np.ndarray:

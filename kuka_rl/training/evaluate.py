@@ -23,6 +23,7 @@ from kuka_rl.training.common import (
     load_burn_in,
     make_env,
     save_burn_in,
+    sim_feature_names,
     wilson_interval,
 )
 from kuka_rl.training.episode import rollout
@@ -157,17 +158,19 @@ def collect_scripted_burn_in(config: Config, transitions: int, out: str | Path, 
     """Burn-in transitions from the scripted controller (``kuka_rl.envs.scripted``) instead of a trained agent.
 
     The report's §4.4/§4.5 assume "a set of transition tuples of rewarded trajectories or a trained agent";
-    a hand-written controller that centres the gripper over the object is the cheapest such source.
+    a hand-written controller that centres the gripper over the object is the cheapest such source (with
+    the footprint features it also turns the gripper to the footprint's long side).
     Continuous actions only (the controller has no discrete form).
     """
     if config.discrete:
         raise ValueError("scripted burn-in needs a continuous action_type (the scripted controller is continuous)")
     height_hack = config.sim.height_hack
+    names = sim_feature_names(config)
 
     def act(obs: np.ndarray) -> np.ndarray:
-        return scripted_action(obs, height_hack)
+        return scripted_action(obs, height_hack, names)
 
-    source = {"scripted": True, "seed": seed, "physics": config.sim.physics}
+    source = {"scripted": True, "seed": seed, "physics": config.sim.physics, "features": list(names)}
     return _collect(config, act, lambda: None, transitions, out, seed, source)
 
 
@@ -183,7 +186,7 @@ def prepare_scripted_burn_in(config: Config, out: str | Path) -> Config:
     if not lc.burn_in_scripted:
         return config
     path = Path(out) / SCRIPTED_BURN_IN_FILE
-    if not _scripted_file_matches(path, lc.burn_in_transitions, lc.seed, config.sim.physics):
+    if not _scripted_file_matches(path, lc.burn_in_transitions, lc.seed, config):
         Path(out).mkdir(parents=True, exist_ok=True)
         summary = collect_scripted_burn_in(config, lc.burn_in_transitions, path, seed=lc.seed)
         print(f"scripted burn-in: {summary['transitions']} transitions from {summary['episodes']} episodes "
@@ -193,14 +196,15 @@ def prepare_scripted_burn_in(config: Config, out: str | Path) -> Config:
     return config_from_dict(data, source=str(path))
 
 
-def _scripted_file_matches(path: Path, transitions: int, seed: int, physics: str) -> bool:
+def _scripted_file_matches(path: Path, transitions: int, seed: int, config: Config) -> bool:
     if not path.is_file():
         return False
     try:
         arrays, meta = load_burn_in(path)
     except ValueError:
         return False
-    return (meta.get("scripted") is True and meta.get("seed") == seed and meta.get("physics") == physics
+    return (meta.get("scripted") is True and meta.get("seed") == seed and meta.get("physics") == config.sim.physics
+            and meta.get("features") == list(sim_feature_names(config))
             and len(arrays["reward"]) == transitions)
 
 

@@ -27,7 +27,7 @@ from kuka_rl.replay import (
 from kuka_rl.replay.nstep import n_step_transitions
 from kuka_rl.rewards import GaussianExtrinsicReward
 from kuka_rl.task import continuous_action_dim, discrete_actions
-from kuka_rl.task import feature_names as env_feature_names
+from kuka_rl.training.common import sim_feature_names
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ def goal_columns_for(feature_names: tuple[str, ...], height_hack: bool) -> list[
 def layout_from_config(config: Config) -> Layout:
     """The layout ``KukaGraspEnv`` built from ``config.sim`` would have (same names and sizes)."""
     s = config.sim
-    names = env_feature_names(s.include_object_yaw)
+    names = sim_feature_names(config)
     cols = goal_columns_for(names, s.height_hack)
     obs_dim = len(names) + (len(cols) if config.learner.her else 0)
     if config.discrete:

@@ -7,6 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 from kuka_rl.envs import DEFAULT_OBJECT_IDS, KukaGraspEnv, held_out_ids, train_split_ids
 from kuka_rl.envs.scripted import scripted_action
+from kuka_rl.task import feature_names as env_feature_names
 
 
 def run_episode(env, policy, seed):
@@ -30,9 +31,10 @@ def run_episode(env, policy, seed):
         {"height_hack": False},
         {"height_hack": False, "action_type": "discrete"},
         {"include_object_yaw": True},
+        {"include_object_yaw": True, "include_object_footprint": True},
         {"observation": "image"},
     ],
-    ids=["cont-hack", "disc-hack", "cont-nohack", "disc-nohack", "yaw", "image"],
+    ids=["cont-hack", "disc-hack", "cont-nohack", "disc-nohack", "yaw", "footprint", "image"],
 )
 def test_gymnasium_check_env(kwargs):
     env = KukaGraspEnv(**kwargs)
@@ -246,3 +248,48 @@ def test_reset_can_replay_a_scene(env):
 def test_bad_scene_options_raise_value_error(env, drops, message):
     with pytest.raises(ValueError, match=message):
         env.reset(options={"drops": drops})
+
+
+def test_footprint_is_the_settled_mesh_seen_from_above():
+    from kuka_rl.envs.objects import object_mesh_vertices
+    from kuka_rl.task import FOOTPRINT_FEATURES, rectangle_geometry
+
+    env = KukaGraspEnv(include_object_yaw=True, include_object_footprint=True)
+    try:
+        for seed in (1, 2, 3):
+            obs, info = env.reset(seed=seed)
+            position, orientation = p.getBasePositionAndOrientation(env._object_uids[0], physicsClientId=env._client)
+            rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+            xy = (object_mesh_vertices(info["object_id"]) @ rotation.T + position)[:, :2]
+            cx, cy, yaw, length, width = rectangle_geometry(env.observed_footprint)
+            axis = np.array([np.cos(yaw), np.sin(yaw)])
+            along, across = (xy - (cx, cy)) @ axis, (xy - (cx, cy)) @ (-axis[1], axis[0])
+            # every vertex inside the rectangle, touching its sides: the tightest box along those axes
+            assert (along.max(), -along.min()) == pytest.approx((length / 2, length / 2), abs=1e-6)
+            assert (across.max(), -across.min()) == pytest.approx((width / 2, width / 2), abs=1e-6)
+            assert 0 < width <= length < 0.3
+            f = dict(zip(env.feature_names, obs, strict=True))
+            ee = env.arm.end_effector_position()
+            assert f["footprint_dx"] == pytest.approx(cx - ee[0], abs=1e-6)
+            assert f["footprint_length"] == pytest.approx(length, abs=1e-6)
+            assert set(FOOTPRINT_FEATURES) <= set(env.feature_names)
+    finally:
+        env.close()
+
+
+def test_footprint_controller_ends_centred_and_square_to_the_long_side():
+    env = KukaGraspEnv(include_object_yaw=True, include_object_footprint=True, physics="fast")
+    names = env.feature_names
+    try:
+        for seed in (4, 5, 6):
+            trajectory, _, _ = run_episode(env, lambda obs: scripted_action(obs, True, names), seed)
+            start, grasp = (dict(zip(names, row, strict=True)) for row in (trajectory[0], trajectory[-1]))
+            assert abs(grasp["footprint_dx"]) < 0.02 and abs(grasp["footprint_dy"]) < 0.02
+            # the gripper's x axis within about 9 degrees of the long side's normal: 2 (axis - yaw) = -pi
+            assert grasp["footprint_axis_cos2"] < -0.95
+            assert grasp["footprint_axis_cos2"] <= start["footprint_axis_cos2"]
+    finally:
+        env.close()
+    base_names = env_feature_names(include_object_yaw=True)
+    base_features = trajectory[0][[names.index(n) for n in base_names]]
+    assert scripted_action(base_features, True, base_names)[2] == 0.0  # no footprint: no turn

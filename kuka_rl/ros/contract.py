@@ -26,6 +26,11 @@ on its own: ``linear.z`` is then ignored (actor_node sends ``-DV / ACTION_PERIOD
 that really happens). A discrete policy
 (DDQN) sends the continuous vector of its action index (``kuka_rl.task.discrete_to_continuous``): the env's
 discrete table is rows of -1/0/+1 in units of DV and DA, so this is exact.
+
+Footprint (``object_footprint``, geometry_msgs/PolygonStamped, only with ``sim_node.include_object_footprint``):
+the rectangle a top-down perception fits around the object's silhouette (``kuka_rl.task.footprint_rectangle``),
+4 corners in frame ``world``, long side first; one more answer per command/reset, stamped like the others.
+Point32 is float32, as the env's corners are: the actor composes the env's features bit for bit.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ YAW_RATE_PER_UNIT = DA / ACTION_PERIOD_S  # rad/s of a unit action (0.75 rad/s)
 JOINT_STATES = "joint_states"
 GRIPPER_POSE = "gripper_pose"
 OBJECT_POSE = "object_pose"
+OBJECT_FOOTPRINT = "object_footprint"  # only with sim_node.include_object_footprint
 EPISODE_STATUS = "episode_status"
 EE_CMD = "ee_cmd"
 RESET_EPISODE = "reset_episode"
@@ -65,6 +71,7 @@ MAX_BYTES = {
     JOINT_STATES: 16_384,
     GRIPPER_POSE: 4096,
     OBJECT_POSE: 4096,
+    OBJECT_FOOTPRINT: 4096,
     EPISODE_STATUS: 16_384,
     EE_CMD: 4096,
 }
@@ -115,6 +122,10 @@ CONTRACT: tuple[Endpoint, ...] = (
              "link orientation, at the observation (before a scripted grasp)"),
     Endpoint(OBJECT_POSE, "geometry_msgs/msg/PoseStamped", "topic", ("sim_node",), ("actor_node",), "state",
              "one per command/reset", "frame world, m: target object base pose (task level: perception)"),
+    Endpoint(OBJECT_FOOTPRINT, "geometry_msgs/msg/PolygonStamped", "topic", ("sim_node",), ("actor_node",), "state",
+             "one per command/reset (with sim_node.include_object_footprint)", "frame world, m: the 4 corners of "
+             "the object's footprint rectangle in order (long side first), stamp = the answered command's "
+             "(task level: perception)"),
     Endpoint(EPISODE_STATUS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("sim_node",), ("actor_node",),
              "state", "one per command/reset", "one DiagnosticStatus 'episode' with key/values "
              + ", ".join(EPISODE_STATUS_KEYS) + " (task level: success detector)"),

@@ -47,12 +47,12 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped, TwistStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt8MultiArray
 
 from kuka_rl.ros import auth, contract
-from kuka_rl.task import feature_bounds, relative_columns
+from kuka_rl.task import MAX_FOOTPRINT_SIDE, feature_bounds, relative_columns
 from kuka_rl.training.episode import Episode
 
 EPISODE_EXTRA_FIELDS = 6  # reward, done, object_id, final_rel_x/y/z
@@ -241,6 +241,50 @@ def pose_from_msg(msg: PoseStamped) -> tuple[tuple[float, float, float], tuple[f
     if abs(norm - 1.0) > 1e-3:
         raise MessageRejected("quaternion", f"orientation is not a unit quaternion (norm {norm:.4f})")
     return position, orientation
+
+
+# -------------------------------------------------------------------------------------- footprint
+
+FOOTPRINT_CORNERS = 4
+#: A footprint is a rectangle within this relative tolerance of its longest side, plus an absolute one:
+#: float32 corners of a tray-sized scene are off by ~1e-7 m from the rectangle they were rounded from.
+FOOTPRINT_RELATIVE_TOLERANCE = 1e-3
+FOOTPRINT_ABSOLUTE_TOLERANCE_M = 1e-6
+
+
+def footprint_to_msg(corners: np.ndarray, stamp: Time) -> PolygonStamped:
+    """The footprint rectangle (4 x 2 world-xy corners, ``kuka_rl.task.footprint_rectangle``) as a polygon
+    at z = 0; float32 corners are carried exactly (Point32 is float32)."""
+    msg = PolygonStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = contract.WORLD_FRAME
+    xy = np.asarray(corners, dtype=np.float32).reshape(FOOTPRINT_CORNERS, 2)
+    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in xy]
+    return msg
+
+
+def footprint_from_msg(msg: PolygonStamped) -> np.ndarray:
+    """The footprint's corners (4 x 2 float32, world xy): frame ``world``, 4 finite points forming a rectangle
+    whose sides are at most ``MAX_FOOTPRINT_SIDE``; z is not used (a camera may report the table's height)."""
+    if msg.header.frame_id != contract.WORLD_FRAME:
+        raise MessageRejected("frame", f"frame_id {clip(msg.header.frame_id)!r}, expected {contract.WORLD_FRAME!r}")
+    points = msg.polygon.points
+    if len(points) != FOOTPRINT_CORNERS:
+        raise MessageRejected("size", f"{len(points)} points, a footprint has {FOOTPRINT_CORNERS} corners")
+    if not all(math.isfinite(v) for p in points for v in (p.x, p.y, p.z)):
+        raise MessageRejected("non_finite", "footprint contains NaN/inf")
+    corners = np.asarray([(p.x, p.y) for p in points], dtype=np.float32)
+    sides = np.roll(corners, -1, axis=0).astype(np.float64) - corners  # c0->c1, c1->c2, c2->c3, c3->c0
+    lengths = np.hypot(sides[:, 0], sides[:, 1])
+    tolerance = FOOTPRINT_RELATIVE_TOLERANCE * lengths.max() + FOOTPRINT_ABSOLUTE_TOLERANCE_M
+    opposite_gap = max(np.hypot(*(sides[0] + sides[2])), np.hypot(*(sides[1] + sides[3])))
+    corner_dot = abs(float(sides[0] @ sides[1])) / max(lengths[0], lengths[1], FOOTPRINT_ABSOLUTE_TOLERANCE_M)
+    if opposite_gap > tolerance or corner_dot > tolerance:
+        raise MessageRejected("shape", f"the 4 corners in order are not a rectangle (opposite sides differ by "
+                              f"{opposite_gap:.3g} m, a corner is off square by {corner_dot:.3g} m)")
+    if lengths.max() > MAX_FOOTPRINT_SIDE:
+        raise MessageRejected("range", f"a footprint side of {lengths.max():.3g} m, at most {MAX_FOOTPRINT_SIDE} m")
+    return corners
 
 
 # --------------------------------------------------------------------------------------- commands

@@ -59,7 +59,7 @@ class ActorNode(Node):
     def __init__(self) -> None:
         super().__init__("actor_node")
         self.config, own = declare_node(self, "actor_node", require_file=True)
-        config, lc = self.config, self.config.learner
+        config, lc, sim = self.config, self.config.learner, self.config.sim
         self.actor_id = own.actor_id or self.get_namespace().strip("/").replace("/", ".") or "actor"
         if not _ID_RE.match(self.actor_id):
             raise ParameterError(f"the namespace gives actor id {self.actor_id!r}, which does not match "
@@ -76,10 +76,10 @@ class ActorNode(Node):
         self.rejected: dict[str, int] = {}
         self.run_key = node_run_key(own.run_key_file)
         self.exit_on_stall, self.exit_code, self.episode_subscribers = own.exit_on_stall, 0, own.episode_subscribers
-        self.arm = RemoteArm(self, height_hack=config.sim.height_hack, discrete=config.discrete,
-                             include_object_yaw=config.sim.include_object_yaw, timeout_s=config.actor.sim_timeout_s,
+        self.arm = RemoteArm(self, height_hack=sim.height_hack, timeout_s=config.actor.sim_timeout_s,
+                             include_object_yaw=sim.include_object_yaw, object_ids=resolve_object_ids(sim.objects),
                              on_reject=self._reject, future_tolerance_s=config.actor.future_tolerance_s,
-                             object_ids=resolve_object_ids(config.sim.objects))
+                             discrete=config.discrete, include_object_footprint=sim.include_object_footprint)
         self.follower = WeightsFollower(config.actor.weights_session_timeout_s)
         own_payload = messages.encode_policy(self.agent.policy_state_dict(), 0, lc.agent)
         self.want_shapes = {k: tuple(v.shape) for k, v in self.agent.policy_state_dict().items()}

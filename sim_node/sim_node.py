@@ -5,7 +5,8 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
 - publishes ``joint_states`` (sensor_msgs/JointState), ``gripper_pose`` and ``object_pose``
   (geometry_msgs/PoseStamped, frame ``world``), ``episode_status`` (diagnostic_msgs/DiagnosticArray)
   and ``/clock`` (rosgraph_msgs/Clock, sim time), once per answered command or reset, every one
-  stamped with the stamp of what it answers;
+  stamped with the stamp of what it answers; with ``include_object_footprint`` also ``object_footprint``
+  (geometry_msgs/PolygonStamped: the env's ``observed_footprint`` corners);
 - subscribes ``ee_cmd`` (geometry_msgs/TwistStamped): one env step per accepted command; a command
   whose stamp is not newer than the last accepted one or the episode's reset stamp (stale or
   duplicate), or that arrives while no episode runs, is refused; one stamped more than
@@ -19,11 +20,11 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
 
 The env always runs with continuous actions (a discrete actor sends the equivalent continuous
 vector, ``kuka_rl.task.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
-run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``, ``physics``,
-``future_tolerance_s``; ``action_type`` is accepted for the shared file but the env is continuous),
-plus ``seed`` (episode seeds, as the in-process trainer derives them), ``joint_names`` (names
-published in ``joint_states``) and ``publish_clock`` (``/clock`` is global: with several sims in one
-graph, let one publish it).
+run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``,
+``include_object_footprint``, ``physics``, ``future_tolerance_s``; ``action_type`` is accepted for the
+shared file but the env is continuous), plus ``seed`` (episode seeds, as the in-process trainer derives
+them), ``joint_names`` (names published in ``joint_states``) and ``publish_clock`` (``/clock`` is global:
+with several sims in one graph, let one publish it).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import json
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -45,6 +46,7 @@ from kuka_rl.ros.messages import (
     MessageRejected,
     bounded_subscription,
     check_stamp,
+    footprint_to_msg,
     joint_state_msg,
     ns_to_stamp,
     pose_msg,
@@ -70,7 +72,8 @@ class SimNode(Node):
         # equivalent of the discrete table's moves).
         self.action_dtype = np.float64 if s.action_type == "discrete" else np.float32
         self.env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
-                                num_objects=s.num_objects, include_object_yaw=s.include_object_yaw, physics=s.physics)
+                                num_objects=s.num_objects, include_object_yaw=s.include_object_yaw, physics=s.physics,
+                                include_object_footprint=s.include_object_footprint)
         default_names = list(self.env.arm.joint_names)
         names = own.joint_names or default_names
         if len(names) != len(default_names):
@@ -85,6 +88,8 @@ class SimNode(Node):
         self.pub_gripper = self.create_publisher(PoseStamped, contract.GRIPPER_POSE, qos.STATE)
         self.pub_object = self.create_publisher(PoseStamped, contract.OBJECT_POSE, qos.STATE)
         self.pub_status = self.create_publisher(DiagnosticArray, contract.EPISODE_STATUS, qos.STATE)
+        self.pub_footprint = (self.create_publisher(PolygonStamped, contract.OBJECT_FOOTPRINT, qos.STATE)
+                              if s.include_object_footprint else None)
         self.pub_clock = self.create_publisher(Clock, contract.CLOCK, qos.CLOCK)
         bounded_subscription(self, TwistStamped, contract.EE_CMD, self._on_command, qos.COMMAND,
                              contract.MAX_BYTES[contract.EE_CMD], self._malformed)
@@ -99,7 +104,8 @@ class SimNode(Node):
         self.last = {"step": 0, "reward": 0.0, "done": False, "grasp_success": False, "object_id": -1}
         self.get_logger().info(
             f"ready: objects={s.objects} num_objects={s.num_objects} height_hack={s.height_hack} "
-            f"include_object_yaw={s.include_object_yaw} seed={self.seed}")
+            f"include_object_yaw={s.include_object_yaw} include_object_footprint={s.include_object_footprint} "
+            f"seed={self.seed}")
 
     # ---------------------------------------------------------------------------------- handlers
 
@@ -172,6 +178,8 @@ class SimNode(Node):
         self.pub_joints.publish(joint_state_msg(self.joint_names, self.env.arm.joint_positions(), stamp))
         self.pub_gripper.publish(pose_msg(ee_position, gripper_orientation, stamp))
         self.pub_object.publish(pose_msg(object_position, object_orientation, stamp))
+        if self.pub_footprint is not None:
+            self.pub_footprint.publish(footprint_to_msg(self.env.observed_footprint, stamp))
         values = {"episode": self.episode, **self.last, **self.counters}
         self.pub_status.publish(status_msg(contract.EPISODE_STATUS_NAME, values, stamp,
                                            hardware_id=self.get_namespace()))

@@ -2,11 +2,13 @@
 
 The lock-step protocol of kuka_rl/ros/contract.py lives here and nowhere else:
 
-- ``reset()`` waits until the arm is on the graph (reset service ready, ``ee_cmd`` matched, the three
+- ``reset()`` waits until the arm is on the graph (reset service ready, ``ee_cmd`` matched, the
   answer topics published), calls ``reset_episode`` and waits for ``gripper_pose``, ``object_pose`` and
   ``episode_status`` stamped with the stamp its response names;
 - ``step(action)`` publishes ``ee_cmd`` with a fresh stamp (strictly increasing) and waits for the three
   answers carrying that stamp.
+
+With ``include_object_footprint`` ``object_footprint`` is a fourth answer, awaited and checked like the others.
 
 Observations are composed by ``kuka_rl.task.compose_features``, the in-process env's function. Every
 wait ends after ``timeout_s`` with ``ArmTimeout``; a failed or malformed reset raises ``ArmResetFailed``;
@@ -34,7 +36,7 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -48,6 +50,7 @@ from kuka_rl.ros.messages import (
     check_stamp,
     clip,
     episode_status_from_msg,
+    footprint_from_msg,
     joint_state_from_msg,
     ns_to_stamp,
     pose_from_msg,
@@ -59,6 +62,9 @@ INBOX_SIZE = 16  # answers kept while waiting for the one that matches
 POLL_S = 0.01
 MAX_RESET_RESPONSE_CHARS = 4096  # reset_episode's JSON is under 100 characters
 ANSWER_KINDS = {"gripper": contract.GRIPPER_POSE, "object": contract.OBJECT_POSE, "status": contract.EPISODE_STATUS}
+FOOTPRINT_KIND = "footprint"  # the fourth answer, with include_object_footprint
+ANSWER_TYPES = {"gripper": PoseStamped, "object": PoseStamped, "status": DiagnosticArray,
+                FOOTPRINT_KIND: PolygonStamped}
 
 
 class ArmTimeout(TimeoutError):
@@ -73,11 +79,25 @@ class ArmStopped(RuntimeError):
     """``close()`` was called while waiting."""
 
 
-def features_from_messages(gripper: PoseStamped, obj: PoseStamped, step: int, include_object_yaw: bool) -> np.ndarray:
-    """The observation of the in-process env, composed from the arm's messages (same function)."""
+def features_from_messages(gripper: PoseStamped, obj: PoseStamped, step: int, include_object_yaw: bool,
+                           footprint: np.ndarray | None = None) -> np.ndarray:
+    """The observation of the in-process env, composed from the arm's messages (same function).
+
+    ``footprint``: the corners of ``object_footprint`` (``footprint_from_msg``), None without the footprint.
+    """
     gp, go = pose_from_msg(gripper)
     op, oo = pose_from_msg(obj)
-    return compose_features(gp, go, op, oo, step, contract.MAX_EPISODE_STEPS, include_object_yaw)
+    return compose_features(gp, go, op, oo, step, contract.MAX_EPISODE_STEPS, include_object_yaw, footprint)
+
+
+def _parse_answer(kind: str, msg: Any) -> Any:
+    """What the inbox keeps of a validated answer: the status, the footprint's corners, the pose message."""
+    if kind == "status":
+        return episode_status_from_msg(msg)
+    if kind == FOOTPRINT_KIND:
+        return footprint_from_msg(msg)
+    pose_from_msg(msg)
+    return msg
 
 
 class RemoteArm:
@@ -85,10 +105,15 @@ class RemoteArm:
 
     def __init__(self, node: Node, *, height_hack: bool, discrete: bool, include_object_yaw: bool, timeout_s: float,
                  on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0,
-                 object_ids: Collection[int] | None = None) -> None:
+                 object_ids: Collection[int] | None = None, include_object_footprint: bool = False) -> None:
         self.node = node
         self.height_hack, self.discrete, self.include_object_yaw = height_hack, discrete, include_object_yaw
-        self.feature_names = feature_names(include_object_yaw)
+        self.include_object_footprint = bool(include_object_footprint)
+        self.feature_names = feature_names(include_object_yaw, self.include_object_footprint)
+        #: the answers awaited per stamp: kind -> topic
+        self.answer_kinds = dict(ANSWER_KINDS)
+        if self.include_object_footprint:
+            self.answer_kinds[FOOTPRINT_KIND] = contract.OBJECT_FOOTPRINT
         self.timeout_s = float(timeout_s)
         self.future_tolerance_s = float(future_tolerance_s)
         self.on_reject = on_reject
@@ -102,9 +127,8 @@ class RemoteArm:
         self._awaited_ns: int | None = None
         # the driver contract's checks (docs/real-robot.md): a broken MUST raises DriverRuleViolation
         self.rules = DriverMonitor(node.get_namespace(), on_reject, node.get_logger().warning, object_ids)
-        for kind, topic in ANSWER_KINDS.items():
-            msg_type = DiagnosticArray if kind == "status" else PoseStamped
-            bounded_subscription(node, msg_type, topic, lambda m, k=kind: self._on_answer(k, m), qos.STATE,
+        for kind, topic in self.answer_kinds.items():
+            bounded_subscription(node, ANSWER_TYPES[kind], topic, lambda m, k=kind: self._on_answer(k, m), qos.STATE,
                                  contract.MAX_BYTES[topic], lambda e, t=topic: self.on_reject(t, e.reason, str(e)))
         bounded_subscription(node, JointState, contract.JOINT_STATES, self._on_joints, qos.STATE,
                              contract.MAX_BYTES[contract.JOINT_STATES],
@@ -150,7 +174,7 @@ class RemoteArm:
     def connected(self) -> bool:
         """Reset service ready, ee_cmd matched and the answer topics published: nothing will be lost."""
         return (self._reset_client.service_is_ready() and self._pub_cmd.get_subscription_count() > 0
-                and all(self.node.count_publishers(t) > 0 for t in ANSWER_KINDS.values()))
+                and all(self.node.count_publishers(t) > 0 for t in self.answer_kinds.values()))
 
     def close(self) -> None:
         """Ends any wait (``ArmStopped``): the node is shutting down."""
@@ -194,9 +218,9 @@ class RemoteArm:
         return stamp
 
     def _answer(self, stamp: int, deadline: float, state: str) -> tuple[Any, np.ndarray]:
-        """Waits for the three answers stamped ``stamp``; (episode status, features)."""
+        """Waits for the answers stamped ``stamp`` (one per kind); (episode status, features)."""
         with self._cond:
-            while len(self._inbox.get(stamp, {})) < len(ANSWER_KINDS):
+            while len(self._inbox.get(stamp, {})) < len(self.answer_kinds):
                 remaining = deadline - time.monotonic()
                 if self._stop.is_set():
                     raise ArmStopped(state)
@@ -210,17 +234,16 @@ class RemoteArm:
         self.rules.check_answer(answer)
         status = answer["status"]
         return status, features_from_messages(answer["gripper"], answer["object"], status.step,
-                                              self.include_object_yaw)
+                                              self.include_object_yaw, answer.get(FOOTPRINT_KIND))
 
     def _on_answer(self, kind: str, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
+        topic = self.answer_kinds[kind]
         try:
-            check_stamp(stamp, self._now_ns(), self.future_tolerance_s, ANSWER_KINDS[kind])
-            value = episode_status_from_msg(msg) if kind == "status" else msg
-            if kind != "status":
-                pose_from_msg(msg)
+            check_stamp(stamp, self._now_ns(), self.future_tolerance_s, topic)
+            value = _parse_answer(kind, msg)
         except MessageRejected as error:
-            self.on_reject(ANSWER_KINDS[kind], error.reason, str(error))
+            self.on_reject(topic, error.reason, str(error))
             return
         self.rules.check_message(kind, msg)
         with self._cond:

@@ -9,25 +9,43 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt8MultiArray
+from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 
 from kuka_rl.checkpoint import load_checkpoint
-from kuka_rl.ros import qos
-from kuka_rl.ros.messages import pose_msg, status_from_msg, status_msg, weights_msg
+from kuka_rl.config import load_config
+from kuka_rl.envs import KukaGraspEnv
+from kuka_rl.envs.objects import resolve_object_ids
+from kuka_rl.ros import contract, qos
+from kuka_rl.ros.messages import (
+    EpisodeLayout,
+    episode_from_msg,
+    footprint_to_msg,
+    ns_to_stamp,
+    pose_msg,
+    stamp_to_ns,
+    status_from_msg,
+    status_msg,
+    weights_msg,
+)
+from kuka_rl.task import feature_names
+from kuka_rl.training.common import episode_seed
 from tests.ros.graph import REPO, Graph, new_domain_id, ros_env
 
 
-def write_config(directory: Path, episodes: int, hidden=(400, 300), sim_timeout_s: float = 5.0, **learner) -> Path:
-    """A tiny DDPG + PER run (the policy keeps the report's [400, 300]: a ~0.5 MB weights message)."""
+def write_config(directory: Path, episodes: int, hidden=(400, 300), sim_timeout_s: float = 5.0,
+                 sim: dict | None = None, **learner) -> Path:
+    """A tiny DDPG + PER run (the policy keeps the report's [400, 300]: a ~0.5 MB weights message);
+    ``sim``: more sim_node keys."""
     params = {"method": "ddpg_per", "agent": "ddpg", "agent_params": {"hidden_sizes": list(hidden)},
               "episodes": episodes, "batch_size": 16, "buffer_capacity": 2000, "warmup_steps": 16,
               "updates_per_step": 1.0, "replay": "per", "checkpoint_every": 1000, "tensorboard": False, **learner}
-    data = {"sim_node": {"ros__parameters": {"objects": "default"}},
+    data = {"sim_node": {"ros__parameters": {"objects": "default", **(sim or {})}},
             "actor_node": {"ros__parameters": {"explore": True, "sim_timeout_s": sim_timeout_s}},
             "learner_node": {"ros__parameters": params}}
     path = directory / "tiny.yaml"
@@ -136,6 +154,93 @@ def test_actor_rejects_bad_input_times_out_on_a_silent_sim_and_resumes(tmp_path)
             assert c.spin_until(lambda: int(last()["next_seq"]) > done, 40), actor.log()[-2000:]
             assert actor.alive()
         assert "retrying the reset" in actor.log()
+
+
+HOSTILE_NS = 1_000_000_000  # stamp of the malformed footprints the test sends: no answer carries it
+
+
+def _malformed_footprints() -> dict[str, PolygonStamped]:
+    """One malformed ``object_footprint`` per reason actor_node must count it under."""
+    square = np.array([[0.5, 0.0], [0.6, 0.0], [0.6, 0.1], [0.5, 0.1]], dtype=np.float32)
+
+    def footprint(corners, frame=contract.WORLD_FRAME):
+        msg = footprint_to_msg(square, ns_to_stamp(HOSTILE_NS))
+        msg.header.frame_id = frame
+        msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in corners]
+        return msg
+
+    return {"frame": footprint(square, "camera"), "size": footprint(square[:3]),
+            "non_finite": footprint(np.where(np.eye(4, 2, dtype=bool), np.nan, square)),
+            "shape": footprint(square[[0, 2, 1, 3]]), "range": footprint(square * 20.0),
+            "oversize": footprint(np.tile(square, (100, 1)))}
+
+
+def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_counted(tmp_path):
+    """With sim_node.include_object_footprint the sim answers every reset and command with a footprint
+    stamped like the other answers, and the episodes the actor composes from the messages are the
+    in-process env's, bit for bit (replayed here with the same seeds and actions); malformed
+    footprints are rejected by reason and the actor goes on."""
+    episodes, ns, seed = 3, "/arm3", 5
+    config = write_config(tmp_path, episodes=100, hidden=(16, 16), sim_timeout_s=30.0,
+                          sim={"include_object_footprint": True})
+    names = feature_names(False, True)
+    with Graph() as g, g.client() as c:
+        status = c.collect(DiagnosticArray, f"{ns}/actor_status", qos.STATUS)
+        # deep histories (reliable, volatile, keep_last 1000): a test process descheduled on a loaded machine
+        # must not lose answers from a 10-deep queue
+        answers = c.collect(DiagnosticArray, f"{ns}/episode_status", qos.EPISODES)
+        footprints = c.collect(PolygonStamped, f"{ns}/{contract.OBJECT_FOOTPRINT}", qos.EPISODES)
+        sent = c.collect(Float32MultiArray, contract.EPISODES, qos.EPISODES)
+        sim = g.start("sim_node.sim_node", namespace=ns, params_file=config,
+                      params={"config": str(config), "seed": seed})
+        # hear the sim before the actor starts: every answer of the run reaches this client
+        assert c.spin_until(lambda: c.node.count_publishers(f"{ns}/{contract.OBJECT_FOOTPRINT}") > 0
+                            and c.node.count_publishers(f"{ns}/episode_status") > 0, 60), sim.log()
+        hostile = c.node.create_publisher(PolygonStamped, f"{ns}/{contract.OBJECT_FOOTPRINT}", qos.STATE)
+        actor = g.start("actor_node.actor_node", namespace=ns, params_file=config,
+                        params={"config": str(config), "episodes": episodes, "status_period_s": 0.2})
+        # matched by this client's collector and the actor's subscription
+        assert c.spin_until(lambda: hostile.get_subscription_count() >= 2, 60), actor.log()
+        for msg in _malformed_footprints().values():
+            hostile.publish(msg)
+
+        def last() -> dict:
+            return _values(status)[-1] if status else {}
+
+        assert c.spin_until(lambda: last().get("state") == "finished", 120), (last(), actor.log()[-2000:])
+        want = {f"{contract.OBJECT_FOOTPRINT}:{reason}": 1 for reason in _malformed_footprints()}
+        assert c.spin_until(lambda: json.loads(last()["messages_rejected"]) == want, 10), last()
+        assert last()["sim_timeouts"] == "0" and last()["episodes_dropped"] == "0"  # seq k = the sim's reset k
+        assert c.spin_until(lambda: len({m.layout.dim[0].label for m in sent}) >= episodes, 10)
+        assert sim.alive() and actor.alive()
+
+    # one footprint per answer, stamped like it
+    real = [stamp_to_ns(m.header.stamp) for m in footprints if stamp_to_ns(m.header.stamp) != HOSTILE_NS]
+    assert sorted(real) == sorted(stamp_to_ns(m.header.stamp) for m in answers) and len(set(real)) == len(real)
+    values = status_from_msg(answers[-1], contract.EPISODE_STATUS_NAME)
+    assert len(real) == int(values["resets"]) + int(values["commands_accepted"])
+
+    # the actor's episodes are the in-process env's, bit for bit
+    s = load_config(config).sim
+    layout = EpisodeLayout(len(names), 3)
+    received = {}
+    for msg in sent:
+        episode = episode_from_msg(msg, layout, set(resolve_object_ids(s.objects)), feature_names=names)
+        received[episode.seq] = episode
+    assert sorted(received) == list(range(episodes))
+    env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
+                       num_objects=s.num_objects, include_object_footprint=True, physics=s.physics)
+    try:
+        for seq, episode in sorted(received.items()):
+            obs, info = env.reset(seed=episode_seed(seed, seq))
+            assert np.array_equal(obs, episode.obs[0]) and info["object_id"] == episode.object_id
+            for t, action in enumerate(episode.action):
+                obs, reward, terminated, truncated, _ = env.step(action.astype(np.float32))
+                assert np.array_equal(obs, episode.next_obs[t]), (seq, t)
+                assert reward == episode.reward[t] and float(terminated) == episode.done[t]
+            assert terminated or truncated
+    finally:
+        env.close()
 
 
 def _launch(config: Path, out: Path, *flags: str) -> subprocess.CompletedProcess:

@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point32, PolygonStamped
+from rclpy.serialization import deserialize_message, serialize_message
 
 from kuka_rl.envs import KukaGraspEnv
 from kuka_rl.ros import contract
@@ -19,6 +21,8 @@ from kuka_rl.ros.messages import (
     episode_from_msg,
     episode_msg,
     episode_status_from_msg,
+    footprint_from_msg,
+    footprint_to_msg,
     pose_msg,
     status_msg,
     twist_to_action,
@@ -26,24 +30,34 @@ from kuka_rl.ros.messages import (
     weights_msg,
 )
 from kuka_rl.ros.remote_arm import features_from_messages
-from kuka_rl.task import discrete_to_continuous
+from kuka_rl.task import MAX_FOOTPRINT_SIDE, discrete_to_continuous, feature_names, footprint_rectangle
 
 STAMP = Time(sec=12, nanosec=345)
 
 
+def _over_the_wire(msg):
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
 def _composed(env: KukaGraspEnv, step: int) -> np.ndarray:
     ee, gripper_orn, obj, obj_orn = env.observed_poses
+    footprint = None
+    if env.include_object_footprint:
+        footprint = footprint_from_msg(_over_the_wire(footprint_to_msg(env.observed_footprint, STAMP)))
     return features_from_messages(pose_msg(ee, gripper_orn, STAMP), pose_msg(obj, obj_orn, STAMP), step,
-                                  env.include_object_yaw)
+                                  env.include_object_yaw, footprint)
 
 
+@pytest.mark.parametrize("include_object_footprint", [False, True])
 @pytest.mark.parametrize("include_object_yaw", [False, True])
-def test_actor_composes_the_in_process_observation(include_object_yaw):
-    env = KukaGraspEnv(include_object_yaw=include_object_yaw)
+def test_actor_composes_the_in_process_observation(include_object_yaw, include_object_footprint):
+    env = KukaGraspEnv(include_object_yaw=include_object_yaw, include_object_footprint=include_object_footprint)
     rng = np.random.default_rng(0)
+    assert env.feature_names == feature_names(include_object_yaw, include_object_footprint)
     try:
         for episode in range(2):
             obs, info = env.reset(seed=episode)
+            assert obs.shape == (len(env.feature_names),)
             assert np.array_equal(_composed(env, 0), obs)
             done = False
             while not done:
@@ -52,6 +66,67 @@ def test_actor_composes_the_in_process_observation(include_object_yaw):
                 assert np.array_equal(_composed(env, info["step"]), obs)  # exact, also at the grasp step
     finally:
         env.close()
+
+
+def _rectangle(centre=(0.55, 0.02), length=0.12, width=0.05, yaw=0.4) -> np.ndarray:
+    """A float32 footprint as the env makes it (``footprint_rectangle`` of a rotated point cloud)."""
+    rng = np.random.default_rng(7)
+    local = rng.uniform(-0.5, 0.5, (200, 2)) * (length, width)
+    local[:4] = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) * (length, width)
+    c, s = math.cos(yaw), math.sin(yaw)
+    return footprint_rectangle(local @ np.array([[c, s], [-s, c]]) + centre)
+
+
+def test_footprint_round_trip_is_exact():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        length = rng.uniform(0.01, 0.3)
+        corners = _rectangle(centre=rng.uniform(-1, 1, 2), length=length, width=length * rng.uniform(0.05, 1.0),
+                             yaw=rng.uniform(-math.pi, math.pi))
+        msg = _over_the_wire(footprint_to_msg(corners, STAMP))
+        assert msg.header.frame_id == contract.WORLD_FRAME and msg.header.stamp == STAMP
+        back = footprint_from_msg(msg)
+        assert back.dtype == np.float32 and np.array_equal(back, corners)
+    square = _rectangle(length=0.05, width=0.05)  # a square, and the short side first: both are rectangles
+    assert np.array_equal(footprint_from_msg(footprint_to_msg(square, STAMP)), square)
+    short_first = np.roll(_rectangle(), 1, axis=0)
+    assert np.array_equal(footprint_from_msg(footprint_to_msg(short_first, STAMP)), short_first)
+
+
+def _footprint_msg(corners) -> PolygonStamped:
+    msg = footprint_to_msg(_rectangle(), STAMP)
+    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in corners]
+    return msg
+
+
+@pytest.mark.parametrize(("reason", "corners"), [
+    ("size", _rectangle()[:3]),
+    ("size", np.concatenate([_rectangle(), _rectangle()[:1]])),
+    ("size", np.zeros((0, 2))),
+    ("non_finite", np.where([[True, True], [False, True], [True, True], [True, True]], _rectangle(), np.nan)),
+    ("non_finite", np.where([[True, True], [True, True], [True, False], [True, True]], _rectangle(), np.inf)),
+    ("shape", _rectangle()[[0, 1, 3, 2]]),  # a rectangle's corners out of order: a bow tie
+    ("shape", _rectangle() + [[0.0, 0.0], [0.0, 0.0], [0.01, 0.0], [0.01, 0.0]]),  # a parallelogram
+    ("shape", _rectangle() + [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.002, 0.0]]),  # a corner moved 2 mm
+    ("range", _rectangle(length=MAX_FOOTPRINT_SIDE * 1.01, width=0.05)),
+    ("range", _rectangle(length=1e6, width=1e5)),
+])
+def test_malformed_footprints_are_rejected_with_their_reason(reason, corners):
+    with pytest.raises(MessageRejected) as error:
+        footprint_from_msg(_over_the_wire(_footprint_msg(corners)))
+    assert error.value.reason == reason
+
+
+def test_a_footprint_in_another_frame_is_rejected():
+    msg = footprint_to_msg(_rectangle(), STAMP)
+    msg.header.frame_id = "camera"
+    with pytest.raises(MessageRejected) as error:
+        footprint_from_msg(msg)
+    assert error.value.reason == "frame"
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.polygon.points[2].z = float("nan")  # z is not used, but a NaN anywhere is a broken message
+    with pytest.raises(MessageRejected, match="non_finite"):
+        footprint_from_msg(msg)
 
 
 def test_twist_round_trip_and_validation():

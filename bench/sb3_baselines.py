@@ -1,13 +1,13 @@
 """Stable-Baselines3 TD3 and SAC on the recipe's env, for the side-by-side table in docs/results.md.
 
 What a robot-learning engineer would otherwise pick, on the same terms as the recipe: the env built from the
-recipe's config (``KukaGraspEnv``: its features with the object yaw, the height hack, the fast physics while
-training), the same training scenes (episode k of seed s resets with the seed kuka_rl's trainer uses), the same
-episode budget, one torch thread; evaluated greedily (``deterministic=True``) with ``evaluate_policy`` on the
-same exact-physics evaluation scenes as ``kuka_rl evaluate``. SB3's own defaults otherwise (TD3: [400, 300],
-batch 256, lr 1e-3; SAC: [256, 256], batch 256, lr 3e-4, automatic entropy), with ``learning_starts`` 1,000
-random steps (kuka_rl's warm-up) and, for TD3, Gaussian exploration sigma 0.3 (SB3's TD3 has none by default;
-0.3 is what the "show the learning" issue measured at 0.93 / 0.90).
+recipe's config (``KukaGraspEnv``: its features with the object footprint and yaw, the height hack, the fast
+physics while training), the same training scenes (episode k of seed s resets with the seed kuka_rl's trainer
+uses), the same episode budget, one torch thread; evaluated greedily (``deterministic=True``) with
+``evaluate_policy`` on the same exact-physics evaluation scenes as ``kuka_rl evaluate``. SB3's own defaults
+otherwise (TD3: [400, 300], batch 256, lr 1e-3; SAC: [256, 256], batch 256, lr 3e-4, automatic entropy), with
+``learning_starts`` 1,000 random steps (kuka_rl's warm-up) and, for TD3, Gaussian exploration sigma 0.3 (SB3's
+TD3 has none by default; 0.3 is what the "show the learning" issue measured at 0.93 / 0.90).
 
   python bench/sb3_baselines.py --algo td3 --seed 0 [--episodes 1500] [--eval-episodes 200]
       [--config config/recipe.yaml] [--out runs/sb3]

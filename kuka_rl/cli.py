@@ -212,10 +212,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _trained_episodes(checkpoint: str | Path) -> int:
-    from kuka_rl.checkpoint import SIDECAR, resolve_checkpoint_dir
+def _exported_source(run: str | Path) -> Path:
+    """What exporting ``run`` ships: a run directory's selected snapshot (`kuka_rl select` or the experiment
+    runner's selection wrote it, and its eval_*.json evaluated it) if it has one, else the path itself."""
+    from kuka_rl.training.selection import SELECTED_POLICY
 
-    sidecar = resolve_checkpoint_dir(checkpoint) / SIDECAR
+    selected = Path(run) / f"{SELECTED_POLICY}.json"
+    return selected if Path(run).is_dir() and selected.is_file() else Path(run)
+
+
+def _trained_episodes(checkpoint: str | Path) -> int:
+    from kuka_rl.checkpoint import SIDECAR, is_policy_file, resolve_checkpoint_dir
+
+    source = _exported_source(checkpoint)
+    sidecar = source if is_policy_file(source) else resolve_checkpoint_dir(source) / SIDECAR
     try:
         return int(json.loads(sidecar.read_text())["counters"]["episode"])
     except (OSError, ValueError, KeyError, TypeError) as error:
@@ -277,8 +287,10 @@ def cmd_select(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    """A checkpoint's policy alone (actor or Q network) as <out>.safetensors + <out>.json, e.g. for shipping."""
-    from kuka_rl.checkpoint import export_policy
+    """A checkpoint's policy alone (actor or Q network) as <out>.safetensors + <out>.json, e.g. for shipping.
+
+    A run directory with a selected snapshot exports that snapshot: it is what the run's evaluations measured."""
+    from kuka_rl.checkpoint import export_policy, is_policy_file, load_policy, write_policy
 
     chosen = _select_checkpoint(args.checkpoint, args.select_by)
     trained = _trained_episodes(chosen)
@@ -289,7 +301,14 @@ def cmd_export(args: argparse.Namespace) -> int:
     extra: dict = {"evaluations": {r["split"]: r for r in records}} if records else {}
     if args.note:
         extra["note"] = args.note
-    sidecar = export_policy(chosen, args.out, extra=extra)
+    source = _exported_source(chosen)
+    if is_policy_file(source):
+        meta, agent = load_policy(source)
+        sidecar = write_policy(args.out, agent, config=meta["config"], counters=meta["counters"],
+                               agent_hparams=meta["agent_hparams"], ger=meta.get("ger"), source=str(source),
+                               extra={**meta.get("extra", {}), **extra})
+    else:
+        sidecar = export_policy(chosen, args.out, extra=extra)
     weights = sidecar.with_suffix(".safetensors")
     print(f"exported {weights} ({weights.stat().st_size / 1e3:.0f} kB) and {sidecar}")
     return 0

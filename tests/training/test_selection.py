@@ -80,3 +80,25 @@ def test_select_runs_for_real_and_its_policy_evaluates(run, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["select", str(broken)])
     assert exc.value.code == 2 and "policy-0000001.json' is unreadable" in capsys.readouterr().err
+
+
+def test_export_of_a_run_ships_its_selected_snapshot_with_its_evaluations(run, tmp_path, monkeypatch, capsys):
+    scored(monkeypatch, [3, 1, 2])  # snapshot 1 wins: the export must not ship the final checkpoint
+    selection.select_policy(run, episodes=4, progress=False)
+    monkeypatch.undo()
+    record = run / "eval_default.json"
+    assert main(["evaluate", "--checkpoint", str(run / "selected_policy.json"), "--split", "default",
+                 "--episodes", "1", "--json", str(record)]) == 0
+    try:
+        out = tmp_path / "shipped"
+        assert main(["export", "--checkpoint", str(run), "--out", str(out), "--note", "n"]) == 0
+        meta, agent = load_policy(out.with_suffix(".json"))
+        _, snapshot = load_policy(run / "snapshots" / "policy-0000001.json")
+        shipped, chosen = agent.policy_state_dict(), snapshot.policy_state_dict()
+        assert all(torch.equal(shipped[k], chosen[k]) for k in chosen)
+        assert meta["counters"]["episode"] == 1 and meta["extra"]["selection"]["selected_episode"] == 1
+        assert meta["extra"]["evaluations"]["default"]["trained_episodes"] == 1 and meta["extra"]["note"] == "n"
+    finally:
+        record.unlink()
+        (run / "selected_policy.json").unlink()
+        (run / "selected_policy.safetensors").unlink()

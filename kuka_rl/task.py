@@ -137,11 +137,17 @@ def footprint_rectangle(points_xy: np.ndarray) -> np.ndarray:
     """The rectangle (4 x 2 corners, world xy) around ``points_xy`` along their principal axes.
 
     What a top-down camera's segmentation gives a grasp planner; the simulator feeds it the object's
-    mesh vertices. Corners run c0 -> c1 along the long side, c1 -> c2 along the short side; float32,
+    mesh vertices. Non-finite points are left out. Corners run c0 -> c1 along the long side, c1 -> c2 along
+    the short side; float32,
     as a geometry_msgs/Polygon carries them, so the features from a message equal the env's bit for bit.
     """
     points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    points = points[np.isfinite(points).all(axis=1)]
+    if len(points) == 0:
+        raise ValueError("footprint_rectangle needs at least one finite point")
     mean = points.mean(axis=0)
+    if len(points) == 1:
+        return np.tile(mean, (4, 1)).astype(np.float32)
     _, axes = np.linalg.eigh(np.cov((points - mean).T))
     long_axis, short_axis = axes[:, 1], axes[:, 0]
     along, across = (points - mean) @ long_axis, (points - mean) @ short_axis

@@ -93,3 +93,12 @@ def test_compose_features_appends_the_footprint_in_name_order():
     assert len(plain) == len(task.feature_names(include_object_yaw=True))
     low, high = task.feature_bounds(names)
     assert np.all(obs >= low) and np.all(obs <= high)
+
+
+def test_footprint_rectangle_leaves_out_non_finite_points_and_needs_one():
+    points = np.vstack([_rectangle_points([0.5, 0.0], 0.3, 0.06, 0.02), [[np.nan, np.nan], [np.inf, 0.0]]])
+    expected = task.footprint_rectangle(_rectangle_points([0.5, 0.0], 0.3, 0.06, 0.02))
+    np.testing.assert_array_equal(task.footprint_rectangle(points), expected)
+    np.testing.assert_array_equal(task.footprint_rectangle([[0.4, 0.1]]), np.tile(np.float32([0.4, 0.1]), (4, 1)))
+    with pytest.raises(ValueError, match="finite point"):
+        task.footprint_rectangle([[np.nan, 0.0]])

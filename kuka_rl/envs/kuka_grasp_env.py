@@ -432,10 +432,13 @@ class KukaGraspEnv(gym.Env):
         """The footprint rectangle of the first object: its mesh in its current pose, seen from above."""
         object_id = self._episode_object_ids[0]
         if object_id not in self._mesh_vertices:
-            self._mesh_vertices[object_id] = object_mesh_vertices(object_id, self._data_path)
+            vertices = object_mesh_vertices(object_id, self._data_path)
+            self._mesh_vertices[object_id] = vertices[np.isfinite(vertices).all(axis=1)]
+        vertices = self._mesh_vertices[object_id]
+        if len(vertices) == 0:  # random_urdfs/168: every vertex is NaN, the body has no shape (it falls away)
+            return footprint_rectangle(np.asarray(position)[None, :2])
         rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
-        world = self._mesh_vertices[object_id] @ rotation.T + np.asarray(position)
-        return footprint_rectangle(world[:, :2])
+        return footprint_rectangle((vertices @ rotation.T + np.asarray(position))[:, :2])
 
     def _observation(self, features: np.ndarray):
         if self.observation_type == "image":

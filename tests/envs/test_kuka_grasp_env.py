@@ -293,3 +293,14 @@ def test_footprint_controller_ends_centred_and_square_to_the_long_side():
     base_names = env_feature_names(include_object_yaw=True)
     base_features = trajectory[0][[names.index(n) for n in base_names]]
     assert scripted_action(base_features, True, base_names)[2] == 0.0  # no footprint: no turn
+
+
+def test_footprint_of_an_object_without_geometry_is_a_finite_point():
+    # random_urdfs/168's mesh has only NaN vertices: the body falls away, its footprint must stay finite
+    env = KukaGraspEnv(objects=[168], include_object_yaw=True, include_object_footprint=True, physics="fast")
+    try:
+        obs, _ = env.reset(seed=0)
+        values = dict(zip(env.feature_names, obs, strict=True))
+        assert np.all(np.isfinite(obs)) and values["footprint_length"] == values["footprint_width"] == 0.0
+    finally:
+        env.close()

@@ -1,10 +1,14 @@
 # recipe: the default job (`make run`) and the shipped policy's settings: TD3 that grasps >= 90 % of the
 # training objects within 1,500 episodes (docs/results.md "The recipe", its ablation and the SB3 comparison).
 # On config/base.yaml. Each ingredient, and what removing it costs (docs/results.md):
+#   footprint    the policy sees the object's footprint: the rectangle around its top-down silhouette (centre,
+#                long-axis angle, length, width) relative to the gripper, what a top-down camera's segmentation
+#                gives a grasp planner; the object's own yaw says nothing about its shape
 #   object yaw   the policy sees sin/cos of the object's yaw relative to the gripper (the report's own
 #                diagnosis of its plateau, §6; a perception stack provides it)
 #   burn-in      5,000 transitions of the scripted controller (kuka_rl/envs/scripted.py: centre the gripper
-#                over the object) seed the replay buffer; no random warm-up (report §4.4, with a scripted source)
+#                over the footprint, turn square to its long side) seed the replay buffer; no random warm-up
+#                (report §4.4, with a scripted source)
 #   3-step       n-step returns (Sutton & Barto 2018 §7.1) carry the final grasp reward back faster
 #   UTD 4        four gradient steps per environment step (the graph's learner has the idle time)
 #   LayerNorm    in the critics (DroQ, Hiraoka et al. 2022): keeps the high update ratio stable
@@ -15,6 +19,7 @@
 sim_node:
   ros__parameters:
     include_object_yaw: true
+    include_object_footprint: true
     physics: fast
 actor_node:
   ros__parameters:

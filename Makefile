@@ -34,24 +34,21 @@ recipe: $(STAMP)
 	$(VENV)/bin/kuka_rl experiment config/experiments/recipe.yaml
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
-# with a scripted burn-in (about 15 minutes), the shipped policy (scripted burn-in, 2 seeds x 2,500 episodes, about 40 minutes), the figures in docs/figures/
+# with a scripted burn-in (about 15 minutes), the shipped policy (the recipe, 2 seeds x 3,000 episodes), the figures in docs/figures/
 # and kuka_rl/assets/shipped_policy.*. Resumable: rerun after an interruption and finished runs are skipped.
 KUKA := $(VENV)/bin/kuka_rl
 STUDY := runs/experiments/results
 SHIPPED := runs/experiments/shipped
 GER3D := runs/experiments/ger3d_demo
-SHIPPED_BURN_IN := runs/shipped/scripted_burn_in.safetensors
 GER3D_BURN_IN := runs/shipped/scripted_burn_in_3d.safetensors
-$(SHIPPED_BURN_IN): | $(STAMP)
-	$(KUKA) burn-in --scripted --config config/ddpg_per_ger.yaml --transitions 10000 --out $@
 $(GER3D_BURN_IN): | $(STAMP)
 	$(KUKA) burn-in --scripted --config config/ddpg_per_ger_3d.yaml --transitions 4000 --out $@
 
-results: $(STAMP) $(SHIPPED_BURN_IN) $(GER3D_BURN_IN)
+results: $(STAMP) $(GER3D_BURN_IN)
 	$(KUKA) experiment config/experiments/results.yaml --out $(STUDY)
 	$(KUKA) experiment config/experiments/ger3d_demo.yaml --out $(GER3D)
 	$(KUKA) experiment config/experiments/shipped.yaml --out $(SHIPPED)
-	$(KUKA) export $(foreach s,0 1,--checkpoint $(SHIPPED)/ddpg_per_ger/seed$(s)) --select-by default \
+	$(KUKA) export $(foreach s,0 1,--checkpoint $(SHIPPED)/recipe/seed$(s)) --select-by default \
 		--out kuka_rl/assets/shipped_policy --note "config/experiments/shipped.yaml via make results"
 	$(MAKE) figures
 	$(MAKE) video
@@ -69,7 +66,7 @@ figures: $(STAMP)
 		--group --figures curves --prefix beyond_ --out docs/figures
 	$(KUKA) plot $(STUDY)/ddpg_per_ger_3d/seed*/ $(GER3D)/ddpg_per_ger_3d/seed*/ --group --figures curves --prefix ger3d_ \
 		--out docs/figures
-	$(KUKA) plot $(SHIPPED)/ddpg_per_ger/seed*/ --figures curves,objects --prefix shipped_ --out docs/figures
+	$(KUKA) plot $(SHIPPED)/recipe/seed*/ --figures curves,objects --prefix shipped_ --out docs/figures
 
 # The README's clip: the shipped policy's first evaluation episodes on held-out objects, rendered on the
 # CPU (kuka_rl/video.py), kept under 2 MB.

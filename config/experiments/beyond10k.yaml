@@ -1,7 +1,8 @@
 # The beyond-report set at the report study's budget (config/experiments/report10k.yaml): 10,000 episodes,
 # 2 seeds, fast physics for training, exact physics for every evaluation.
 # - ddpg_per_ger_potential: the report's GER as potential-based shaping, from the same §4.4 burn-in as
-#   ddpg_per_ger in report10k (kuka_rl burn-in --checkpoint shipped ..., see that file).
+#   ddpg_per_ger in report10k (kuka_rl burn-in --checkpoint
+#   kuka_rl/assets/report_ddpg_per_ger_policy.json ..., see that file).
 # - ddpg_per_ger_scratch: GER from scratch (report §7): random burn-in until every object has a success,
 #   capped at a quarter of the budget.
 # - ddpg_per_ger_yaw: object yaw in the observation; no burn-in (the DDPG agent of §4.4 has no yaw input),

@@ -1,8 +1,9 @@
 # The report's six methods at 10,000 episodes, 3 seeds (docs/results.md "The report's study at 10,000 episodes").
 # Trained in the fast physics (docs/environment.md: about 2x cheaper episodes, same success as exact physics),
 # every evaluation in the exact physics. DDPG + PER + GER starts, as in report §4.4, from 10,000 transitions of
-# an already trained DDPG agent (the shipped policy, 66 % success while collecting), made once with
-#   kuka_rl burn-in --checkpoint shipped --transitions 10000 --physics fast --seed 0 \
+# an already trained DDPG agent (the formerly shipped DDPG + PER + GER policy, kept as kuka_rl/assets/report_ddpg_per_ger_policy.json;
+# 66 % success while collecting), made once with
+#   kuka_rl burn-in --checkpoint kuka_rl/assets/report_ddpg_per_ger_policy.json --transitions 10000 --physics fast --seed 0 \
 #       --out runs/study/shipped_ddpg_burn_in_10k.safetensors
 # and its GER prior is fitted from that burn-in's successes (ger_mode prior). PER gives burn-in transitions
 # priority = reward and new ones 1.0 (report §4.2); HER relabels failed episodes only (report §4.3).

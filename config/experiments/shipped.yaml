@@ -1,21 +1,23 @@
-# The shipped policy (kuka_rl/assets/shipped_policy.*, docs/results.md): the report's best method,
-# DDPG + PER + GER, with its success burn-in (report §4.4-4.5) taken from the scripted controller instead
-# of a trained DDPG agent: 10,000 transitions from `kuka_rl burn-in --scripted` seed the PER buffer
-# (priority = reward) and the GER prior is fitted from their successes. Two seeds; the one with the higher
-# noise-free success on the training objects is exported (the held-out objects play no part in the choice).
-# Run: make results (it writes the burn-in file first), or by hand:
-#   kuka_rl burn-in --scripted --config config/ddpg_per_ger.yaml --transitions 10000 \
-#       --out runs/shipped/scripted_burn_in.safetensors
+# The shipped policy (kuka_rl/assets/shipped_policy.*, docs/results.md "The shipped policy"): the recipe
+# (config/recipe.yaml: TD3 with the object's footprint and yaw, a scripted burn-in, 3-step returns, 4 updates
+# per step, critic LayerNorm, the fast physics while training) with its default budget: seeds 0 and 1 are the
+# runs of config/experiments/recipe.yaml (same config, same seeds).
+# Two seeds; each run's best snapshot on 100 validation episodes of its own (training objects, training
+# physics) is evaluated greedily in the exact physics on 200 episodes per object set, and the seed with the
+# higher success on the **training** objects is exported (the held-out objects play no part in the choice).
+# Run: make results, or by hand:
 #   kuka_rl experiment config/experiments/shipped.yaml
+#   kuka_rl export --checkpoint runs/experiments/shipped/recipe/seed0 --checkpoint runs/experiments/shipped/recipe/seed1 \
+#       --select-by default --out kuka_rl/assets/shipped_policy
 name: shipped
-methods: [ddpg_per_ger]
+methods: [recipe]
 seeds: [0, 1]
-episodes: 2500
+episodes: 1500
 overrides:
   learner_node.tensorboard: false
-  learner_node.burn_in_file: runs/shipped/scripted_burn_in.safetensors
 parallel: 2
 eval_episodes: 200
 eval_splits: [default, test]
+select_episodes: 100
 reference:
-  ddpg_per_ger: "> 0.9 training; best model 95 % tested"
+  recipe: ">= 96 % training objects, >= 93 % held-out (issue goal)"

@@ -178,6 +178,9 @@ def test_export_select_by_picks_the_best_evaluated_run(tmp_path, capsys):
     assert exc.value.code == 2 and "evaluate it again" in capsys.readouterr().err
 
 
+REPORT_POLICY = Path(__file__).resolve().parents[2] / "kuka_rl" / "assets" / "report_ddpg_per_ger_policy.json"
+
+
 def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_path):
     from kuka_rl.checkpoint import SHIPPED_POLICY
 
@@ -191,9 +194,17 @@ def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_pat
     assert main(["evaluate", "--checkpoint", "shipped", "--split", "test", "--episodes", "1",
                  "--json", str(record)]) == 0
     evaluated = json.loads(record.read_text())
-    assert evaluated["checkpoint"] == str(SHIPPED_POLICY) and evaluated["trained_episodes"] == 2500
+    assert evaluated["checkpoint"] == str(SHIPPED_POLICY) and evaluated["trained_episodes"] == 1500
     assert evaluated["episodes"] == 1 and all(int(i) % 10 == 0 for i in evaluated["per_object"])  # held out
-    assert agent.name == meta["agent_hparams"]["name"] == "ddpg"
+    assert agent.name == meta["agent_hparams"]["name"] == "td3"  # the recipe's
+    assert meta["config"]["sim_node"]["ros__parameters"]["include_object_footprint"] is True
+
+
+def test_the_report_methods_policy_is_kept_for_the_studys_burn_in():
+    """The former shipped policy (DDPG + PER + GER, report features): the 10,000-episode study burns in from it."""
+    meta, agent = load_policy(REPORT_POLICY)
+    assert agent.name == "ddpg" and meta["counters"]["episode"] == 2500
+    assert "include_object_footprint" not in meta["config"]["sim_node"]["ros__parameters"]
 
 
 def test_burn_in_scripted_collects_the_runs_transitions_once_and_trains_from_them(tmp_path, capsys):

@@ -55,12 +55,13 @@ def candidates(run: str | Path) -> list[Candidate]:
     return [Candidate(path, episode) for episode, path in sorted(found.items())]
 
 
-def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed: int = 0, split: str = "default",
+def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed: int = 0, split: str | None = None,
                   out: str | Path | None = None, last: int | None = None,
                   progress: bool = True) -> tuple[Candidate, list[Candidate]]:
     """Scores every candidate of ``runs`` (one run, or several seeds to ship the best of; ``last``: only each
     run's last ones) on the same ``episodes`` validation scenes; the best (latest on a tie) is written as the
-    policy file ``out`` (default ``<first run>/selected_policy``) and every score beside it (``selection.json``)."""
+    policy file ``out`` (default ``<first run>/selected_policy``) and every score beside it (``selection.json``).
+    ``split``: the validation objects; default, each candidate's own training objects (its ``sim_node.objects``)."""
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     if last is not None and last < 1:
@@ -70,14 +71,15 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
     pool = [c for run in runs for c in candidates(run)[-(last or 0):]]
     for candidate in pool:
         config, agent, _ = _load(candidate.path)
-        result = evaluate_policy(config, greedy_policy(config, agent), split, episodes, seed, reset=agent.reset,
-                                 physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET)
+        validation_split = split or config.sim.objects
+        result = evaluate_policy(config, greedy_policy(config, agent), validation_split, episodes, seed,
+                                 reset=agent.reset, physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET)
         candidate.successes, candidate.episodes = result.successes, result.episodes
         if progress:
             print(f"select: episode {candidate.episode:6d}: {result.successes}/{result.episodes} "
                   f"({candidate.path.name})", file=sys.stderr, flush=True)
     best = max(pool, key=lambda c: (c.successes, c.episode))  # on a tie the longer-trained
-    record = {"split": split, "episodes": episodes, "seed": seed, "seed_offset": VALIDATION_SEED_OFFSET,
+    record = {"split": validation_split, "episodes": episodes, "seed": seed, "seed_offset": VALIDATION_SEED_OFFSET,
               "physics": config.sim.physics, "selected": str(best.path), "selected_episode": best.episode,
               "candidates": [{"path": str(c.path), "episode": c.episode, "successes": c.successes,
                               "episodes": c.episodes} for c in pool]}

@@ -102,3 +102,13 @@ def test_export_of_a_run_ships_its_selected_snapshot_with_its_evaluations(run, t
         record.unlink()
         (run / "selected_policy.json").unlink()
         (run / "selected_policy.safetensors").unlink()
+
+
+def test_validation_uses_the_runs_own_training_objects(tmp_path, monkeypatch):
+    run = tmp_path / "train_split"
+    assert main(["train", "--config", "config/td3.yaml", "--episodes", "1", "--out", str(run), *SETS,
+                 "--set", "sim_node.objects=train"]) == 0
+    calls = scored(monkeypatch, [1, 1])
+    selection.select_policy(run, episodes=2, progress=False)
+    assert {split for split, _, _ in calls} == {"train"}  # a 900-object run is validated on those objects
+    assert json.loads((run / "selection.json").read_text())["split"] == "train"

@@ -17,13 +17,14 @@ install: $(STAMP)
 
 # The main job: the recipe (config/recipe.yaml: TD3 with a scripted burn-in, fast physics while training)
 # trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs) for 1,500 episodes, then the best policy
-# snapshot picked on validation scenes, plots, and a noise-free exact-physics evaluation on 100 scenes.
+# snapshot picked on validation scenes (all 15 on 100 scenes, the best 3 on 200 more), plots, and a noise-free
+# exact-physics evaluation on 100 scenes.
 RUN_EPISODES ?= 1500
 RUN_STAMP := $(shell date +%Y%m%d-%H%M%S)
 RUN_DIR ?= runs/make_run-$(RUN_STAMP)
 run: $(STAMP)
 	$(VENV)/bin/kuka_rl launch config/recipe.yaml --actors 2 --episodes $(RUN_EPISODES) --out $(RUN_DIR)
-	$(VENV)/bin/kuka_rl select $(RUN_DIR) --episodes 100 --last 5
+	$(VENV)/bin/kuka_rl select $(RUN_DIR) --episodes 100 --finalists 3 --final-episodes 200 --workers 2
 	$(VENV)/bin/kuka_rl plot $(RUN_DIR) --out $(RUN_DIR)/plots
 	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/selected_policy.json --split default --episodes 100 \
 		--json $(RUN_DIR)/eval_default.json

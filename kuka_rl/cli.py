@@ -278,10 +278,13 @@ def cmd_select(args: argparse.Namespace) -> int:
     for run in args.runs:
         if not Path(run).is_dir():
             raise ValueError(f"{run!r} is not a run directory")
-    best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out, last=args.last)
+    best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out, last=args.last,
+                               finalists=args.finalists, final_episodes=args.final_episodes, workers=args.workers)
     out = Path(args.out) if args.out else Path(args.runs[0]) / SELECTED_POLICY
+    final = (f" + {best.final_successes}/{best.final_episodes} in the final round of {args.finalists}"
+             if args.finalists else "")
     print(f"selected {best.path} (episode {best.episode}): {best.successes}/{best.episodes} validation "
-          f"successes, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
+          f"successes{final}, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
           f"its evaluation: kuka_rl evaluate --checkpoint {out.with_suffix('.json')} --split default")
     return 0
 
@@ -597,6 +600,11 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--episodes", type=_positive_int, default=100, help="validation episodes per candidate")
     se.add_argument("--seed", type=int, default=0)
     se.add_argument("--last", type=_positive_int, default=None, help="only each run's last N candidates")
+    se.add_argument("--finalists", type=_positive_int, default=0,
+                    help="the best N of the first round play --final-episodes fresh validation scenes more; the "
+                         "most successes over both rounds wins (a smaller winner's curse)")
+    se.add_argument("--final-episodes", type=_positive_int, default=0, help="validation episodes per finalist")
+    se.add_argument("--workers", type=_positive_int, default=1, help="candidates scored at once (processes)")
     se.add_argument("--out", default=None, help="policy path without suffix (default: <first RUN>/selected_policy)")
     se.set_defaults(func=cmd_select)
 

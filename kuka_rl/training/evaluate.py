@@ -111,16 +111,18 @@ def greedy_policy(config: Config, agent: Any) -> Callable[[np.ndarray], Any]:
 def evaluate_policy(config: Config, act: Callable[[np.ndarray], Any], split: str = "test", episodes: int = 100,
                     seed: int = 0, *, reset: Callable[[], None] = lambda: None,
                     recorder: VideoRecorder | None = None, trained_episodes: int | None = None,
-                    physics: str = "exact", seed_offset: int = EVAL_SEED_OFFSET) -> EvalResult:
+                    physics: str = "exact", seed_offset: int = EVAL_SEED_OFFSET,
+                    first_episode: int = 0) -> EvalResult:
     """Any policy on the env features (a kuka_rl agent, a Stable-Baselines3 model in bench/) on the same
-    evaluation scenes as ``evaluate``: the exact physics, seeds never used in training. ``physics`` and
-    ``seed_offset`` are for policy selection only (kuka_rl.training.selection: its own scenes)."""
+    evaluation scenes as ``evaluate``: the exact physics, seeds never used in training. ``physics``,
+    ``seed_offset`` and ``first_episode`` are for policy selection only (kuka_rl.training.selection: its own
+    scenes; ``first_episode`` skips the scenes an earlier round already used)."""
     env = make_env(config, objects=split, physics=physics)  # exact unless a selection asks for its own
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
     successes = 0
     run = recorder.rollout if recorder is not None else rollout
     try:
-        for episode in range(episodes):
+        for episode in range(first_episode, first_episode + episodes):
             ep, _ = run(env, act, seed=episode_seed(seed + seed_offset, episode), reset_policy=reset)
             successes += int(ep.success)
             counts[ep.object_id][0] += int(ep.success)

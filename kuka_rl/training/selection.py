@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import json
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -31,10 +33,13 @@ class Candidate:
     episode: int
     successes: int = 0
     episodes: int = 0
+    final_successes: int = 0  # a finalist's second round, on validation scenes the first round did not use
+    final_episodes: int = 0
 
     @property
     def success_rate(self) -> float:
-        return self.successes / self.episodes if self.episodes else 0.0
+        total = self.episodes + self.final_episodes
+        return (self.successes + self.final_successes) / total if total else 0.0
 
 
 def candidates(run: str | Path) -> list[Candidate]:
@@ -55,34 +60,86 @@ def candidates(run: str | Path) -> list[Candidate]:
     return [Candidate(path, episode) for episode, path in sorted(found.items())]
 
 
+def _score(path: Path, split: str | None, episodes: int, seed: int, first_episode: int) -> tuple[int, int, str, str]:
+    """(successes, episodes, validation objects, physics) of one candidate: a top-level function, so that a
+    worker process can run it."""
+    config, agent, _ = _load(path)
+    validation_split = split or config.sim.objects
+    result = evaluate_policy(config, greedy_policy(config, agent), validation_split, episodes, seed,
+                             reset=agent.reset, physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET,
+                             first_episode=first_episode)
+    return result.successes, result.episodes, validation_split, config.sim.physics
+
+
+def _one_torch_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _score_all(pool: list[Candidate], split: str | None, episodes: int, seed: int, first_episode: int,
+               workers: int, progress: bool, label: str) -> list[tuple[int, int, str, str]]:
+    """Scores ``pool`` in order, in ``workers`` processes (1: in this one); prints each score as it lands."""
+    tasks = [(c.path, split, episodes, seed, first_episode) for c in pool]
+    if workers == 1:
+        scores = (_score(*task) for task in tasks)
+        executor = None
+    else:
+        executor = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                                       initializer=_one_torch_thread)
+        scores = executor.map(_score, *zip(*tasks, strict=True))
+    results = []
+    try:
+        for candidate, score in zip(pool, scores, strict=True):
+            results.append(score)
+            if progress:
+                print(f"select{label}: episode {candidate.episode:6d}: {score[0]}/{score[1]} "
+                      f"({candidate.path.name})", file=sys.stderr, flush=True)
+    finally:
+        if executor is not None:
+            executor.shutdown(cancel_futures=True)
+    return results
+
+
 def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed: int = 0, split: str | None = None,
-                  out: str | Path | None = None, last: int | None = None,
+                  out: str | Path | None = None, last: int | None = None, finalists: int = 0,
+                  final_episodes: int = 0, workers: int = 1,
                   progress: bool = True) -> tuple[Candidate, list[Candidate]]:
     """Scores every candidate of ``runs`` (one run, or several seeds to ship the best of; ``last``: only each
     run's last ones) on the same ``episodes`` validation scenes; the best (latest on a tie) is written as the
     policy file ``out`` (default ``<first run>/selected_policy``) and every score beside it (``selection.json``).
-    ``split``: the validation objects; default, each candidate's own training objects (its ``sim_node.objects``)."""
+    ``split``: the validation objects; default, each candidate's own training objects (its ``sim_node.objects``).
+
+    ``finalists`` > 0: the best ``finalists`` of that round play ``final_episodes`` more validation scenes each,
+    and the most successes over both rounds wins. Picking the best of many on 100 scenes overrates the winner
+    (a candidate that drew easy scenes); the second round's fresh scenes shrink that winner's curse."""
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     if last is not None and last < 1:
         raise ValueError(f"--last must be >= 1, got {last}")
+    if finalists < 0 or final_episodes < 0 or bool(finalists) != bool(final_episodes):
+        raise ValueError(f"--finalists and --final-episodes go together, both >= 1 (got {finalists} and "
+                         f"{final_episodes})")
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
     runs = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
     out = runs[0] / SELECTED_POLICY if out is None else Path(out)
     pool = [c for run in runs for c in candidates(run)[-(last or 0):]]
-    for candidate in pool:
-        config, agent, _ = _load(candidate.path)
-        validation_split = split or config.sim.objects
-        result = evaluate_policy(config, greedy_policy(config, agent), validation_split, episodes, seed,
-                                 reset=agent.reset, physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET)
-        candidate.successes, candidate.episodes = result.successes, result.episodes
-        if progress:
-            print(f"select: episode {candidate.episode:6d}: {result.successes}/{result.episodes} "
-                  f"({candidate.path.name})", file=sys.stderr, flush=True)
-    best = max(pool, key=lambda c: (c.successes, c.episode))  # on a tie the longer-trained
+    scores = _score_all(pool, split, episodes, seed, 0, workers, progress, "")
+    for candidate, score in zip(pool, scores, strict=True):
+        candidate.successes, candidate.episodes = score[:2]
+    validation_split, physics = scores[-1][2:]
+    finals = sorted(pool, key=lambda c: (c.successes, c.episode), reverse=True)[:finalists]
+    final_scores = _score_all(finals, split, final_episodes, seed, episodes, workers, progress, " (final)")
+    for candidate, score in zip(finals, final_scores, strict=True):
+        candidate.final_successes, candidate.final_episodes = score[:2]
+    best = max(finals or pool, key=lambda c: (c.successes + c.final_successes, c.episode))  # tie: longer-trained
     record = {"split": validation_split, "episodes": episodes, "seed": seed, "seed_offset": VALIDATION_SEED_OFFSET,
-              "physics": config.sim.physics, "selected": str(best.path), "selected_episode": best.episode,
+              "physics": physics, "finalists": finalists, "final_episodes": final_episodes,
+              "selected": str(best.path), "selected_episode": best.episode,
               "candidates": [{"path": str(c.path), "episode": c.episode, "successes": c.successes,
-                              "episodes": c.episodes} for c in pool]}
+                              "episodes": c.episodes, "final_successes": c.final_successes,
+                              "final_episodes": c.final_episodes} for c in pool]}
     _write_selected(best, out, {"selection": {k: v for k, v in record.items() if k != "candidates"}})
     atomic_write_bytes(out.parent / SELECTION_FILE, json.dumps(record, indent=1).encode())
     return best, pool

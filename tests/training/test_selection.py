@@ -2,6 +2,8 @@
 physics, the best (the later on a tie) becomes the selected policy file, byte-for-byte its weights."""
 
 import json
+import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -12,6 +14,7 @@ from kuka_rl.training import selection
 from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, EvalResult
 
 torch.set_num_threads(1)
+POLICIES = Path(__file__).resolve().parents[2] / "kuka_rl" / "assets"
 
 SETS = ["--set", "learner_node.batch_size=4", "--set", "learner_node.warmup_steps=3",
         "--set", "learner_node.tensorboard=false", "--set", "learner_node.agent_params.hidden_sizes=[8]",
@@ -34,8 +37,8 @@ def test_snapshots_and_the_checkpoint_are_the_candidates(run):
 def scored(monkeypatch, scores):
     calls = []
 
-    def fake(config, act, split, episodes, seed, *, physics, seed_offset, **_):
-        calls.append((split, physics, seed_offset))
+    def fake(config, act, split, episodes, seed, *, physics, seed_offset, first_episode=0, **_):
+        calls.append((split, physics, seed_offset) if not first_episode else (split, first_episode, episodes))
         return EvalResult(episodes, scores[len(calls) - 1])
 
     monkeypatch.setattr(selection, "evaluate_policy", fake)
@@ -112,3 +115,37 @@ def test_validation_uses_the_runs_own_training_objects(tmp_path, monkeypatch):
     selection.select_policy(run, episodes=2, progress=False)
     assert {split for split, _, _ in calls} == {"train"}  # a 900-object run is validated on those objects
     assert json.loads((run / "selection.json").read_text())["split"] == "train"
+
+
+def test_finalists_play_fresh_scenes_and_both_rounds_decide(run, monkeypatch):
+    calls = scored(monkeypatch, [3, 2, 1, 0, 4])  # round 1: episodes 1, 2, 3; final: episodes 1, 2
+    best, pool = selection.select_policy(run, episodes=4, finalists=2, final_episodes=5, progress=False)
+    assert calls[3:] == [("default", 4, 5), ("default", 4, 5)]  # the final round starts after round 1's scenes
+    assert best.episode == 2  # 2 + 4 beats 3 + 0: the round-1 leader drew easy scenes
+    assert [(c.episode, c.final_successes, c.final_episodes) for c in pool] == [(1, 0, 5), (2, 4, 5), (3, 0, 0)]
+    record = json.loads((run / "selection.json").read_text())
+    assert record["selected_episode"] == 2 and record["finalists"] == 2 and record["final_episodes"] == 5
+    with pytest.raises(ValueError, match="go together"):
+        selection.select_policy(run, episodes=4, finalists=2, progress=False)
+
+
+def test_worker_processes_score_as_one_process_does(run, tmp_path, capsys):
+    mixed = tmp_path / "mixed"  # an untrained snapshot (episode 1) and the shipped policy (episode 2)
+    (mixed / "snapshots").mkdir(parents=True)
+    for episode, source in ((1, run / "snapshots" / "policy-0000001"), (2, POLICIES / "shipped_policy")):
+        meta = json.loads(source.with_suffix(".json").read_text())
+        meta["counters"]["episode"] = episode
+        meta["file"]["name"] = f"policy-{episode:07d}.safetensors"
+        (mixed / "snapshots" / f"policy-{episode:07d}.json").write_text(json.dumps(meta))
+        shutil.copy(source.with_suffix(".safetensors"), mixed / "snapshots" / f"policy-{episode:07d}.safetensors")
+    records = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}" / "chosen"
+        out.parent.mkdir()
+        assert main(["select", str(mixed), "--episodes", "3", "--finalists", "1", "--final-episodes", "2",
+                     "--workers", workers, "--out", str(out)]) == 0
+        assert "(episode 2)" in capsys.readouterr().out
+        records.append(json.loads((out.parent / "selection.json").read_text()))
+    assert records[0]["candidates"] == records[1]["candidates"]
+    assert [(c["episodes"], c["final_episodes"]) for c in records[0]["candidates"]] == [(3, 0), (3, 2)]
+    assert records[0]["candidates"][1]["successes"] > records[0]["candidates"][0]["successes"]

@@ -347,6 +347,18 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_archive(args: argparse.Namespace) -> int:
+    """Finished runs' learning curves and evaluation records, small enough to commit (kuka_rl.curves)."""
+    from kuka_rl.curves import archive_runs
+
+    for run in args.runs:
+        if not Path(run).is_dir():
+            raise ValueError(f"{run!r} is not a run directory")
+    for path in archive_runs(args.runs, args.out):
+        print(f"{path} ({path.stat().st_size} bytes)")
+    return 0
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -635,7 +647,8 @@ def build_parser() -> argparse.ArgumentParser:
     bi.set_defaults(func=cmd_burn_in)
 
     pl = sub.add_parser("plot", help="report figures from run directories")
-    pl.add_argument("runs", nargs="+", help="run directories holding progress.csv")
+    pl.add_argument("runs", nargs="+", help="run directories holding progress.csv, or their archives "
+                                            "(kuka_rl archive)")
     pl.add_argument("--out", default="plots", help="output directory for PNG files")
     pl.add_argument("--window", type=_positive_int, default=100, help="moving-average window in episodes")
     pl.add_argument("--group", action="store_true",
@@ -645,6 +658,12 @@ def build_parser() -> argparse.ArgumentParser:
                          "episodes and wall-clock) (default: all)")
     pl.add_argument("--prefix", default="", help="prepended to every PNG file name")
     pl.set_defaults(func=cmd_plot)
+
+    ar = sub.add_parser("archive", help="keep finished runs' learning curves and evaluations, small enough to commit")
+    ar.add_argument("runs", nargs="+", metavar="RUN", help="run directories (<method>/<seed folder>)")
+    ar.add_argument("--out", required=True,
+                    help="archive folder: each RUN goes to OUT/<method>/<seed folder>, which kuka_rl plot reads")
+    ar.set_defaults(func=cmd_archive)
 
     _add_ros_parsers(sub)
     _add_bag_parser(sub)

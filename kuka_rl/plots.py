@@ -23,18 +23,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from kuka_rl.curves import open_progress  # noqa: E402
+
 NUMERIC = ("episode", "reward", "success", "object_id", "final_rel_x", "final_rel_y", "intrinsic_reward",
            "extrinsic_reward")
 OPTIONAL = ("wall_s",)  # read when present (older runs lack it)
 
 
 def read_progress(run: str | Path) -> dict[str, np.ndarray]:
-    """Columns of ``run/progress.csv`` as float arrays; ValueError for a missing or empty file."""
+    """Columns of a run's ``progress.csv`` (a run directory, a curve archive of kuka_rl.curves, or the CSV
+    file itself) as float arrays; ValueError for a missing or empty file."""
     path = Path(run)
-    path = path / "progress.csv" if path.is_dir() else path
-    if not path.is_file():
-        raise ValueError(f"no progress.csv at {str(path)!r}")
-    with path.open(newline="") as f:
+    with open_progress(path) as f:
         rows = list(csv.DictReader(f))
     if not rows:
         raise ValueError(f"{str(path)!r} has no episodes yet")

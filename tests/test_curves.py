@@ -1,0 +1,68 @@
+"""Curve archives: a run's plotted columns survive archiving (integers exactly, the rest rounded), the
+evaluation records travel with them, and kuka_rl plot reads an archive as it reads the run."""
+
+import csv
+import gzip
+import json
+
+import numpy as np
+import pytest
+
+from kuka_rl.cli import main
+from kuka_rl.curves import ARCHIVED_PROGRESS, archive_run, archive_runs
+from kuka_rl.plots import read_progress
+from tests.test_plots import _fake_run
+
+
+@pytest.fixture()
+def runs(tmp_path):
+    for method, seed in (("ddpg", 0), ("ddpg", 1), ("td3", 0)):
+        (tmp_path / "exp" / method).mkdir(parents=True, exist_ok=True)
+        _fake_run(tmp_path / "exp" / method / f"seed{seed}", n=60, seed=seed)
+    (tmp_path / "exp" / "ddpg" / "seed0" / "eval_test.json").write_text(json.dumps({"successes": 7}))
+    (tmp_path / "exp" / "ddpg" / "seed0" / "selection.json").write_text(json.dumps({"selected_episode": 3}))
+    return tmp_path / "exp"
+
+
+def test_an_archive_keeps_the_curves_and_records(runs, tmp_path):
+    run = runs / "ddpg" / "seed0"
+    target = archive_run(run, tmp_path / "arch")
+    assert target.name == ARCHIVED_PROGRESS and gzip.decompress(target.read_bytes()).startswith(b"episode,reward")
+    original, archived = read_progress(run), read_progress(tmp_path / "arch")
+    for column in ("episode", "success", "object_id"):
+        np.testing.assert_array_equal(archived[column], original[column])
+    np.testing.assert_allclose(archived["final_rel_x"], original["final_rel_x"], atol=5e-4)
+    np.testing.assert_allclose(archived["extrinsic_reward"], original["extrinsic_reward"], rtol=1e-3)
+    np.testing.assert_allclose(archived["wall_s"], original["wall_s"], atol=0.05)
+    assert json.loads((tmp_path / "arch" / "eval_test.json").read_text()) == {"successes": 7}
+    assert (tmp_path / "arch" / "selection.json").is_file()
+    assert not (tmp_path / "arch" / "progress.csv").exists()
+    assert target.read_bytes() == archive_run(run, tmp_path / "again").read_bytes()  # reproducible bytes
+
+
+def test_archive_cli_keeps_the_method_layout_and_plot_reads_it(runs, tmp_path, capsys):
+    paths = [str(runs / m / s) for m, s in (("ddpg", "seed0"), ("ddpg", "seed1"), ("td3", "seed0"))]
+    assert main(["archive", *paths, "--out", str(tmp_path / "curves")]) == 0
+    assert capsys.readouterr().out.count(ARCHIVED_PROGRESS) == 3
+    archived = [str(tmp_path / "curves" / m / s) for m, s in (("ddpg", "seed0"), ("ddpg", "seed1"), ("td3", "seed0"))]
+    assert main(["plot", *archived, "--group", "--figures", "curves,objects", "--out", str(tmp_path / "png")]) == 0
+    assert sorted(p.name for p in (tmp_path / "png").iterdir()) == [
+        "ddpg_objects.png", "td3_objects.png", "training_curves.png"]
+
+
+def test_archive_refuses_what_it_cannot_keep(runs, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["archive", str(tmp_path / "nothing"), "--out", str(tmp_path / "a")])
+    assert exc.value.code == 2 and "not a run directory" in capsys.readouterr().err
+    empty = tmp_path / "empty" / "m" / "seed0"
+    empty.mkdir(parents=True)
+    with pytest.raises(ValueError, match="no progress.csv to archive"):
+        archive_run(empty, tmp_path / "b")
+    with (empty / "progress.csv").open("w", newline="") as f:
+        csv.writer(f).writerow(["episode", "reward"])
+    with pytest.raises(ValueError, match="lacks columns"):
+        archive_run(empty, tmp_path / "b")
+    other = tmp_path / "other" / "ddpg" / "seed0"
+    other.mkdir(parents=True)
+    with pytest.raises(ValueError, match="share their method and seed folder"):
+        archive_runs([runs / "ddpg" / "seed0", other], tmp_path / "c")

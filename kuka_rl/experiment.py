@@ -17,6 +17,8 @@ Experiment file (``config/experiments/<name>.yaml``)::
     select_episodes: 100          # optional: evaluate the run's best snapshot, chosen by `kuka_rl select` on this
                                   # many validation episodes (needs learner_node.snapshot_every), not its last
     reference: {ddpg: "65-70 %"}  # optional: the report's figure per method, a column of the table
+    archive: docs/results/curves/x  # optional: each finished run's curves and evaluations (kuka_rl.curves) go to
+                                  # <archive>/<method>/seed<S>/ as soon as it is done: small enough to commit
 
 Each pair runs as its own ``python -m kuka_rl.cli train`` process into ``<out>/<method>/seed<S>/``, its
 stdout/stderr going to ``<out>/<method>/seed<S>.log``, supervised as ``kuka_rl launch`` supervises its nodes
@@ -52,6 +54,7 @@ from typing import Any
 import yaml
 
 from kuka_rl.config import METHODS, load_config, method_config_path
+from kuka_rl.curves import archive_run
 from kuka_rl.devtools.supervise import ChildExit, Launcher, ProcessSpec
 from kuka_rl.envs.objects import OBJECT_SETS
 from kuka_rl.training.common import wilson_interval
@@ -60,7 +63,7 @@ from kuka_rl.training.selection import SELECTED_POLICY, SELECTION_FILE
 WINDOW = 100  # episodes: the running-success window and the "final success" span
 THRESHOLDS = (0.5, 0.9)
 KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference",
-        "select_episodes", "method_overrides", "order")
+        "select_episodes", "method_overrides", "order", "archive")
 ORDERS = ("method", "seed")
 DEFAULT_EVAL_SPLITS = ("default", "test")
 WALLCLOCK = "wallclock.json"
@@ -80,6 +83,7 @@ class Experiment:
     select_episodes: int = 0
     method_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     order: str = "method"
+    archive: str | None = None
 
     def workers(self) -> int:
         return self.parallel or os.cpu_count() or 1
@@ -149,9 +153,12 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
     order = data.get("order", "method")
     if order not in ORDERS:
         raise ValueError(f"{source}: 'order' must be one of {', '.join(ORDERS)}, got {order!r}")
+    archive = data.get("archive")
+    if archive is not None and (not isinstance(archive, str) or not archive.strip()):
+        raise ValueError(f"{source}: 'archive' must be a folder path, got {archive!r}")
     experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel,
                             eval_episodes, list(splits), {k: str(v) for k, v in reference.items()}, select_episodes,
-                            method_overrides, order)
+                            method_overrides, order, archive)
     if check_overrides:  # fail now, not in every child process
         for method in experiment.methods:
             try:
@@ -364,6 +371,18 @@ class _Job:
         return ProcessSpec(f"{self.run.label}: {self.stage}", argv, env=_thread_env(), log_file=self.run.log)
 
 
+def _archive(experiment: Experiment, run: Run, log) -> None:
+    """A finished run's curves and evaluations into the experiment's ``archive`` folder; a failure is reported
+    and leaves the run as it is (the archive is a copy)."""
+    if not experiment.archive:
+        return
+    target = Path(experiment.archive) / run.method / run.dir.name
+    try:
+        archive_run(run.dir, target)
+    except (OSError, ValueError) as error:
+        log(f"{run.label}: not archived ({error})")
+
+
 def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print) -> dict[str, dict[str, Any]]:
     """Runs the runs' pending stages (training, then evaluations), at most ``parallel`` runs at once, under
     the launcher's supervision (kuka_rl.devtools.supervise: process groups, no orphans, Ctrl-C / SIGTERM
@@ -384,6 +403,8 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
         stages = _stages(experiment, run)
         if stages:
             jobs.append(_Job(run, stages))
+        elif run.action == "skip":
+            _archive(experiment, run, log)
     if not jobs:
         return status
     total, finished = len(jobs), 0
@@ -415,6 +436,7 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
         if code == 0:
             status.setdefault(run.label, {"status": "ok"})
             log(f"[{finished}/{total}] {run.label}: done")
+            _archive(experiment, run, log)
         else:
             status[run.label] = {"status": "failed", "stage": job.stage, "exit_code": code, "log": str(run.log)}
             log(f"[{finished}/{total}] FAILED {run.label}: {job.stage} exit code {code}; log {run.log}")

@@ -61,6 +61,8 @@ VALID = {"name": "t", "methods": ["ddpg", "ddqn"], "seeds": [0, 1], "episodes": 
     ({"method_overrides": {"ddpg": 3}}, "'method_overrides' must map method names"),
     ({"method_overrides": {"ddqn": {"learner_node.batch_size": 0}}}, "'overrides' with method 'ddqn'.*batch_size"),
     ({"order": "random"}, "'order' must be one of method, seed"),
+    ({"archive": ""}, "'archive' must be a folder path"),
+    ({"archive": 3}, "'archive' must be a folder path"),
 ])
 def test_validation_errors_name_the_key(change, match):
     with pytest.raises(ValueError, match=match):
@@ -202,11 +204,15 @@ def test_short_runs_resume_and_a_failed_run_does_not_stop_the_others(tmp_path, c
 
 def test_evaluations_run_after_training_and_only_rerun_when_stale(tmp_path, capsys):
     spec = tmp_path / "eval.yaml"
+    archive = tmp_path / "curves"
     spec.write_text(yaml.safe_dump({**VALID, "methods": ["ddpg"], "seeds": [0], "eval_episodes": 2,
-                                    "reference": {"ddpg": "65-70 %"}}))
+                                    "reference": {"ddpg": "65-70 %"}, "archive": str(archive)}))
     out = tmp_path / "out"
     assert main(["experiment", str(spec), "--out", str(out)]) == 0
     run = out / "ddpg" / "seed0"
+    archived = archive / "ddpg" / "seed0"  # the finished run's curves and evaluations, as soon as it is done
+    assert (archived / "progress.csv.gz").is_file()
+    assert (archived / "eval_test.json").read_bytes() == (run / "eval_test.json").read_bytes()
     records = {split: json.loads((run / f"eval_{split}.json").read_text()) for split in ("default", "test")}
     for split, record in records.items():
         assert record["split"] == split and record["episodes"] == 2 and record["trained_episodes"] == 2
@@ -226,6 +232,10 @@ def test_evaluations_run_after_training_and_only_rerun_when_stale(tmp_path, caps
     printed = capsys.readouterr().out
     assert "eval test in" in printed and "eval default" not in printed and "resumed" not in printed
     assert (run / "eval_test.json").is_file() and (run / "eval_default.json").stat().st_mtime_ns == kept
+
+    (archived / "progress.csv.gz").unlink()  # a finished run with nothing to do is archived again
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    assert (archived / "progress.csv.gz").is_file()
 
 
 def test_eval_aggregation_pools_episodes_and_ignores_stale_records(tmp_path):

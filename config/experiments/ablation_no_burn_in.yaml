@@ -10,6 +10,7 @@ overrides:
   learner_node.burn_in_scripted: false
   learner_node.warmup_steps: 1000
 parallel: 2
+archive: docs/results/curves/ablation_no_burn_in  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 select_episodes: 100

@@ -9,6 +9,7 @@ overrides:
   learner_node.tensorboard: false
   learner_node.agent_params.critic_layer_norm: false
 parallel: 2
+archive: docs/results/curves/ablation_no_layer_norm  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 select_episodes: 100

@@ -9,6 +9,7 @@ overrides:
   learner_node.tensorboard: false
   sim_node.include_object_yaw: false
 parallel: 2
+archive: docs/results/curves/ablation_no_yaw  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 select_episodes: 100

@@ -9,6 +9,7 @@ overrides:
   learner_node.tensorboard: false
   learner_node.n_step: 1
 parallel: 2
+archive: docs/results/curves/ablation_one_step  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 select_episodes: 100

@@ -9,6 +9,7 @@ overrides:
   learner_node.tensorboard: false
   learner_node.updates_per_step: 1.0
 parallel: 2
+archive: docs/results/curves/ablation_utd1  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 select_episodes: 100

@@ -29,6 +29,7 @@ method_overrides:
     learner_node.burn_in_transitions: 4000
     learner_node.ger_min_sigma: 0.03
 parallel: 2
+archive: docs/results/curves/beyond10k  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 reference:

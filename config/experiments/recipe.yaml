@@ -9,6 +9,7 @@ episodes: 1500
 overrides:
   learner_node.tensorboard: false
 parallel: 2
+archive: docs/results/curves/recipe  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 select_episodes: 100

@@ -11,6 +11,7 @@ overrides:
   learner_node.tensorboard: false
   sim_node.objects: train
 parallel: 2
+archive: docs/results/curves/recipe_train_objects  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, train, test]
 select_episodes: 100

@@ -22,6 +22,7 @@ method_overrides:
   ddpg_per_ger:
     learner_node.burn_in_file: runs/study/shipped_ddpg_burn_in_10k.safetensors
 parallel: 2
+archive: docs/results/curves/report10k  # each finished run's curves and evaluations, committed
 eval_episodes: 200
 eval_splits: [default, test]
 reference:

@@ -281,8 +281,8 @@ def cmd_select(args: argparse.Namespace) -> int:
     best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out, last=args.last,
                                finalists=args.finalists, final_episodes=args.final_episodes, workers=args.workers)
     out = Path(args.out) if args.out else Path(args.runs[0]) / SELECTED_POLICY
-    final = (f" + {best.final_successes}/{best.final_episodes} in the final round of {args.finalists}"
-             if args.finalists else "")
+    finalists = sum(1 for c in pool if c.final_episodes)
+    final = f" + {best.final_successes}/{best.final_episodes} in the final round of {finalists}" if finalists else ""
     print(f"selected {best.path} (episode {best.episode}): {best.successes}/{best.episodes} validation "
           f"successes{final}, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
           f"its evaluation: kuka_rl evaluate --checkpoint {out.with_suffix('.json')} --split default")

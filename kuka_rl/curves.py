@@ -2,10 +2,10 @@
 
 A run directory holds megabytes (checkpoint, replay buffer, snapshots) that ``runs/`` keeps out of git; a
 long study's runs can outlive the machine they ran on only as records. ``archive_run`` keeps what the figures
-(kuka_rl.plots) and the study's tables read: the plotted columns of ``progress.csv``, rounded (positions to
-the millimetre, rewards to 4 significant digits, wall-clock to 0.1 s) and gzipped (about 11 bytes per
-episode), and the run's evaluation and selection records as they are. ``kuka_rl plot`` reads an archive as
-it reads a run directory.
+(kuka_rl.plots) read and the columns the study's metrics use: the plotted columns of ``progress.csv``
+(episode, success and object id exact; positions rounded to the millimetre, rewards to 4 significant digits,
+wall-clock to 0.1 s), gzipped (about 11 bytes per episode), and the run's evaluation, selection and
+wall-clock records as they are. ``kuka_rl plot`` reads an archive as it reads a run directory.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ ARCHIVED_PROGRESS = "progress.csv.gz"
 COLUMNS = ("episode", "reward", "success", "object_id", "final_rel_x", "final_rel_y", "intrinsic_reward",
            "extrinsic_reward", "wall_s")
 INTEGERS = ("episode", "success", "object_id")
-RECORDS = ("eval_*.json", "selection.json")
+RECORDS = ("eval_*.json", "selection.json", "wallclock.json")
 
 
 def _rounded(column: str, text: str | None) -> str:
@@ -65,8 +65,13 @@ def archive_run(run: str | Path, out: str | Path) -> Path:
     partial.write_bytes(gzip.compress(text.getvalue().encode(), compresslevel=9, mtime=0))
     partial.replace(target)
     for pattern in RECORDS:
+        for stale in out.glob(pattern):  # a record the run no longer has (an evaluation since removed)
+            if not (run / stale.name).is_file():
+                stale.unlink()
         for record in sorted(run.glob(pattern)):
-            shutil.copyfile(record, out / record.name)
+            partial = out / (record.name + ".partial")
+            shutil.copyfile(record, partial)
+            partial.replace(out / record.name)
     return target
 
 

@@ -428,6 +428,7 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
             verb = "resumed" if run.action == "resume" else "ran"
             status[run.label] = {"status": "ok", "seconds": seconds}
             log(f"{run.label}: {verb} {experiment.episodes - run.done} episodes in {seconds:.1f} s")
+            _archive(experiment, run, log)  # the curves now; the evaluations when they are done
         elif code == 0:
             log(f"{run.label}: {job.stage} in {seconds:.1f} s")
         if code == 0 and job.stages:

@@ -14,6 +14,7 @@ layout): one line per method, the mean over its seeds with a min-max band, per-o
 from __future__ import annotations
 
 import csv
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,8 +35,11 @@ def read_progress(run: str | Path) -> dict[str, np.ndarray]:
     """Columns of a run's ``progress.csv`` (a run directory, a curve archive of kuka_rl.curves, or the CSV
     file itself) as float arrays; ValueError for a missing or empty file."""
     path = Path(run)
-    with open_progress(path) as f:
-        rows = list(csv.DictReader(f))
+    try:
+        with open_progress(path) as f:
+            rows = list(csv.DictReader(f))
+    except (EOFError, OSError, zlib.error, UnicodeDecodeError, csv.Error) as error:  # a truncated or foreign file
+        raise ValueError(f"the progress of {str(path)!r} is unreadable ({error})") from None
     if not rows:
         raise ValueError(f"{str(path)!r} has no episodes yet")
     missing = [c for c in NUMERIC if c not in rows[0]]

@@ -66,3 +66,21 @@ def test_archive_refuses_what_it_cannot_keep(runs, tmp_path, capsys):
     other.mkdir(parents=True)
     with pytest.raises(ValueError, match="share their method and seed folder"):
         archive_runs([runs / "ddpg" / "seed0", other], tmp_path / "c")
+
+
+def test_rearchiving_drops_records_the_run_no_longer_has_and_a_broken_archive_is_a_clear_error(runs, tmp_path):
+    run = runs / "ddpg" / "seed0"
+    (run / "wallclock.json").write_text(json.dumps({"seconds": 12.5}))
+    archive_run(run, tmp_path / "arch")
+    assert json.loads((tmp_path / "arch" / "wallclock.json").read_text()) == {"seconds": 12.5}
+    (run / "eval_test.json").unlink()  # evaluated again later, say: the old record must not linger
+    archive_run(run, tmp_path / "arch")
+    assert not (tmp_path / "arch" / "eval_test.json").exists()
+    assert not list((tmp_path / "arch").glob("*.partial"))
+    target = tmp_path / "arch" / ARCHIVED_PROGRESS
+    target.write_bytes(target.read_bytes()[:40])  # truncated
+    with pytest.raises(ValueError, match="is unreadable"):
+        read_progress(tmp_path / "arch")
+    target.write_bytes(b"garbage, not gzip")
+    with pytest.raises(ValueError, match="is unreadable"):
+        read_progress(tmp_path / "arch")

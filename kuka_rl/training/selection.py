@@ -12,8 +12,12 @@ from __future__ import annotations
 
 import json
 import sys
+from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from itertools import islice
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -77,27 +81,37 @@ def _one_torch_thread() -> None:
     torch.set_num_threads(1)
 
 
+def _scores_in_order(tasks: list[tuple], workers: int) -> Iterator[tuple[int, int, str, str]]:
+    """``_score`` of each task, in task order; ``workers`` > 1: that many spawned processes, with no more tasks
+    handed out than are running, so that Ctrl-C or a failure cancels everything not yet started."""
+    if workers == 1:
+        yield from (_score(*task) for task in tasks)
+        return
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                                   initializer=_one_torch_thread)
+    queued = iter(tasks)
+    running: deque = deque(executor.submit(_score, *task) for task in islice(queued, workers))
+    try:
+        while running:
+            score = running.popleft().result()
+            running.extend(executor.submit(_score, *task) for task in islice(queued, 1))
+            yield score
+    except BrokenProcessPool as error:
+        raise ValueError(f"a selection worker process died ({error}); rerun with --workers 1 to see why") from None
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
+
+
 def _score_all(pool: list[Candidate], split: str | None, episodes: int, seed: int, first_episode: int,
                workers: int, progress: bool, label: str) -> list[tuple[int, int, str, str]]:
-    """Scores ``pool`` in order, in ``workers`` processes (1: in this one); prints each score as it lands."""
+    """Scores ``pool`` (``workers`` processes; 1: this one) and prints each score in candidate order."""
     tasks = [(c.path, split, episodes, seed, first_episode) for c in pool]
-    if workers == 1:
-        scores = (_score(*task) for task in tasks)
-        executor = None
-    else:
-        executor = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                       initializer=_one_torch_thread)
-        scores = executor.map(_score, *zip(*tasks, strict=True))
     results = []
-    try:
-        for candidate, score in zip(pool, scores, strict=True):
-            results.append(score)
-            if progress:
-                print(f"select{label}: episode {candidate.episode:6d}: {score[0]}/{score[1]} "
-                      f"({candidate.path.name})", file=sys.stderr, flush=True)
-    finally:
-        if executor is not None:
-            executor.shutdown(cancel_futures=True)
+    for candidate, score in zip(pool, _scores_in_order(tasks, workers), strict=True):
+        results.append(score)
+        if progress:
+            print(f"select{label}: episode {candidate.episode:6d}: {score[0]}/{score[1]} "
+                  f"({candidate.path.name})", file=sys.stderr, flush=True)
     return results
 
 
@@ -110,9 +124,10 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
     policy file ``out`` (default ``<first run>/selected_policy``) and every score beside it (``selection.json``).
     ``split``: the validation objects; default, each candidate's own training objects (its ``sim_node.objects``).
 
-    ``finalists`` > 0: the best ``finalists`` of that round play ``final_episodes`` more validation scenes each,
-    and the most successes over both rounds wins. Picking the best of many on 100 scenes overrates the winner
-    (a candidate that drew easy scenes); the second round's fresh scenes shrink that winner's curse."""
+    ``finalists`` > 0: the best ``finalists`` of that round (a tie at the cut: the later episodes) play
+    ``final_episodes`` more validation scenes each, and the most successes over both rounds wins. Picking the
+    best of many on 100 scenes overrates the winner (a candidate that drew easy scenes); the second round's
+    fresh scenes shrink that winner's curse."""
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     if last is not None and last < 1:

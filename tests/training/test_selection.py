@@ -1,9 +1,11 @@
 """Policy selection: snapshots are kept, every candidate is scored on validation scenes in the training
 physics, the best (the later on a tie) becomes the selected policy file, byte-for-byte its weights."""
 
+import importlib
 import json
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -11,9 +13,11 @@ import torch
 from kuka_rl.checkpoint import load_policy
 from kuka_rl.cli import main
 from kuka_rl.training import selection
+from kuka_rl.training.common import episode_seed
 from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, EvalResult
 
 torch.set_num_threads(1)
+evaluate_module = importlib.import_module("kuka_rl.training.evaluate")  # the package exports a function of that name
 POLICIES = Path(__file__).resolve().parents[2] / "kuka_rl" / "assets"
 
 SETS = ["--set", "learner_node.batch_size=4", "--set", "learner_node.warmup_steps=3",
@@ -129,15 +133,41 @@ def test_finalists_play_fresh_scenes_and_both_rounds_decide(run, monkeypatch):
         selection.select_policy(run, episodes=4, finalists=2, progress=False)
 
 
-def test_worker_processes_score_as_one_process_does(run, tmp_path, capsys):
-    mixed = tmp_path / "mixed"  # an untrained snapshot (episode 1) and the shipped policy (episode 2)
-    (mixed / "snapshots").mkdir(parents=True)
+def test_a_tie_over_both_rounds_goes_to_the_later_snapshot(run, monkeypatch):
+    scored(monkeypatch, [3, 3, 1, 2, 2])  # finalists: episodes 2 and 1, both 5 in all
+    best, _ = selection.select_policy(run, episodes=4, finalists=2, final_episodes=4, progress=False)
+    assert best.episode == 2
+
+
+def test_the_final_round_plays_scenes_the_first_round_did_not(run, monkeypatch):
+    seeds = []
+
+    def fake_rollout(env, act, *, seed, reset_policy):
+        seeds.append(seed)
+        return SimpleNamespace(success=True, object_id=1), None
+
+    monkeypatch.setattr(evaluate_module, "rollout", fake_rollout)
+    selection.select_policy(run, episodes=3, finalists=1, final_episodes=2, progress=False)
+    first, final = seeds[:9], seeds[9:]
+    assert len(set(first)) == 3 and first == first[:3] * 3  # every candidate on the same three scenes
+    assert final == [episode_seed(selection.VALIDATION_SEED_OFFSET, e) for e in (3, 4)]
+    assert not set(final) & set(first)
+
+
+def _mixed_run(run, directory):
+    """An untrained snapshot (episode 1) and the shipped policy (episode 2)."""
+    (directory / "snapshots").mkdir(parents=True)
     for episode, source in ((1, run / "snapshots" / "policy-0000001"), (2, POLICIES / "shipped_policy")):
         meta = json.loads(source.with_suffix(".json").read_text())
         meta["counters"]["episode"] = episode
         meta["file"]["name"] = f"policy-{episode:07d}.safetensors"
-        (mixed / "snapshots" / f"policy-{episode:07d}.json").write_text(json.dumps(meta))
-        shutil.copy(source.with_suffix(".safetensors"), mixed / "snapshots" / f"policy-{episode:07d}.safetensors")
+        (directory / "snapshots" / f"policy-{episode:07d}.json").write_text(json.dumps(meta))
+        shutil.copy(source.with_suffix(".safetensors"), directory / "snapshots" / f"policy-{episode:07d}.safetensors")
+    return directory
+
+
+def test_worker_processes_score_as_one_process_does(run, tmp_path, capsys):
+    mixed = _mixed_run(run, tmp_path / "mixed")
     records = []
     for workers in ("1", "2"):
         out = tmp_path / f"w{workers}" / "chosen"
@@ -149,3 +179,11 @@ def test_worker_processes_score_as_one_process_does(run, tmp_path, capsys):
     assert records[0]["candidates"] == records[1]["candidates"]
     assert [(c["episodes"], c["final_episodes"]) for c in records[0]["candidates"]] == [(3, 0), (3, 2)]
     assert records[0]["candidates"][1]["successes"] > records[0]["candidates"][0]["successes"]
+
+
+def test_a_worker_that_cannot_load_its_snapshot_is_a_clear_error(run, tmp_path, capsys):
+    broken = _mixed_run(run, tmp_path / "broken")
+    (broken / "snapshots" / "policy-0000002.safetensors").write_bytes(b"not weights")
+    with pytest.raises(SystemExit) as exc:
+        main(["select", str(broken), "--episodes", "1", "--workers", "2"])
+    assert exc.value.code == 2 and "kuka_rl select: error:" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 """The report's claims, tested on the 10,000-episode study (config/experiments/report10k.yaml).
 
-    python bench/report_claims.py [--runs runs/experiments/report10k] [--last 1000] [--json FILE]
+    python bench/report_claims.py [--runs runs/experiments/report10k docs/results/curves/report10k] [--last 1000]
+        [--json FILE]
 
 For each run that finished its budget it takes the training success over the last ``--last`` episodes
 (with exploration, as the report's curves) and the greedy evaluation on the training objects; per claim
@@ -26,6 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from kuka_rl.curves import open_progress  # noqa: E402
 from kuka_rl.experiment import difference_interval, mean_interval  # noqa: E402
 
 TOLERANCE = 0.10
@@ -42,16 +44,26 @@ CLAIMS = [  # (text, kind, a, b): "above" b over a; "equal" b vs a; "near"/"exce
 ]
 
 
-def run_values(runs: Path, method: str, last: int) -> dict[str, list[float]]:
-    """Per finished seed: training success over the last ``last`` episodes, greedy success (training objects)."""
+def _finished_success(run: Path) -> list[int] | None:
+    """The run's first BUDGET episodes' success (a run folder or its archive), None if it has fewer."""
+    try:
+        with open_progress(run) as f:
+            success = [int(r["success"]) for r in csv.DictReader(f)][:BUDGET]
+    except (OSError, ValueError, EOFError):
+        return None
+    return success if len(success) >= BUDGET else None
+
+
+def run_values(roots: list[Path], method: str, last: int) -> dict[str, list[float]]:
+    """Per finished seed: training success over the last ``last`` episodes, greedy success (training objects).
+    A seed comes from the first of ``roots`` (run folders, then archives) where it has finished."""
     train, greedy = [], []
-    for run in sorted(p for p in (runs / method).glob("seed*") if p.is_dir()):
-        try:
-            with (run / "progress.csv").open(newline="") as f:
-                success = [int(r["success"]) for r in csv.DictReader(f)][:BUDGET]
-        except FileNotFoundError:
-            continue
-        if len(success) < BUDGET:
+    seeds = sorted({p.name for root in roots for p in (root / method).glob("seed*") if p.is_dir()})
+    for seed in seeds:
+        for run in (root / method / seed for root in roots):
+            if (success := _finished_success(run)) is not None:
+                break
+        else:
             continue
         train.append(sum(success[-last:]) / last)
         try:
@@ -99,7 +111,9 @@ def markdown(rows: list[dict], greedy: list[dict], last: int) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=Path, default=Path("runs/experiments/report10k"))
+    parser.add_argument("--runs", type=Path, nargs="+",
+                        default=[Path("runs/experiments/report10k"), Path("docs/results/curves/report10k")],
+                        help="run folders' root, then archives (a seed counts from the first that finished it)")
     parser.add_argument("--last", type=int, default=1000, help="training episodes at the end of each run")
     parser.add_argument("--json", type=Path, default=None, help="also write the verdicts here")
     args = parser.parse_args()

@@ -24,7 +24,8 @@ Each pair runs as its own ``python -m kuka_rl.cli train`` process into ``<out>/<
 stdout/stderr going to ``<out>/<method>/seed<S>.log``, supervised as ``kuka_rl launch`` supervises its nodes
 (kuka_rl.devtools.supervise: own process groups, no orphans; Ctrl-C stops every run). Resumable: a run whose
 checkpoint holds the budget is skipped, one with fewer episodes is continued with ``--resume``, any other
-starts fresh. Wall-clock seconds
+starts fresh. With ``archive``, a run without a folder whose archive records the whole budget and every
+evaluation counts as finished (it ran on a machine that is gone; its committed record stands in the tables). Wall-clock seconds
 spent in a run's training processes (summed over its sessions, interrupted ones included) are kept in
 ``<run dir>/wallclock.json``. With ``eval_episodes``, each finished run's checkpoint is then evaluated without
 exploration (``kuka_rl evaluate --json``, evaluation seed 0: every run sees the same scenes) into
@@ -54,7 +55,7 @@ from typing import Any
 import yaml
 
 from kuka_rl.config import METHODS, load_config, method_config_path
-from kuka_rl.curves import archive_run
+from kuka_rl.curves import archive_run, open_progress
 from kuka_rl.devtools.supervise import ChildExit, Launcher, ProcessSpec
 from kuka_rl.envs.objects import OBJECT_SETS
 from kuka_rl.training.common import wilson_interval
@@ -227,6 +228,40 @@ def checkpoint_episodes(run_dir: Path) -> int | None:
         raise ValueError(f"checkpoint in {str(run_dir)!r} is unreadable ({error}); move it away to rerun") from None
 
 
+def archive_dir(experiment: Experiment, method: str, seed: int) -> Path | None:
+    return Path(experiment.archive) / method / f"seed{seed}" if experiment.archive else None
+
+
+def archived_trained(experiment: Experiment, archived: Path) -> int | None:
+    """Training episodes of the policy an archive's evaluations are of: the selected snapshot's, else the
+    budget (the checkpoint an archived run was evaluated at held it)."""
+    if experiment.select_episodes:
+        try:
+            return int(_read_selection(archived)["selected_episode"])
+        except (KeyError, TypeError, ValueError):
+            return None
+    return experiment.episodes
+
+
+def archived_run(experiment: Experiment, method: str, seed: int) -> Path | None:
+    """The run's archive if it records the whole budget and every evaluation the experiment asks for (a run
+    finished on a machine whose run folders are gone); else None."""
+    archived = archive_dir(experiment, method, seed)
+    if archived is None or not archived.is_dir():
+        return None
+    try:
+        episodes = len(read_progress(archived, experiment.episodes))
+    except (OSError, ValueError, EOFError):
+        return None
+    if episodes < experiment.episodes:
+        return None
+    trained = archived_trained(experiment, archived) if experiment.eval_episodes else None
+    if experiment.eval_episodes and any(read_eval(archived, split, trained, experiment.eval_episodes) is None
+                                        for split in experiment.eval_splits):
+        return None
+    return archived
+
+
 def _pairs(experiment: Experiment) -> list[tuple[str, int]]:
     if experiment.order == "seed":
         return [(method, seed) for seed in experiment.seeds for method in experiment.methods]
@@ -241,6 +276,11 @@ def plan(experiment: Experiment, out: Path) -> list[Run]:
             done = checkpoint_episodes(run.dir)
         except ValueError as error:
             run.action, run.note = "error", str(error)
+            runs.append(run)
+            continue
+        if done is None and (archived := archived_run(experiment, run.method, run.seed)) is not None:
+            run.action, run.done = "skip", experiment.episodes  # its folder is gone; its record is committed
+            run.note = f"finished elsewhere: its curves and evaluations are in {archived}"
             runs.append(run)
             continue
         if done is None or done == 0:
@@ -374,8 +414,8 @@ class _Job:
 def _archive(experiment: Experiment, run: Run, log) -> None:
     """A finished run's curves and evaluations into the experiment's ``archive`` folder; a failure is reported
     and leaves the run as it is (the archive is a copy)."""
-    if not experiment.archive:
-        return
+    if not experiment.archive or not (run.dir / "progress.csv").is_file():
+        return  # no archive wanted, or the run is known only by its archive
     target = Path(experiment.archive) / run.method / run.dir.name
     try:
         archive_run(run.dir, target)
@@ -399,7 +439,11 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
             continue
         if run.action == "skip":
             status[run.label] = {"status": "skipped", "episodes": run.done}
-            log(f"skip {run.label}: {run.done} episodes already in {run.dir}" + (f" ({run.note})" if run.note else ""))
+            if not (run.dir / "checkpoint").exists():
+                log(f"skip {run.label}: {run.note}")
+            else:
+                note = f" ({run.note})" if run.note else ""
+                log(f"skip {run.label}: {run.done} episodes already in {run.dir}{note}")
         stages = _stages(experiment, run)
         if stages:
             jobs.append(_Job(run, stages))
@@ -456,7 +500,8 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
 
 
 def read_progress(run_dir: Path, budget: int | None = None) -> list[dict[str, str]]:
-    with (run_dir / "progress.csv").open(newline="") as f:
+    """A run folder's (or its archive's) progress rows, the first ``budget`` episodes."""
+    with open_progress(run_dir) as f:
         rows = list(csv.DictReader(f))
     return rows if budget is None else [r for r in rows if int(r["episode"]) <= budget]
 
@@ -538,7 +583,10 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
         for seed in experiment.seeds:
             run_dir = out / method / f"seed{seed}"
             entry: dict[str, Any] = {"run_dir": str(run_dir), **status.get(f"{method} seed {seed}", {})}
-            if (run_dir / "progress.csv").is_file():
+            archived = None if (run_dir / "checkpoint").exists() else archived_run(experiment, method, seed)
+            if archived is not None:
+                run_dir, entry["archived"] = archived, str(archived)
+            if (run_dir / "progress.csv").is_file() or archived is not None:
                 entry.update(run_metrics(read_progress(run_dir, experiment.episodes)))
                 entry["wallclock_s"] = _read_wallclock(run_dir) or None
                 entry["complete"] = entry["episodes"] >= experiment.episodes and entry.get("status") != "failed"
@@ -547,7 +595,8 @@ def aggregate(experiment: Experiment, out: Path, status: dict[str, dict[str, Any
             if experiment.select_episodes and entry["complete"]:
                 entry.update(validation_metrics(run_dir))
             if experiment.eval_episodes and entry["complete"]:
-                trained = evaluated_episodes(experiment, run_dir, _checkpoint_episodes_or_none(run_dir))
+                trained = (archived_trained(experiment, run_dir) if archived is not None else
+                           evaluated_episodes(experiment, run_dir, _checkpoint_episodes_or_none(run_dir)))
                 entry["eval"] = {split: record for split in experiment.eval_splits
                                  if (record := read_eval(run_dir, split, trained, experiment.eval_episodes))}
             per_seed[str(seed)] = entry

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -236,6 +237,18 @@ def test_evaluations_run_after_training_and_only_rerun_when_stale(tmp_path, caps
     (archived / "progress.csv.gz").unlink()  # a finished run with nothing to do is archived again
     assert main(["experiment", str(spec), "--out", str(out)]) == 0
     assert (archived / "progress.csv.gz").is_file()
+
+    before = json.loads((out / "results.json").read_text())["methods"]["ddpg"]
+    shutil.rmtree(run)  # the machine is gone, the committed archive is not: nothing is retrained
+    capsys.readouterr()
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "finished elsewhere" in printed and "ran 2 episodes" not in printed and not run.exists()
+    after = json.loads((out / "results.json").read_text())["methods"]["ddpg"]
+    assert after["summary"] == before["summary"] and after["runs"]["0"]["archived"] == str(archived)
+    (archived / "eval_test.json").unlink()  # an archive without every evaluation is not a finished run
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    assert "ran 2 episodes" in capsys.readouterr().out and (run / "checkpoint").is_dir()
 
 
 def test_eval_aggregation_pools_episodes_and_ignores_stale_records(tmp_path):

@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test lint bench install clean results figures video recipe
+.PHONY: run demo test lint bench install clean results figures video recipe ablations ablation-figures
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,20 @@ run: $(STAMP)
 # The recipe's three seeds (docs/results.md "The recipe"): about 20 minutes per run, two at a time. Resumable.
 recipe: $(STAMP)
 	$(VENV)/bin/kuka_rl experiment config/experiments/recipe.yaml
+
+# The recipe's ablation (docs/results.md "Ablation"): each ingredient removed in turn, 3 seeds each (about 25
+# minutes per run on one core), then its curves against episodes and wall-clock from the committed archives
+# (docs/results/curves/). Resumable; finished runs are archived as they end (commit docs/results/curves/).
+ABLATIONS := no_footprint no_yaw no_burn_in one_step no_layer_norm utd1
+ablations: $(STAMP)
+	$(VENV)/bin/kuka_rl experiment config/experiments/recipe.yaml
+	for a in $(ABLATIONS); do $(VENV)/bin/kuka_rl experiment config/experiments/ablation_$$a.yaml || exit 1; done
+	$(MAKE) ablation-figures
+
+CURVES := docs/results/curves
+ablation-figures: $(STAMP)
+	$(VENV)/bin/kuka_rl plot $(wildcard $(CURVES)/recipe/recipe/seed*/) $(foreach a,$(ABLATIONS),$(wildcard $(CURVES)/ablation_$(a)/recipe/seed*/)) \
+		--group --figures success --prefix ablation_ --out docs/figures
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
 # with a scripted burn-in (about 15 minutes), the shipped policy (the recipe, 2 seeds x 3,000 episodes), the figures in docs/figures/

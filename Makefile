@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test lint bench install clean results figures video recipe ablations ablation-figures
+.PHONY: run demo test lint bench install clean results figures video recipe ablations ablation-figures study
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,19 @@ run: $(STAMP)
 # The recipe's three seeds (docs/results.md "The recipe"): about 20 minutes per run, two at a time. Resumable.
 recipe: $(STAMP)
 	$(VENV)/bin/kuka_rl experiment config/experiments/recipe.yaml
+
+# The report's study at 10,000 episodes (docs/results.md): the six methods x 3 seeds, then the beyond-report set x 2
+# seeds, trained in the fast physics, about 35-50 minutes per run on one core (30 runs). Resumable: rerun after an
+# interruption; finished runs are archived as they end into docs/results/curves/ (commit them), and a run found
+# there is not retrained. DDPG + PER + GER burns in from the formerly shipped DDPG + PER + GER policy (report §4.4).
+STUDY_BURN_IN := runs/study/shipped_ddpg_burn_in_10k.safetensors
+$(STUDY_BURN_IN): | $(STAMP)
+	$(KUKA) burn-in --checkpoint kuka_rl/assets/report_ddpg_per_ger_policy.json --transitions 10000 --physics fast \
+		--seed 0 --out $@
+study: $(STAMP) $(STUDY_BURN_IN)
+	$(KUKA) experiment config/experiments/report10k.yaml
+	$(KUKA) experiment config/experiments/beyond10k.yaml
+	$(PY) bench/report_claims.py
 
 # The recipe's ablation (docs/results.md "Ablation"): each ingredient removed in turn, 3 seeds each (about 25
 # minutes per run on one core), then its curves against episodes and wall-clock from the committed archives

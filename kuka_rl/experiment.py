@@ -25,8 +25,8 @@ stdout/stderr going to ``<out>/<method>/seed<S>.log``, supervised as ``kuka_rl l
 (kuka_rl.devtools.supervise: own process groups, no orphans; Ctrl-C stops every run). Resumable: a run whose
 checkpoint holds the budget is skipped, one with fewer episodes is continued with ``--resume``, any other
 starts fresh. With ``archive``, a run without a folder whose archive records the whole budget and every
-evaluation counts as finished (it ran on a machine that is gone; its committed record stands in the tables). Wall-clock seconds
-spent in a run's training processes (summed over its sessions, interrupted ones included) are kept in
+evaluation counts as finished (it ran on a machine that is gone; its committed record stands in the tables).
+Wall-clock seconds spent in a run's training processes (summed over its sessions, interrupted ones included) are kept in
 ``<run dir>/wallclock.json``. With ``eval_episodes``, each finished run's checkpoint is then evaluated without
 exploration (``kuka_rl evaluate --json``, evaluation seed 0: every run sees the same scenes) into
 ``<run dir>/eval_<split>.json``; an evaluation is redone only when it is missing or its checkpoint changed.

@@ -414,9 +414,9 @@ class _Job:
 def _archive(experiment: Experiment, run: Run, log) -> None:
     """A finished run's curves and evaluations into the experiment's ``archive`` folder; a failure is reported
     and leaves the run as it is (the archive is a copy)."""
-    if not experiment.archive or not (run.dir / "progress.csv").is_file():
+    target = archive_dir(experiment, run.method, run.seed)
+    if target is None or not (run.dir / "progress.csv").is_file():
         return  # no archive wanted, or the run is known only by its archive
-    target = Path(experiment.archive) / run.method / run.dir.name
     try:
         archive_run(run.dir, target)
     except (OSError, ValueError) as error:

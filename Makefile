@@ -50,7 +50,7 @@ study: $(STAMP) $(STUDY_BURN_IN)
 # The recipe's ablation (docs/results.md "Ablation"): each ingredient removed in turn, 3 seeds each (about 25
 # minutes per run on one core), then its curves against episodes and wall-clock from the committed archives
 # (docs/results/curves/). Resumable; finished runs are archived as they end (commit docs/results/curves/).
-ABLATIONS := no_footprint no_yaw no_burn_in one_step no_layer_norm utd1
+ABLATIONS := no_footprint with_yaw no_burn_in one_step no_layer_norm utd1
 ablations: $(STAMP)
 	$(VENV)/bin/kuka_rl experiment config/experiments/recipe.yaml
 	for a in $(ABLATIONS); do $(VENV)/bin/kuka_rl experiment config/experiments/ablation_$$a.yaml || exit 1; done

@@ -1,6 +1,6 @@
 """The recipe's ablation table (docs/results.md "Ablation") from the experiment runner's results files.
 
-    python bench/ablation_table.py docs/results/recipe.json docs/results/ablation_no_yaw.json ...
+    python bench/ablation_table.py docs/results/recipe.json docs/results/ablation_no_burn_in.json ...
 
 The first file is the full recipe; each other one is the recipe with one ingredient removed (its results.json,
 as `kuka_rl experiment FILE` or `kuka_rl experiment FILE --report` writes it). Per variant: finished seeds,

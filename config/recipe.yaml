@@ -4,8 +4,6 @@
 #   footprint    the policy sees the object's footprint: the rectangle around its top-down silhouette (centre,
 #                long-axis angle, length, width) relative to the gripper, what a top-down camera's segmentation
 #                gives a grasp planner; the object's own yaw says nothing about its shape
-#   object yaw   the policy sees sin/cos of the object's yaw relative to the gripper (the report's own
-#                diagnosis of its plateau, §6; a perception stack provides it)
 #   burn-in      5,000 transitions of the scripted controller (kuka_rl/envs/scripted.py: centre the gripper
 #                over the footprint, turn square to its long side) seed the replay buffer; no random warm-up
 #                (report §4.4, with a scripted source)
@@ -16,9 +14,10 @@
 #   selection    a policy snapshot every 100 episodes; `kuka_rl select` keeps the best on validation scenes
 #   pacing       through the node graph, each actor runs one episode per policy version from the learner,
 #                so its episodes come from a current policy as in the in-process trainer
+# Not in it: the object's yaw (sin/cos relative to the gripper, the report's own diagnosis of its plateau, §6).
+# On top of the footprint it costs success on both object sets (docs/results.md, ablation "with yaw").
 sim_node:
   ros__parameters:
-    include_object_yaw: true
     include_object_footprint: true
     physics: fast
 actor_node:

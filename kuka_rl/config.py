@@ -62,7 +62,7 @@ METHODS: dict[str, str] = {
     "ddpg_per_ger_potential": "DDPG + PER + potential-based GER shaping (report §7, Ng et al. 1999)",
     "ddpg_per_ger_yaw": "DDPG + PER + GER with the object-yaw feature (beyond the report)",
     "ddpg_per_ger_3d": "DDPG + PER + 3-D GER, height hack off (report §7)",
-    "recipe": "TD3 + object yaw + scripted burn-in + 3-step returns + 4 updates/step + critic LayerNorm (ours)",
+    "recipe": "TD3 + object footprint + scripted burn-in + 3-step returns + 4 updates/step + critic LayerNorm (ours)",
 }
 AGENT_NAMES = ("ddqn", "ddpg", "td3", "sac")
 DISCRETE_AGENTS = ("ddqn",)

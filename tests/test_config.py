@@ -157,7 +157,7 @@ def test_the_recipe_is_td3_with_its_documented_ingredients():
     assert (lc.agent, lc.n_step, lc.updates_per_step, lc.warmup_steps, lc.episodes) == ("td3", 3, 4.0, 0, 1500)
     assert lc.burn_in_scripted and lc.burn_in_transitions == 5000 and not lc.burn_in_file
     assert lc.agent_params == {"hidden_sizes": [400, 300], "noise_sigma": 0.1, "critic_layer_norm": True}
-    assert s.include_object_yaw and s.include_object_footprint and s.physics == "fast"
+    assert not s.include_object_yaw and s.include_object_footprint and s.physics == "fast"
     assert lc.snapshot_every == 100 and lc.replay == "uniform"
     assert config.actor.episodes_per_weights == 1
 

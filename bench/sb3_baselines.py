@@ -1,7 +1,7 @@
 """Stable-Baselines3 TD3 and SAC on the recipe's env, for the side-by-side table in docs/results.md.
 
 What a robot-learning engineer would otherwise pick, on the same terms as the recipe: the env built from the
-recipe's config (``KukaGraspEnv``: its features with the object footprint and yaw, the height hack, the fast
+recipe's config (``KukaGraspEnv``: its features with the object footprint, the height hack, the fast
 physics while training), the same training scenes (episode k of seed s resets with the seed kuka_rl's trainer
 uses), the same episode budget, one torch thread; evaluated greedily (``deterministic=True``) with
 ``evaluate_policy`` on the same exact-physics evaluation scenes as ``kuka_rl evaluate``. SB3's own defaults

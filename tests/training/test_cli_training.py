@@ -194,10 +194,12 @@ def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_pat
     assert main(["evaluate", "--checkpoint", "shipped", "--split", "test", "--episodes", "1",
                  "--json", str(record)]) == 0
     evaluated = json.loads(record.read_text())
-    assert evaluated["checkpoint"] == str(SHIPPED_POLICY) and evaluated["trained_episodes"] == 1500
+    assert evaluated["checkpoint"] == str(SHIPPED_POLICY)
+    assert evaluated["trained_episodes"] == meta["counters"]["episode"] <= 1500  # the selected snapshot
     assert evaluated["episodes"] == 1 and all(int(i) % 10 == 0 for i in evaluated["per_object"])  # held out
     assert agent.name == meta["agent_hparams"]["name"] == "td3"  # the recipe's
-    assert meta["config"]["sim_node"]["ros__parameters"]["include_object_footprint"] is True
+    sim = meta["config"]["sim_node"]["ros__parameters"]
+    assert sim["include_object_footprint"] is True and sim["include_object_yaw"] is False
 
 
 def test_the_report_methods_policy_is_kept_for_the_studys_burn_in():

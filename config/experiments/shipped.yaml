@@ -1,5 +1,5 @@
 # The shipped policy (kuka_rl/assets/shipped_policy.*, docs/results.md "The shipped policy"): the recipe
-# (config/recipe.yaml: TD3 with the object's footprint and yaw, a scripted burn-in, 3-step returns, 4 updates
+# (config/recipe.yaml: TD3 with the object's footprint, a scripted burn-in, 3-step returns, 4 updates
 # per step, critic LayerNorm, the fast physics while training) with its default budget: seeds 0 and 1 are the
 # runs of config/experiments/recipe.yaml (same config, same seeds).
 # Two seeds; each run's best snapshot on 100 validation episodes of its own (training objects, training

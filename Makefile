@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test lint bench install clean results figures video recipe ablations ablation-figures study
+.PHONY: run demo test lint bench install clean results figures video recipe ablations ablation-figures study study-figures
 
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -46,6 +46,24 @@ study: $(STAMP) $(STUDY_BURN_IN)
 	$(KUKA) experiment config/experiments/report10k.yaml
 	$(KUKA) experiment config/experiments/beyond10k.yaml
 	$(PY) bench/report_claims.py
+	$(MAKE) study-figures
+
+# The report's figures redrawn at 10,000 episodes from the committed archives (docs/results/curves/report10k/ and
+# beyond10k/), seed mean with the min-max band; a figure is drawn from the methods whose runs have finished so far.
+CURVES := docs/results/curves
+R10K := $(CURVES)/report10k
+B10K := $(CURVES)/beyond10k
+runs10k = $(strip $(foreach m,$(1),$(wildcard $(R10K)/$(m)/seed*/) $(wildcard $(B10K)/$(m)/seed*/)))
+plot10k = $(if $(call runs10k,$(1)),$(KUKA) plot $(call runs10k,$(1)) --group --figures $(2) --prefix study10k_$(3) \
+	--out docs/figures,@echo "study-figures: no finished run of $(1) yet")
+study-figures: $(STAMP)
+	$(call plot10k,ddqn ddqn_per,curves,fig1_ddqn_)
+	$(call plot10k,ddpg ddpg_per_ger,objects,fig2_)
+	$(call plot10k,ddpg ddpg_per ddpg_per_ger,curves,fig3_ddpg_)
+	$(call plot10k,ddpg ddpg_her,curves,fig4_her_)
+	$(call plot10k,ddpg_per_ger,rewards,fig5_)
+	$(call plot10k,ddqn ddqn_per ddpg ddpg_per ddpg_her ddpg_per_ger,success,all_)
+	$(call plot10k,ddpg_per_ger td3 sac ddpg_per_ger_scratch ddpg_per_ger_potential ddpg_per_ger_yaw ddpg_per_ger_3d,curves,beyond_)
 
 # The recipe's ablation (docs/results.md "Ablation"): each ingredient removed in turn, 3 seeds each (about 25
 # minutes per run on one core), then its curves against episodes and wall-clock from the committed archives
@@ -56,7 +74,6 @@ ablations: $(STAMP)
 	for a in $(ABLATIONS); do $(VENV)/bin/kuka_rl experiment config/experiments/ablation_$$a.yaml || exit 1; done
 	$(MAKE) ablation-figures
 
-CURVES := docs/results/curves
 ablation-figures: $(STAMP)
 	$(VENV)/bin/kuka_rl plot $(wildcard $(CURVES)/recipe/recipe/seed*/) $(foreach a,$(ABLATIONS),$(wildcard $(CURVES)/ablation_$(a)/recipe/seed*/)) \
 		--group --figures success --prefix ablation_ --out docs/figures

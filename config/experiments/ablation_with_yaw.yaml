@@ -1,7 +1,8 @@
 # Ablation of the recipe (docs/results.md): config/recipe.yaml with the object-yaw feature added (sin/cos of the
 # object's yaw relative to the gripper), all else equal. This was the recipe until the ablation showed that, on top
 # of the footprint, it costs success on both object sets (docs/results/recipe_with_yaw.json holds its first three
-# seeds, run as the recipe; this file reproduces them and archives their curves).
+# seeds, run as the recipe; this file has the same resolved config and seeds, so it should give those runs again,
+# which is not yet checked, and archives their curves).
 # (3 seeds, 1,500 episodes, selection on 100 validation episodes, 200 exact-physics evaluation episodes per split).
 #   kuka_rl experiment config/experiments/ablation_with_yaw.yaml
 name: ablation_with_yaw

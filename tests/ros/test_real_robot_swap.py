@@ -48,9 +48,6 @@ def test_unmodified_actor_completes_episodes_against_a_kinematic_driver(tmp_path
     with Graph() as g:
         driver = g.start(DRIVER, namespace=ns, params={"config": str(config), "seed": 1,
                                                        "max_command_age_s": 5.0, "motion_time_s": 0.01})
-        learner = g.start("learner_node.learner_node", params_file=config,
-                          params={"config": str(config), "out": str(out), "weights_every": 5,
-                                  "metrics_period_s": 0.2})
         with g.client() as c:
             answers = c.collect(DiagnosticArray, f"{ns}/episode_status", qos.STATE)
             actor_status = c.collect(DiagnosticArray, f"{ns}/actor_status", qos.STATUS)
@@ -58,6 +55,12 @@ def test_unmodified_actor_completes_episodes_against_a_kinematic_driver(tmp_path
             assert c.spin_until(lambda: c.node.count_publishers(f"{ns}/episode_status") > 0, 30), driver.log()
             actor = g.start("actor_node.actor_node", namespace=ns, params_file=config,
                             params={"config": str(config), "episodes": episodes, "status_period_s": 0.2})
+            # hear the actor before the learner starts: the actor cannot finish (nor exit) before the learner
+            # has its episodes, so its last status reaches this client however slow discovery is
+            assert c.spin_until(lambda: actor_status, 30), actor.log()
+            learner = g.start("learner_node.learner_node", params_file=config,
+                              params={"config": str(config), "out": str(out), "weights_every": 5,
+                                      "metrics_period_s": 0.2})
             assert c.spin_until(lambda: not learner.alive(), 35), (learner.log()[-2000:], actor.log()[-2000:],
                                                                    driver.log()[-2000:])
 

@@ -51,19 +51,13 @@ study: $(STAMP) $(STUDY_BURN_IN)
 # The report's figures redrawn at 10,000 episodes from the committed archives (docs/results/curves/report10k/ and
 # beyond10k/), seed mean with the min-max band; a figure is drawn from the methods whose runs have finished so far.
 CURVES := docs/results/curves
+FIGURES := docs/figures
 R10K := $(CURVES)/report10k
 B10K := $(CURVES)/beyond10k
 runs10k = $(strip $(foreach m,$(1),$(wildcard $(R10K)/$(m)/seed*/) $(wildcard $(B10K)/$(m)/seed*/)))
-plot10k = $(if $(call runs10k,$(1)),$(KUKA) plot $(call runs10k,$(1)) --group --figures $(2) --prefix study10k_$(3) \
-	--out docs/figures,@echo "study-figures: no finished run of $(1) yet")
 study-figures: $(STAMP)
-	$(call plot10k,ddqn ddqn_per,curves,fig1_ddqn_)
-	$(call plot10k,ddpg ddpg_per_ger,objects,fig2_)
-	$(call plot10k,ddpg ddpg_per ddpg_per_ger,curves,fig3_ddpg_)
-	$(call plot10k,ddpg ddpg_her,curves,fig4_her_)
-	$(call plot10k,ddpg_per_ger,rewards,fig5_)
-	$(call plot10k,ddqn ddqn_per ddpg ddpg_per ddpg_her ddpg_per_ger,success,all_)
-	$(call plot10k,ddpg_per_ger td3 sac ddpg_per_ger_scratch ddpg_per_ger_potential ddpg_per_ger_yaw ddpg_per_ger_3d,curves,beyond_)
+	$(call report_figures,runs10k,study10k_)
+	$(call plot_runs,runs10k,ddqn ddqn_per ddpg ddpg_per ddpg_her ddpg_per_ger,success,study10k_all_)
 
 # The recipe's ablation (docs/results.md "Ablation"): each ingredient removed in turn, 3 seeds each (about 25
 # minutes per run on one core), then its curves against episodes and wall-clock from the committed archives
@@ -76,7 +70,7 @@ ablations: $(STAMP)
 
 ablation-figures: $(STAMP)
 	$(VENV)/bin/kuka_rl plot $(wildcard $(CURVES)/recipe/recipe/seed*/) $(foreach a,$(ABLATIONS),$(wildcard $(CURVES)/ablation_$(a)/recipe/seed*/)) \
-		--group --figures success --prefix ablation_ --out docs/figures
+		--group --figures success --prefix ablation_ --out $(FIGURES)
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
 # with a scripted burn-in (about 15 minutes), the shipped policy (the recipe, 2 seeds x 3,000 episodes), the figures in docs/figures/
@@ -99,19 +93,25 @@ results: $(STAMP) $(GER3D_BURN_IN)
 	$(MAKE) video
 	$(KUKA) evaluate --checkpoint shipped --split test --episodes 200
 
+# The report's figures from the run folders of one study: $(1) names a function from methods to their run
+# folders, $(2) prefixes the file names. A figure is drawn from the methods that have finished runs.
+plot_runs = $(if $(call $(1),$(2)),$(KUKA) plot $(call $(1),$(2)) --group --figures $(3) --prefix $(4) \
+	--out $(FIGURES),@echo "figures: no finished run of $(2) yet")
+define report_figures
+	$(call plot_runs,$(1),ddqn ddqn_per,curves,$(2)fig1_ddqn_)
+	$(call plot_runs,$(1),ddpg ddpg_per_ger,objects,$(2)fig2_)
+	$(call plot_runs,$(1),ddpg ddpg_per ddpg_per_ger,curves,$(2)fig3_ddpg_)
+	$(call plot_runs,$(1),ddpg ddpg_her,curves,$(2)fig4_her_)
+	$(call plot_runs,$(1),ddpg_per_ger,rewards,$(2)fig5_)
+	$(call plot_runs,$(1),ddpg_per_ger td3 sac ddpg_per_ger_scratch ddpg_per_ger_potential ddpg_per_ger_yaw \
+		ddpg_per_ger_3d,curves,$(2)beyond_)
+endef
+study_runs = $(strip $(foreach m,$(1),$(wildcard $(STUDY)/$(m)/seed*/)))
 figures: $(STAMP)
-	$(KUKA) plot $(STUDY)/ddqn/seed*/ $(STUDY)/ddqn_per/seed*/ --group --figures curves --prefix fig1_ddqn_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg/seed*/ $(STUDY)/ddpg_per_ger/seed*/ --group --figures objects --prefix fig2_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg/seed*/ $(STUDY)/ddpg_per/seed*/ $(STUDY)/ddpg_per_ger/seed*/ --group --figures curves \
-		--prefix fig3_ddpg_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg/seed*/ $(STUDY)/ddpg_her/seed*/ --group --figures curves --prefix fig4_her_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed*/ --group --figures rewards --prefix fig5_ --out docs/figures
-	$(KUKA) plot $(STUDY)/ddpg_per_ger/seed*/ $(STUDY)/td3/seed*/ $(STUDY)/sac/seed*/ $(STUDY)/ddpg_per_ger_scratch/seed*/ \
-		$(STUDY)/ddpg_per_ger_potential/seed*/ $(STUDY)/ddpg_per_ger_yaw/seed*/ $(STUDY)/ddpg_per_ger_3d/seed*/ \
-		--group --figures curves --prefix beyond_ --out docs/figures
+	$(call report_figures,study_runs,)
 	$(KUKA) plot $(STUDY)/ddpg_per_ger_3d/seed*/ $(GER3D)/ddpg_per_ger_3d/seed*/ --group --figures curves --prefix ger3d_ \
-		--out docs/figures
-	$(KUKA) plot $(SHIPPED)/recipe/seed*/ --figures curves,objects --prefix shipped_ --out docs/figures
+		--out $(FIGURES)
+	$(KUKA) plot $(SHIPPED)/recipe/seed*/ --figures curves,objects --prefix shipped_ --out $(FIGURES)
 
 # The README's clip: the shipped policy's first evaluation episodes on held-out objects, rendered on the
 # CPU (kuka_rl/video.py), kept under 2 MB.

@@ -272,14 +272,16 @@ def _run_evaluations(run: Path, trained: int) -> list[dict]:
 
 
 def cmd_select(args: argparse.Namespace) -> int:
-    """The best snapshot of the runs on validation scenes (training objects, training physics) as a policy file."""
+    """The best snapshot of the runs on validation scenes (training objects or --split, training physics) as a
+    policy file."""
     from kuka_rl.training.selection import SELECTED_POLICY, select_policy
 
     for run in args.runs:
         if not Path(run).is_dir():
             raise ValueError(f"{run!r} is not a run directory")
-    best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, out=args.out, last=args.last,
-                               finalists=args.finalists, final_episodes=args.final_episodes, workers=args.workers)
+    best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, split=args.split, out=args.out,
+                               last=args.last, finalists=args.finalists, final_episodes=args.final_episodes,
+                               workers=args.workers)
     out = Path(args.out) if args.out else Path(args.runs[0]) / SELECTED_POLICY
     finalists = sum(1 for c in pool if c.final_episodes)
     final = f" + {best.final_successes}/{best.final_episodes} in the final round of {finalists}" if finalists else ""
@@ -617,6 +619,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "most successes over both rounds wins (a smaller winner's curse)")
     se.add_argument("--final-episodes", type=_positive_int, default=0, help="validation episodes per finalist")
     se.add_argument("--workers", type=_positive_int, default=1, help="candidates scored at once (processes)")
+    se.add_argument("--split", default=None, choices=["default", "train"],
+                    help="validation objects (default: each run's training objects; never the held-out ones)")
     se.add_argument("--out", default=None, help="policy path without suffix (default: <first RUN>/selected_policy)")
     se.set_defaults(func=cmd_select)
 

@@ -29,6 +29,8 @@ from kuka_rl.training.learner import SNAPSHOTS
 VALIDATION_SEED_OFFSET = 3 * EVAL_SEED_OFFSET  # burn-in uses 2x, evaluation 1x, training 0
 SELECTED_POLICY = "selected_policy"
 SELECTION_FILE = "selection.json"
+#: objects a selection may validate on: never the held-out ones ("test")
+VALIDATION_SPLITS = ("default", "train")
 
 
 @dataclass
@@ -122,7 +124,8 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
     """Scores every candidate of ``runs`` (one run, or several seeds to ship the best of; ``last``: only each
     run's last ones) on the same ``episodes`` validation scenes; the best (latest on a tie) is written as the
     policy file ``out`` (default ``<first run>/selected_policy``) and every score beside it (``selection.json``).
-    ``split``: the validation objects; default, each candidate's own training objects (its ``sim_node.objects``).
+    ``split``: the validation objects; default, each candidate's own training objects (its ``sim_node.objects``);
+    ``train`` (the 900 objects the held-out ones are not) favours a policy that generalises across shapes.
 
     ``finalists`` > 0: the best ``finalists`` of that round (a tie at the cut: the later episodes) play
     ``final_episodes`` more validation scenes each, and the most successes over both rounds wins. Picking the
@@ -137,6 +140,9 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
                          f"{final_episodes})")
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
+    if split not in (None, *VALIDATION_SPLITS):
+        raise ValueError(f"--split must be one of {', '.join(VALIDATION_SPLITS)}, got {split!r}: the held-out objects "
+                         "play no part in selection, so their evaluation stays honest")
     runs = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
     out = runs[0] / SELECTED_POLICY if out is None else Path(out)
     pool = [c for run in runs for c in candidates(run)[-(last or 0):]]

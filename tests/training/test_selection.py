@@ -187,3 +187,15 @@ def test_a_worker_that_cannot_load_its_snapshot_is_a_clear_error(run, tmp_path, 
     with pytest.raises(SystemExit) as exc:
         main(["select", str(broken), "--episodes", "1", "--workers", "2"])
     assert exc.value.code == 2 and "kuka_rl select: error:" in capsys.readouterr().err
+
+
+def test_split_validates_a_default_run_on_the_900_objects_and_never_on_the_held_out_ones(run, monkeypatch, capsys):
+    calls = scored(monkeypatch, [1, 1, 1])
+    selection.select_policy(run, episodes=2, split="train", progress=False)
+    assert {split for split, _, _ in calls} == {"train"}
+    assert json.loads((run / "selection.json").read_text())["split"] == "train"
+    with pytest.raises(ValueError, match="held-out objects play no part"):
+        selection.select_policy(run, episodes=2, split="test", progress=False)
+    with pytest.raises(SystemExit) as exc:
+        main(["select", str(run), "--split", "test"])
+    assert exc.value.code == 2 and "invalid choice: 'test'" in capsys.readouterr().err

@@ -16,6 +16,8 @@ Experiment file (``config/experiments/<name>.yaml``)::
     eval_splits: [default, test]  # optional: object sets to evaluate on (default: training objects, held-out)
     select_episodes: 100          # optional: evaluate the run's best snapshot, chosen by `kuka_rl select` on this
                                   # many validation episodes (needs learner_node.snapshot_every), not its last
+    select_split: train           # optional: validate on these objects (`kuka_rl select --split`; default the
+                                  # run's training objects; never the held-out ones)
     reference: {ddpg: "65-70 %"}  # optional: the report's figure per method, a column of the table
     archive: docs/results/curves/x  # optional: each finished run's curves and evaluations (kuka_rl.curves) go to
                                   # <archive>/<method>/seed<S>/ as soon as it is done: small enough to commit
@@ -59,12 +61,12 @@ from kuka_rl.curves import archive_run, open_progress
 from kuka_rl.devtools.supervise import ChildExit, Launcher, ProcessSpec
 from kuka_rl.envs.objects import OBJECT_SETS
 from kuka_rl.training.common import wilson_interval
-from kuka_rl.training.selection import SELECTED_POLICY, SELECTION_FILE
+from kuka_rl.training.selection import SELECTED_POLICY, SELECTION_FILE, VALIDATION_SPLITS
 
 WINDOW = 100  # episodes: the running-success window and the "final success" span
 THRESHOLDS = (0.5, 0.9)
 KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference",
-        "select_episodes", "method_overrides", "order", "archive")
+        "select_episodes", "select_split", "method_overrides", "order", "archive")
 ORDERS = ("method", "seed")
 DEFAULT_EVAL_SPLITS = ("default", "test")
 WALLCLOCK = "wallclock.json"
@@ -85,6 +87,7 @@ class Experiment:
     method_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     order: str = "method"
     archive: str | None = None
+    select_split: str | None = None  # None: each run's training objects
 
     def workers(self) -> int:
         return self.parallel or os.cpu_count() or 1
@@ -150,6 +153,12 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
         raise ValueError(f"{source}: 'select_episodes' must be an integer >= 0, got {select_episodes!r}")
     if select_episodes and not eval_episodes:
         raise ValueError(f"{source}: 'select_episodes' needs 'eval_episodes' (selection picks what is evaluated)")
+    select_split = data.get("select_split")
+    if select_split is not None and select_split not in VALIDATION_SPLITS:
+        raise ValueError(f"{source}: 'select_split' must be one of {', '.join(VALIDATION_SPLITS)}, got "
+                         f"{select_split!r} (the held-out objects play no part in selection)")
+    if select_split is not None and not select_episodes:
+        raise ValueError(f"{source}: 'select_split' needs 'select_episodes'")
     method_overrides = _parse_method_overrides(data.get("method_overrides") or {}, methods, source)
     order = data.get("order", "method")
     if order not in ORDERS:
@@ -159,7 +168,7 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
         raise ValueError(f"{source}: 'archive' must be a folder path, got {archive!r}")
     experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel,
                             eval_episodes, list(splits), {k: str(v) for k, v in reference.items()}, select_episodes,
-                            method_overrides, order, archive)
+                            method_overrides, order, archive, select_split)
     if check_overrides:  # fail now, not in every child process
         for method in experiment.methods:
             try:
@@ -236,8 +245,11 @@ def archived_trained(experiment: Experiment, archived: Path) -> int | None:
     """Training episodes of the policy an archive's evaluations are of: the selected snapshot's, else the
     budget (the checkpoint an archived run was evaluated at held it)."""
     if experiment.select_episodes:
+        record = _read_selection(archived)
+        if experiment.select_split is not None and record.get("split") != experiment.select_split:
+            return None  # selected on other objects: not this experiment's evaluation
         try:
-            return int(_read_selection(archived)["selected_episode"])
+            return int(record["selected_episode"])
         except (KeyError, TypeError, ValueError):
             return None
     return experiment.episodes
@@ -291,8 +303,9 @@ def plan(experiment: Experiment, out: Path) -> list[Run]:
                 run.note = f"holds {done} episodes, more than the budget; the first {experiment.episodes} count"
         else:
             run.action, run.done = "resume", done
-        if experiment.select_episodes:  # a new checkpoint or another validation size: select again
-            run.select = run.action != "skip" or selected_episode(run.dir, done, experiment.select_episodes) is None
+        if experiment.select_episodes:  # a new checkpoint, another validation size or split: select again
+            run.select = run.action != "skip" or selected_episode(run.dir, done, experiment.select_episodes,
+                                                                   experiment.select_split) is None
         if experiment.eval_episodes:  # training changes the checkpoint: evaluate again; else only what is stale
             trained = None if run.select else evaluated_episodes(experiment, run.dir, done)
             run.evals = [s for s in experiment.eval_splits if run.action != "skip" or run.select
@@ -316,16 +329,18 @@ def read_eval(run_dir: Path, split: str, trained: int | None, episodes: int) -> 
     return record
 
 
-def selected_episode(run_dir: Path, trained: int | None, episodes: int) -> int | None:
+def selected_episode(run_dir: Path, trained: int | None, episodes: int, split: str | None = None) -> int | None:
     """The selected policy's training episode, if ``kuka_rl select`` chose it among a checkpoint of ``trained``
-    episodes with ``episodes`` validation episodes each; else None (select again)."""
+    episodes with ``episodes`` validation episodes each (on ``split``'s objects, if given); else None (select
+    again)."""
     record = _read_selection(run_dir)
     try:
         newest = max(int(c["episode"]) for c in record["candidates"])
         chosen = int(record["selected_episode"])
     except (ValueError, KeyError, TypeError):
         return None
-    fresh = newest == trained and record.get("episodes") == episodes and (run_dir / f"{SELECTED_POLICY}.json").is_file()
+    same = record.get("episodes") == episodes and (split is None or record.get("split") == split)
+    fresh = newest == trained and same and (run_dir / f"{SELECTED_POLICY}.json").is_file()
     return chosen if fresh else None
 
 
@@ -341,7 +356,7 @@ def _read_selection(run_dir: Path) -> dict[str, Any]:
 def evaluated_episodes(experiment: Experiment, run_dir: Path, trained: int | None) -> int | None:
     """Training episodes of the policy the evaluations are of: the checkpoint's, or the selected snapshot's."""
     if experiment.select_episodes:
-        return selected_episode(run_dir, trained, experiment.select_episodes)
+        return selected_episode(run_dir, trained, experiment.select_episodes, experiment.select_split)
     return trained
 
 
@@ -352,8 +367,9 @@ def eval_command(experiment: Experiment, run: Run, split: str) -> list[str]:
 
 
 def select_command(experiment: Experiment, run: Run) -> list[str]:
+    split = ["--split", experiment.select_split] if experiment.select_split else []
     return [sys.executable, "-m", "kuka_rl.cli", "select", str(run.dir), "--episodes",
-            str(experiment.select_episodes)]
+            str(experiment.select_episodes), *split]
 
 
 def command(experiment: Experiment, run: Run) -> list[str]:

@@ -17,6 +17,7 @@ from kuka_rl.cli import main
 from kuka_rl.experiment import (
     Experiment,
     aggregate,
+    archived_trained,
     command,
     difference_interval,
     episodes_to_reach,
@@ -370,8 +371,27 @@ def test_with_select_episodes_the_selected_snapshot_is_evaluated_and_reselected_
     assert main(["experiment", str(spec), "--out", str(out)]) == 0  # another validation size: select again
     printed = capsys.readouterr().out
     assert "select in" in printed and "eval default in" in printed
+    spec.write_text(spec.read_text().replace("select_episodes: 3", "select_episodes: 3\nselect_split: train"))
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0  # other validation objects: select again
+    printed = capsys.readouterr().out
+    assert "select in" in printed and "eval default in" in printed
+    assert json.loads((run / "selection.json").read_text())["split"] == "train"
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0  # and only once
+    assert "select in" not in capsys.readouterr().out
     with pytest.raises(ValueError, match="'select_episodes' needs 'eval_episodes'"):
         parse_experiment({**VALID, "select_episodes": 5})
+    with pytest.raises(ValueError, match="'select_split' must be one of default, train.*held-out"):
+        parse_experiment({**VALID, "eval_episodes": 2, "select_episodes": 5, "select_split": "test"})
+    with pytest.raises(ValueError, match="'select_split' needs 'select_episodes'"):
+        parse_experiment({**VALID, "select_split": "train"})
+
+
+def test_an_archive_selected_on_other_objects_is_not_this_experiments_evaluation(tmp_path):
+    (tmp_path / "selection.json").write_text(json.dumps({"split": "default", "selected_episode": 700}))
+    by_default = parse_experiment({**VALID, "eval_episodes": 2, "select_episodes": 5})
+    by_train_split = parse_experiment({**VALID, "eval_episodes": 2, "select_episodes": 5, "select_split": "train"})
+    assert archived_trained(by_default, tmp_path) == 700
+    assert archived_trained(by_train_split, tmp_path) is None  # run again: select on the 900 objects
 
 
 def test_intervals_over_seeds_match_textbook_values():

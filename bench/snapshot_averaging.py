@@ -1,0 +1,65 @@
+"""Does averaging a run's last policy snapshots (stochastic weight averaging, Izmailov et al. 2018) grasp more
+than its last snapshot? Scored as `kuka_rl select` scores candidates: greedily, in the run's training physics,
+on validation scenes (never training, burn-in or evaluation scenes), here of the 900 training-split objects
+by default, so the held-out objects play no part.
+
+    python bench/snapshot_averaging.py runs/experiments/recipe/recipe/seed0 --last 1 3 5 8 --episodes 300
+
+``--last 1`` is the last snapshot alone (the baseline); every K scores the same scenes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from kuka_rl.checkpoint import load_policy  # noqa: E402
+from kuka_rl.envs.physics import wilson_interval  # noqa: E402
+from kuka_rl.training.evaluate import _acting_config, evaluate_policy, greedy_policy  # noqa: E402
+from kuka_rl.training.learner import SNAPSHOTS  # noqa: E402
+from kuka_rl.training.selection import VALIDATION_SEED_OFFSET, VALIDATION_SPLITS  # noqa: E402
+
+
+def averaged_agent(snapshots: list[Path]):
+    """The last snapshot's agent carrying the mean of every snapshot's policy weights; and its sidecar."""
+    states = []
+    for path in snapshots:
+        meta, agent = load_policy(path)
+        states.append(agent.policy_state_dict())
+    agent.load_policy_state_dict({k: torch.stack([s[k].double() for s in states]).mean(0).to(states[0][k].dtype)
+                                  for k in states[0]})
+    return meta, agent
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run", type=Path, help="run directory with snapshots/")
+    parser.add_argument("--last", type=int, nargs="+", default=[1, 3, 5], help="numbers of last snapshots to average")
+    parser.add_argument("--episodes", type=int, default=300, help="validation episodes per average")
+    parser.add_argument("--split", default="train", choices=VALIDATION_SPLITS)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    snapshots = sorted((args.run / SNAPSHOTS).glob("policy-*.json"))
+    if not snapshots or any(k < 1 or k > len(snapshots) for k in args.last) or args.episodes < 1:
+        parser.error(f"{args.run} has {len(snapshots)} snapshots; --last takes 1..{len(snapshots)}, --episodes >= 1")
+    print(f"{args.run}: {args.episodes} validation episodes on the {args.split!r} objects, seed {args.seed}")
+    for k in args.last:
+        meta, agent = averaged_agent(snapshots[-k:])
+        config = _acting_config(meta["config"], str(snapshots[-1]))  # as `kuka_rl select` reads it
+        result = evaluate_policy(config, greedy_policy(config, agent), args.split, args.episodes, args.seed,
+                                 reset=agent.reset, physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET)
+        low, high = wilson_interval(result.successes, result.episodes)
+        names = f"{snapshots[-k].stem}..{snapshots[-1].stem}" if k > 1 else snapshots[-1].stem
+        print(f"last {k:2d} ({names}): {result.successes}/{result.episodes} = "
+              f"{result.successes / result.episodes:.3f} [{low:.3f}, {high:.3f}]")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

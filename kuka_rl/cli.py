@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kuka_rl.envs.objects import OBJECT_SETS, VALIDATION_SPLITS
+
 if TYPE_CHECKING:
     from kuka_rl.video import VideoRecorder
 
@@ -571,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="scripted vs random grasping in KukaGraspEnv")
     demo.add_argument("--episodes", type=_positive_int, default=30)
     demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--objects", default="default", help="default | train | test")
+    demo.add_argument("--objects", default="default", help=" | ".join(OBJECT_SETS))
     demo.add_argument("--num-objects", type=_positive_int, default=1)
     demo.add_argument("--footprint", action="store_true",
                       help="the scripted policy also sees the object's footprint: it turns the gripper square to "
@@ -602,7 +604,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="evaluate a checkpoint without exploration")
     ev.add_argument("--checkpoint", required=True,
                     help="checkpoint or run directory, an exported policy's .json, or 'shipped' (the packaged policy)")
-    ev.add_argument("--split", default="test", choices=["train", "test", "default"])
+    ev.add_argument("--split", default="test", choices=list(OBJECT_SETS))
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON to FILE")
@@ -619,7 +621,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "most successes over both rounds wins (a smaller winner's curse)")
     se.add_argument("--final-episodes", type=_positive_int, default=0, help="validation episodes per finalist")
     se.add_argument("--workers", type=_positive_int, default=1, help="candidates scored at once (processes)")
-    se.add_argument("--split", default=None, choices=["default", "train"],
+    se.add_argument("--split", default=None, choices=list(VALIDATION_SPLITS),
                     help="validation objects (default: each run's training objects; never the held-out ones)")
     se.add_argument("--out", default=None, help="policy path without suffix (default: <first RUN>/selected_policy)")
     se.set_defaults(func=cmd_select)
@@ -627,7 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
     xp = sub.add_parser("export", help="write a checkpoint's policy alone (small safetensors + JSON sidecar)")
     xp.add_argument("--checkpoint", required=True, action="append",
                     help="checkpoint or run directory; repeat with --select-by to export the best of several runs")
-    xp.add_argument("--select-by", default=None, choices=["train", "test", "default"],
+    xp.add_argument("--select-by", default=None, choices=list(OBJECT_SETS),
                     help="pick the run whose eval_<SPLIT>.json (kuka_rl experiment) has the highest success")
     xp.add_argument("--out", required=True, help="output path without suffix, e.g. kuka_rl/assets/shipped_policy")
     xp.add_argument("--eval-json", action="append", metavar="FILE",

@@ -91,8 +91,9 @@ class KukaGraspEnv(gym.Env):
             policy controls the height: 4-D continuous / 9 discrete actions instead of 3-D / 7.
         action_type: "continuous" ((dx, dy, [dz,] da) in [-1, 1]) or "discrete".
         observation: "features" (see `feature_names`) or "image" (48x48 RGB as the stock env).
-        objects: "default" (10 fixed training objects), "train" (the 900-object train split),
-            "test" (the 100 held-out objects) or a list of training-split object ids.
+        objects: "default" (10 fixed training objects), "train100" (the first 100 of the train split),
+            "train" (the 900-object train split), "test" (the 100 held-out objects) or a list of
+            training-split object ids.
         num_objects: objects dropped into the tray per episode (the stock default is 5; the
             report's per-object statistics use 1). Features describe the first one.
         include_object_yaw: add sin/cos of the object yaw relative to the gripper.

@@ -15,7 +15,12 @@ import numpy as np
 NUM_RANDOM_URDFS = 1000
 #: The report trains on a small fixed set; these are the first ten training-split ids.
 DEFAULT_OBJECT_IDS: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11)
-OBJECT_SETS = ("default", "train", "test")
+OBJECT_SETS = ("default", "train100", "train", "test")
+#: "train100": the first 100 training-split ids (1..111 without the tens), the ten default ones among them: more
+#: shapes to learn from than the report's ten, each still seen often within a short budget
+TRAIN100_SIZE = 100
+#: the sets a policy selection may validate on: never the held-out one ("test")
+VALIDATION_SPLITS = tuple(s for s in OBJECT_SETS if s != "test")
 
 
 def is_test_object(object_id: int) -> bool:
@@ -64,6 +69,8 @@ def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
             return DEFAULT_OBJECT_IDS
         if objects == "train":
             return train_split_ids()
+        if objects == "train100":
+            return train_split_ids()[:TRAIN100_SIZE]
         if objects == "test":
             return held_out_ids()
         raise ValueError(f"unknown object set {objects!r}: expected one of {OBJECT_SETS} or a list of ids")

@@ -23,14 +23,13 @@ from pathlib import Path
 from typing import Any
 
 from kuka_rl.checkpoint import atomic_write_bytes, export_policy, load_policy, write_policy
+from kuka_rl.envs.objects import VALIDATION_SPLITS
 from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, _load, evaluate_policy, greedy_policy
 from kuka_rl.training.learner import SNAPSHOTS
 
 VALIDATION_SEED_OFFSET = 3 * EVAL_SEED_OFFSET  # burn-in uses 2x, evaluation 1x, training 0
 SELECTED_POLICY = "selected_policy"
 SELECTION_FILE = "selection.json"
-#: objects a selection may validate on: never the held-out ones ("test")
-VALIDATION_SPLITS = ("default", "train")
 
 
 @dataclass

@@ -158,6 +158,14 @@ def test_splits_are_disjoint_and_complete():
     assert set(DEFAULT_OBJECT_IDS) <= train
 
 
+def test_train100_is_the_first_hundred_training_objects_with_the_default_ten():
+    from kuka_rl.envs.objects import resolve_object_ids
+
+    ids = resolve_object_ids("train100")
+    assert len(ids) == 100 and ids == train_split_ids()[:100] and ids[-1] == 111
+    assert set(DEFAULT_OBJECT_IDS) <= set(ids) and not set(ids) & set(held_out_ids())
+
+
 def test_training_env_never_draws_test_objects(train_env):
     test = set(held_out_ids())
     seen = set()

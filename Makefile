@@ -94,17 +94,18 @@ results: $(STAMP) $(GER3D_BURN_IN)
 	$(KUKA) evaluate --checkpoint shipped --split test --episodes 200
 
 # The report's figures from the run folders of one study: $(1) names a function from methods to their run
-# folders, $(2) prefixes the file names. A figure is drawn from the methods that have finished runs.
-plot_runs = $(if $(call $(1),$(2)),$(KUKA) plot $(call $(1),$(2)) --group --figures $(3) --prefix $(4) \
-	--out $(FIGURES),@echo "figures: no finished run of $(2) yet")
+# folders, $(2) prefixes the file names. A figure is drawn from the methods that have finished runs (with a
+# 5th argument, only once one of those methods has: the beyond-report figure needs more than its reference).
+BEYOND := td3 sac ddpg_per_ger_scratch ddpg_per_ger_potential ddpg_per_ger_yaw ddpg_per_ger_3d
+plot_runs = $(if $(call $(1),$(or $(5),$(2))),$(KUKA) plot $(call $(1),$(2)) --group --figures $(3) --prefix $(4) \
+	--out $(FIGURES),@echo "figures: no finished run of $(or $(5),$(2)) yet")
 define report_figures
 	$(call plot_runs,$(1),ddqn ddqn_per,curves,$(2)fig1_ddqn_)
 	$(call plot_runs,$(1),ddpg ddpg_per_ger,objects,$(2)fig2_)
 	$(call plot_runs,$(1),ddpg ddpg_per ddpg_per_ger,curves,$(2)fig3_ddpg_)
 	$(call plot_runs,$(1),ddpg ddpg_her,curves,$(2)fig4_her_)
 	$(call plot_runs,$(1),ddpg_per_ger,rewards,$(2)fig5_)
-	$(call plot_runs,$(1),ddpg_per_ger td3 sac ddpg_per_ger_scratch ddpg_per_ger_potential ddpg_per_ger_yaw \
-		ddpg_per_ger_3d,curves,$(2)beyond_)
+	$(call plot_runs,$(1),ddpg_per_ger $(BEYOND),curves,$(2)beyond_,$(BEYOND))
 endef
 study_runs = $(strip $(foreach m,$(1),$(wildcard $(STUDY)/$(m)/seed*/)))
 figures: $(STAMP)

@@ -45,7 +45,7 @@ from gymnasium import spaces
 
 from kuka_rl.envs import arm as arm_model
 from kuka_rl.envs.arm import KukaArm
-from kuka_rl.envs.objects import object_mesh_vertices, object_urdf_path, resolve_object_ids
+from kuka_rl.envs.objects import object_draws, object_mesh_vertices, object_urdf_path, resolve_object_ids
 from kuka_rl.envs.physics import REST_CHECK_EVERY, PhysicsProfile, at_rest, resolve_physics
 from kuka_rl.task import (  # the task spec: control, action tables, features (pybullet-free)
     ACTION_REPEAT,
@@ -92,8 +92,8 @@ class KukaGraspEnv(gym.Env):
         action_type: "continuous" ((dx, dy, [dz,] da) in [-1, 1]) or "discrete".
         observation: "features" (see `feature_names`) or "image" (48x48 RGB as the stock env).
         objects: "default" (10 fixed training objects), "train100" (the first 100 of the train split),
-            "train" (the 900-object train split), "test" (the 100 held-out objects) or a list of
-            training-split object ids.
+            "train" (the 900-object train split), "mix" (the train split, half the episodes on the
+            default ten), "test" (the 100 held-out objects) or a list of training-split object ids.
         num_objects: objects dropped into the tray per episode (the stock default is 5; the
             report's per-object statistics use 1). Features describe the first one.
         include_object_yaw: add sin/cos of the object yaw relative to the gripper.
@@ -134,6 +134,7 @@ class KukaGraspEnv(gym.Env):
         self.action_type = action_type
         self.observation_type = observation
         self.object_ids = resolve_object_ids(objects)
+        self._object_draws = object_draws(objects)
         self.num_objects = int(num_objects)
         self.include_object_yaw = bool(include_object_yaw)
         self.include_object_footprint = bool(include_object_footprint)
@@ -195,11 +196,11 @@ class KukaGraspEnv(gym.Env):
     def sample_drops(self, rng: np.random.Generator) -> list[tuple[int, tuple, tuple]]:
         """A random scene, as the stock env draws it: pass it to `reset(options={"drops": ...})` to replay it."""
         drops = []
-        for index in rng.integers(len(self.object_ids), size=self.num_objects):
+        for index in rng.integers(len(self._object_draws), size=self.num_objects):
             u = rng.random(3)
             position = (0.4 + BLOCK_RANDOM * u[0], BLOCK_RANDOM * (u[1] - 0.5), DROP_HEIGHT)
             orientation = p.getQuaternionFromEuler([0, 0, math.pi / 2 + BLOCK_RANDOM * math.pi * u[2]])
-            drops.append((self.object_ids[index], position, orientation))
+            drops.append((self._object_draws[index], position, orientation))
         return drops
 
     # ------------------------------------------------------------------------------ gym API

@@ -15,10 +15,13 @@ import numpy as np
 NUM_RANDOM_URDFS = 1000
 #: The report trains on a small fixed set; these are the first ten training-split ids.
 DEFAULT_OBJECT_IDS: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11)
-OBJECT_SETS = ("default", "train100", "train", "test")
+OBJECT_SETS = ("default", "train100", "train", "mix", "test")
 #: "train100": the first 100 training-split ids (1..111 without the tens), the ten default ones among them: more
 #: shapes to learn from than the report's ten, each still seen often within a short budget
 TRAIN100_SIZE = 100
+#: "mix": the 900 training-split objects, drawn so that the ten default ones make up this share of the episodes:
+#: the split's shapes for objects never seen, the ten as often as in half a run on the report's set
+MIX_DEFAULT_SHARE = 0.5
 #: the sets a policy selection may validate on: never the held-out one ("test")
 VALIDATION_SPLITS = tuple(s for s in OBJECT_SETS if s != "test")
 
@@ -67,7 +70,7 @@ def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
     if isinstance(objects, str):
         if objects == "default":
             return DEFAULT_OBJECT_IDS
-        if objects == "train":
+        if objects in ("train", "mix"):
             return train_split_ids()
         if objects == "train100":
             return train_split_ids()[:TRAIN100_SIZE]
@@ -91,3 +94,18 @@ def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
         raise ValueError(f"object list has duplicates: {sorted(ids)}")
     return tuple(int(i) for i in ids)
 
+
+
+def object_draws(objects: str | Sequence[int]) -> tuple[int, ...]:
+    """The ids an episode's object is drawn from, uniformly: the set's ids, each once, except in "mix".
+
+    "mix" lists the ten default ids often enough that they are ``MIX_DEFAULT_SHARE`` of the draws; the set's
+    members (`resolve_object_ids`) stay the 900 of the training split.
+    """
+    ids = resolve_object_ids(objects)
+    if objects != "mix":
+        return ids
+    others = len(ids) - len(DEFAULT_OBJECT_IDS)
+    default_draws = round(MIX_DEFAULT_SHARE * others / (1.0 - MIX_DEFAULT_SHARE))
+    repeats = default_draws // len(DEFAULT_OBJECT_IDS) - 1  # each default id is in the split once already
+    return ids + DEFAULT_OBJECT_IDS * repeats

@@ -166,6 +166,23 @@ def test_train100_is_the_first_hundred_training_objects_with_the_default_ten():
     assert set(DEFAULT_OBJECT_IDS) <= set(ids) and not set(ids) & set(held_out_ids())
 
 
+def test_mix_draws_the_default_ten_half_the_time_from_the_training_split():
+    from kuka_rl.envs.objects import MIX_DEFAULT_SHARE, object_draws, resolve_object_ids
+
+    draws = object_draws("mix")
+    assert resolve_object_ids("mix") == train_split_ids() and set(draws) == set(train_split_ids())
+    assert sum(d in DEFAULT_OBJECT_IDS for d in draws) / len(draws) == MIX_DEFAULT_SHARE
+    assert all(object_draws(s) == resolve_object_ids(s) for s in ("default", "train100", "train", "test"))
+    env = KukaGraspEnv(objects="mix")
+    try:
+        rng = np.random.default_rng(0)
+        drawn = [env.sample_drops(rng)[0][0] for _ in range(2000)]
+    finally:
+        env.close()
+    share = np.mean([d in DEFAULT_OBJECT_IDS for d in drawn])
+    assert abs(share - 0.5) < 0.05 and len(set(drawn) - set(DEFAULT_OBJECT_IDS)) > 500
+
+
 def test_training_env_never_draws_test_objects(train_env):
     test = set(held_out_ids())
     seen = set()

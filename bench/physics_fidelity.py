@@ -128,9 +128,9 @@ def _shipped_policy() -> tuple[Any, Any]:
 
 def _trained_policy(path: str) -> tuple[Any, Any]:
     """(config, agent) of a run directory, checkpoint or policy file, as `kuka_rl evaluate` loads it."""
-    from kuka_rl.training.evaluate import _load
+    from kuka_rl.training.evaluate import load_acting_policy
 
-    config, agent, _ = _load(path)
+    config, agent, _ = load_acting_policy(path)
     return config, agent
 
 

@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kuka_rl.checkpoint import load_policy  # noqa: E402
 from kuka_rl.envs.physics import wilson_interval  # noqa: E402
-from kuka_rl.training.evaluate import _acting_config, evaluate_policy, greedy_policy  # noqa: E402
+from kuka_rl.training.evaluate import acting_config, evaluate_policy, greedy_policy  # noqa: E402
 from kuka_rl.training.learner import SNAPSHOTS  # noqa: E402
 from kuka_rl.training.selection import VALIDATION_SEED_OFFSET, VALIDATION_SPLITS  # noqa: E402
 
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.run}: {args.episodes} validation episodes on the {args.split!r} objects, seed {args.seed}")
     for k in args.last:
         meta, agent = averaged_agent(snapshots[-k:])
-        config = _acting_config(meta["config"], str(snapshots[-1]))  # as `kuka_rl select` reads it
+        config = acting_config(meta["config"], str(snapshots[-1]))  # as `kuka_rl select` reads it
         result = evaluate_policy(config, greedy_policy(config, agent), args.split, args.episodes, args.seed,
                                  reset=agent.reset, physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET)
         low, high = wilson_interval(result.successes, result.episodes)

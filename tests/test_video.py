@@ -172,7 +172,7 @@ def _refuse(*_args, **_kwargs):
     ],
 )
 def test_bad_video_commands_fail_before_any_episode(argv, message, tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(importlib.import_module("kuka_rl.training.evaluate"), "_load", _refuse)
+    monkeypatch.setattr(importlib.import_module("kuka_rl.training.evaluate"), "load_acting_policy", _refuse)
     monkeypatch.setattr("kuka_rl.envs.KukaGraspEnv", _refuse)
     with pytest.raises(SystemExit) as exc:
         main([arg.replace("{tmp}", str(tmp_path)) for arg in argv])

@@ -66,7 +66,7 @@ class EvalResult:
         return "\n".join(lines)
 
 
-def _acting_config(saved: dict[str, Any], source: str) -> Any:
+def acting_config(saved: dict[str, Any], source: str) -> Config:
     """The saved run's config without its burn-in file: acting never reads it, and a shipped policy or a
     copied run must evaluate where that file does not exist."""
     saved = copy.deepcopy(saved)
@@ -76,14 +76,14 @@ def _acting_config(saved: dict[str, Any], source: str) -> Any:
     return config_from_dict(saved, source=source)
 
 
-def _load(checkpoint_path: str | Path) -> tuple[Any, Any, int | None]:
+def load_acting_policy(checkpoint_path: str | Path) -> tuple[Any, Any, int | None]:
     """(config, agent, training episodes) from a checkpoint, a run directory or an exported policy."""
     if is_policy_file(checkpoint_path):
         meta, agent = load_policy(checkpoint_path)
-        config = _acting_config(meta["config"], str(checkpoint_path))
+        config = acting_config(meta["config"], str(checkpoint_path))
         return config, agent, (meta.get("counters") or {}).get("episode")
     ckpt = load_checkpoint(checkpoint_path, load_buffer=False)
-    config = _acting_config(ckpt.config, str(ckpt.path))
+    config = acting_config(ckpt.config, str(ckpt.path))
     return config, restore_agent(ckpt), ckpt.counters.get("episode")
 
 
@@ -93,7 +93,7 @@ def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 1
 
     ``recorder`` (``kuka_rl.video.VideoRecorder``) runs the episodes it records; results are the same.
     """
-    config, agent, trained_episodes = _load(checkpoint_path)
+    config, agent, trained_episodes = load_acting_policy(checkpoint_path)
     return evaluate_policy(config, greedy_policy(config, agent), split, episodes, seed, reset=agent.reset,
                            recorder=recorder, trained_episodes=trained_episodes)
 
@@ -142,7 +142,7 @@ def collect_burn_in(
     ``physics`` collects in another profile than the agent's own (a burn-in for runs trained in ``fast``).
     Returns a summary (transitions, episodes, successes).
     """
-    config, agent, _ = _load(checkpoint_path)
+    config, agent, _ = load_acting_policy(checkpoint_path)
     if physics is not None and physics != config.sim.physics:
         data = config.to_dict()
         data["sim_node"]["ros__parameters"]["physics"] = physics

@@ -24,7 +24,7 @@ from typing import Any
 
 from kuka_rl.checkpoint import atomic_write_bytes, export_policy, load_policy, write_policy
 from kuka_rl.envs.objects import VALIDATION_SPLITS
-from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, _load, evaluate_policy, greedy_policy
+from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, evaluate_policy, greedy_policy, load_acting_policy
 from kuka_rl.training.learner import SNAPSHOTS
 
 VALIDATION_SEED_OFFSET = 3 * EVAL_SEED_OFFSET  # burn-in uses 2x, evaluation 1x, training 0
@@ -58,7 +58,7 @@ def candidates(run: str | Path) -> list[Candidate]:
         except (OSError, ValueError, KeyError, TypeError) as error:
             raise ValueError(f"snapshot {str(sidecar)!r} is unreadable ({error}); move it away to select") from None
     if (run / "checkpoint").is_dir():
-        _, _, episode = _load(run / "checkpoint")
+        _, _, episode = load_acting_policy(run / "checkpoint")
         found[int(episode or 0)] = run / "checkpoint"
     if not found:
         raise ValueError(f"{str(run)!r} has no snapshots and no checkpoint to select from")
@@ -68,7 +68,7 @@ def candidates(run: str | Path) -> list[Candidate]:
 def _score(path: Path, split: str | None, episodes: int, seed: int, first_episode: int) -> tuple[int, int, str, str]:
     """(successes, episodes, validation objects, physics) of one candidate: a top-level function, so that a
     worker process can run it."""
-    config, agent, _ = _load(path)
+    config, agent, _ = load_acting_policy(path)
     validation_split = split or config.sim.objects
     result = evaluate_policy(config, greedy_policy(config, agent), validation_split, episodes, seed,
                              reset=agent.reset, physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET,

@@ -112,21 +112,7 @@ def _count_physics_steps() -> None:
     kuka_grasp_env.p.stepSimulation = counted_step
 
 
-def _shipped_policy() -> tuple[Any, Any]:
-    """(config, agent) of the packaged policy, loaded as `kuka_rl evaluate --checkpoint shipped` does.
-
-    The sidecar's burn-in file is cleared: acting never reads it and it does not exist outside the
-    run that trained the policy (config validation would refuse it).
-    """
-    from kuka_rl.checkpoint import SHIPPED_POLICY, load_policy
-    from kuka_rl.config import config_from_dict
-
-    meta, agent = load_policy(SHIPPED_POLICY)
-    config = config_from_dict(meta["config"], overrides={"learner_node.burn_in_file": ""}, source=str(SHIPPED_POLICY))
-    return config, agent
-
-
-def _trained_policy(path: str) -> tuple[Any, Any]:
+def _acting_policy(path: str) -> tuple[Any, Any]:
     """(config, agent) of a run directory, checkpoint or policy file, as `kuka_rl evaluate` loads it."""
     from kuka_rl.training.evaluate import load_acting_policy
 
@@ -134,30 +120,32 @@ def _trained_policy(path: str) -> tuple[Any, Any]:
     return config, agent
 
 
-def _env_settings(policy: str, objects: str) -> dict[str, Any]:
+def _make_env(policy: str, objects: str, physics: Any) -> Any:
+    """A learnt policy plays the env its config describes (its features, its objects); the others `objects`."""
+    from kuka_rl.envs import KukaGraspEnv
+    from kuka_rl.training.common import make_env
+
     if policy not in _WORKER["agents"]:
-        return {"objects": objects}
-    sim = _WORKER["agents"][policy][0].sim
-    return {"height_hack": sim.height_hack, "action_type": sim.action_type, "objects": sim.objects,
-            "num_objects": sim.num_objects, "include_object_yaw": sim.include_object_yaw}
+        return KukaGraspEnv(objects=objects, physics=physics)
+    return make_env(_WORKER["agents"][policy][0], physics=physics)
 
 
 def _init_worker(variants: list[Variant], policies: list[str], objects: str, seed: int,
                  trained: str | None = None) -> None:
     import torch
 
-    from kuka_rl.envs import KukaGraspEnv
+    from kuka_rl.checkpoint import SHIPPED_POLICY
 
     torch.set_num_threads(1)
     _WORKER["seed"] = seed
     _count_physics_steps()
     _WORKER["agents"] = {}
     if "shipped" in policies:
-        _WORKER["agents"]["shipped"] = _shipped_policy()
+        _WORKER["agents"]["shipped"] = _acting_policy(str(SHIPPED_POLICY))
     if "trained" in policies:
-        _WORKER["agents"]["trained"] = _trained_policy(trained)
+        _WORKER["agents"]["trained"] = _acting_policy(trained)
     _WORKER["variants"] = variants
-    _WORKER["envs"] = {(policy, i): KukaGraspEnv(physics=variant.profile, **_env_settings(policy, objects))
+    _WORKER["envs"] = {(policy, i): _make_env(policy, objects, variant.profile)
                        for policy in policies for i, variant in enumerate(variants)}
 
 

@@ -1,0 +1,33 @@
+"""bench/physics_fidelity.py end to end on two scenes: a learnt policy plays the env its config describes (the
+shipped policy needs the footprint features), and the JSON holds each policy's outcomes in every profile."""
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+from kuka_rl.checkpoint import SHIPPED_POLICY
+from kuka_rl.training.evaluate import load_acting_policy
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _bench_module():
+    """Imported by name from bench/, so the bench's worker processes find its functions."""
+    if str(REPO / "bench") not in sys.path:
+        sys.path.insert(0, str(REPO / "bench"))
+    return importlib.import_module("physics_fidelity")
+
+
+def test_the_shipped_policy_plays_both_profiles_on_the_same_scenes(tmp_path):
+    config, _, _ = load_acting_policy(SHIPPED_POLICY)
+    assert config.sim.include_object_footprint, "the check needs a policy with features beyond the default ones"
+    out = tmp_path / "fidelity.json"
+    assert _bench_module().main(["--scenes", "2", "--policies", "shipped,scripted", "--workers", "1",
+                          "--baseline-shift", "0", "--json", str(out)]) == 0
+    summaries = {s["policy"]: s for s in json.loads(out.read_text())["policies"]}
+    assert set(summaries) == {"shipped", "scripted"}
+    for summary in summaries.values():
+        assert summary["scenes"] == 2
+        assert [v["variant"] for v in summary["variants"]] == ["exact", "fast"]
+        assert all(len(v["outcomes"]) == 2 for v in summary["variants"])

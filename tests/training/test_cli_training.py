@@ -49,8 +49,14 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
     fast = tmp_path / "fast.safetensors"  # the shipped policy's transitions, collected in the fast profile
     assert main(["burn-in", "--checkpoint", "shipped", "--physics", "fast", "--transitions", "10", "--out",
                  str(fast)]) == 0
-    _, meta = load_burn_in(fast)
+    fast_arrays, meta = load_burn_in(fast)
     assert meta["physics"] == "fast" and meta["checkpoint"].endswith("shipped_policy.json")
+    again = tmp_path / "again.safetensors"  # the same command, the same transitions (the study relies on it)
+    assert main(["burn-in", "--checkpoint", "shipped", "--physics", "fast", "--transitions", "10", "--out",
+                 str(again)]) == 0
+    again_arrays, _ = load_burn_in(again)
+    assert fast_arrays.keys() == again_arrays.keys()
+    assert all(np.array_equal(fast_arrays[k], again_arrays[k]) for k in fast_arrays)
 
     assert main(["plot", str(run), "--out", str(tmp_path / "plots")]) == 0
     assert (tmp_path / "plots" / "training_curves.png").stat().st_size > 0

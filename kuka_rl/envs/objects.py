@@ -95,7 +95,6 @@ def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
     return tuple(int(i) for i in ids)
 
 
-
 def object_draws(objects: str | Sequence[int]) -> tuple[int, ...]:
     """The ids an episode's object is drawn from, uniformly: the set's ids, each once, except in "mix".
 

@@ -1,6 +1,8 @@
-# recipe: the default job (`make run`) and the shipped policy's settings: TD3 that grasps >= 90 % of the
-# training objects within 1,500 episodes (docs/results.md "The recipe", its ablation and the SB3 comparison).
+# recipe: the default job (`make run`): TD3 that grasps >= 90 % of the ten default objects and >= 88 % of the
+# held-out ones within 1,500 episodes (docs/results.md "The recipe", its ablation and the SB3 comparison).
 # On config/base.yaml. Each ingredient, and what removing it costs (docs/results.md):
+#   mix          episodes drawn half from the ten default objects, half from the other 890 of the training split
+#                (`sim_node.objects: mix`): many shapes for the held-out objects, the ten in half the episodes
 #   footprint    the policy sees the object's footprint: the rectangle around its top-down silhouette (centre,
 #                long-axis angle, length, width) relative to the gripper, what a top-down camera's segmentation
 #                gives a grasp planner; the object's own yaw says nothing about its shape
@@ -18,6 +20,7 @@
 # On top of the footprint it costs success on both object sets (docs/results.md, ablation "with yaw").
 sim_node:
   ros__parameters:
+    objects: mix
     include_object_footprint: true
     physics: fast
 actor_node:

@@ -124,7 +124,7 @@ class LearnerNode(Node):
                 msg, self.episode_layout, self.known_objects, feature_names=self.learner.layout.feature_names,
                 discrete_actions=self.learner.layout.action_dim if self.config.discrete else 0, run_key=self.run_key)
         except MessageRejected as error:
-            self._reject(error.reason, error.detail)
+            self._refuse(error)
             return
         with self.lock:
             refused = self.streams.admit(episode)
@@ -134,15 +134,33 @@ class LearnerNode(Node):
                 self.acks.note(episode.stream)  # a duplicate is acknowledged again: its ack was lost
         if refused is not None:
             if refused != "storage":  # (counted already)
-                self._reject(refused, f"episode {episode.stream} seq {episode.seq} was already received"
-                             if refused == "duplicate" else f"{self.streams.max_streams} streams are active; a new "
-                             f"one needs one idle for {self.streams.idle_s:g} s")
+                self._reject_admission(refused, episode.stream, episode.seq)
             return
         if self.learner.episode >= self.config.learner.episodes:
             self.budget_in = True  # train on every accepted episode, as the trainer does, then finish
             with self.lock:
                 self.acks.finish(self.streams.ranges())  # the actors stop now: their episodes are not needed
         self.wake.set()
+
+    def _refuse(self, error: MessageRejected) -> None:
+        """Counts a refused episode once: one refused for its content has its seq settled and acknowledged, so
+        its actor drops it instead of resending it every few seconds (each resend then counts as a duplicate)."""
+        if error.episode_key is None:
+            self._reject(error.reason, error.detail)
+            return
+        with self.lock:
+            already = self.streams.refuse(*error.episode_key)
+            if already in (None, "duplicate"):
+                self.acks.note(error.episode_key[0])
+        if already is None:
+            self._reject(error.reason, error.detail)
+        else:
+            self._reject_admission(already, *error.episode_key)
+
+    def _reject_admission(self, reason: str, stream: str, seq: int) -> None:
+        self._reject(reason, f"episode {stream} seq {seq} was already received" if reason == "duplicate" else
+                     f"{self.streams.max_streams} streams are active; a new one needs one idle for "
+                     f"{self.streams.idle_s:g} s")
 
     def _store(self, episode) -> str | None:
         """Into the episode log and the buffer (then it counts for its stream); "storage" if the disk refused."""

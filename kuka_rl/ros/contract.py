@@ -148,9 +148,9 @@ CONTRACT: tuple[Endpoint, ...] = (
              "'hmac-sha256=<hex>'"),
     Endpoint(EPISODE_ACKS, "std_msgs/msg/UInt8MultiArray", "topic", ("learner_node",), ("actor_node",), "acks",
              "per stream every ack_period_s after new episodes, all every 5 s, done at the end",
-             "the seqs stored per actor stream as [start, end) int64 pairs; label 'acks learner=<hex> "
-             "stream=<actor/session> (or *) done=<0 or 1> stamp=<ns>'; with a run key a second dim "
-             "'hmac-sha256=<hex>'"),
+             "the seqs stored (or refused for their content) per actor stream as [start, end) int64 pairs; "
+             "label 'acks learner=<hex> stream=<actor/session> (or *) done=<0 or 1> stamp=<ns>'; with a run key "
+             "a second dim 'hmac-sha256=<hex>'"),
     Endpoint(LEARNER_METRICS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("learner_node",), ("tools",),
              "status", "metrics_period_s", "one DiagnosticStatus 'learner': " + ", ".join(LEARNER_METRICS_KEYS)),
     Endpoint(LEARNER_SAVE, "std_srvs/srv/Trigger", "service", ("learner_node",), ("user",), "",

@@ -92,6 +92,8 @@ class MessageRejected(ValueError):
         super().__init__(f"{reason}: {detail}")
         self.reason = reason
         self.detail = detail
+        #: (stream, seq) of a tagged episode refused for what it holds (``episode_from_msg``)
+        self.episode_key: tuple[str, int] | None = None
 
 
 # ------------------------------------------------------------------------------------ subscribing
@@ -443,9 +445,22 @@ def episode_from_msg(
 
     The tag is checked first (``check_tag``: with ``run_key``, nothing untagged or wrongly tagged is
     read further). With ``feature_names`` it must also be plausible (``check_plausible``): finite is
-    not enough, one episode of 3e38s would poison the learner's networks.
+    not enough, one episode of 3e38s would poison the learner's networks. A tagged episode refused for
+    its content carries its (stream, seq) in ``episode_key``: the same message would be refused again,
+    so the learner acknowledges that seq instead of having it resent for ever.
     """
     check_tag(msg, run_key, EPISODES_TAG_DOMAIN)
+    try:
+        return _decode_episode(msg, layout, known_object_ids, discrete_actions, max_steps, feature_names)
+    except MessageRejected as error:
+        label = msg.layout.dim[0].label if len(msg.layout.dim) == 2 else ""
+        if (named := _TRANSITIONS_RE.match(label)) is not None:
+            error.episode_key = (f"{named.group(1)}/{named.group(2)}", int(named.group(3)))
+        raise
+
+
+def _decode_episode(msg: Float32MultiArray, layout: EpisodeLayout, known_object_ids: set[int] | frozenset[int],
+                    discrete_actions: int, max_steps: int, feature_names: Sequence[str] | None) -> Episode:
     dims = list(msg.layout.dim)
     if len(dims) != 2 or msg.layout.data_offset != 0:
         raise MessageRejected("layout", f"expected 2 dims and data_offset 0, got {len(dims)} dims")

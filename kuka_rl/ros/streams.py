@@ -88,9 +88,12 @@ class EpisodeStreams:
     def admit(self, episode: Episode) -> str | None:
         """None if the episode may be accepted, else the reject reason (``duplicate``, ``too_many_streams``);
         may retire an idle stream to make room."""
-        stream = self.streams.get(episode.stream)
+        return self._admit(episode.stream, episode.seq)
+
+    def _admit(self, key: str, seq: int) -> str | None:
+        stream = self.streams.get(key)
         if stream is not None:
-            return "duplicate" if episode.seq in stream["seqs"] else None
+            return "duplicate" if seq in stream["seqs"] else None
         if len(self.streams) < self.max_streams:
             return None
         oldest = min(self.streams, key=lambda k: self.streams[k]["active"])
@@ -106,16 +109,28 @@ class EpisodeStreams:
         self.retired["missing"] += s["missing"]
 
     def accept(self, episode: Episode) -> None:
-        s = self.streams.setdefault(episode.stream, {"received": 0, "next_seq": 0, "missing": 0,
-                                                     "seqs": SeqRanges(), "active": 0.0})
-        s["received"] += 1
+        self._settle(episode.stream, episode.seq)["received"] += 1
+
+    def refuse(self, key: str, seq: int) -> str | None:
+        """Settles a seq whose episode was refused for its content (it would be refused again): it counts as
+        seen, so it is acknowledged and neither resent nor missing. Returns ``admit``'s reason if it was
+        already settled or there is no room for its stream (then nothing changes), else None."""
+        reason = self._admit(key, seq)
+        if reason is None:
+            self._settle(key, seq)
+        return reason
+
+    def _settle(self, key: str, seq: int) -> dict[str, Any]:
+        s = self.streams.setdefault(key, {"received": 0, "next_seq": 0, "missing": 0, "seqs": SeqRanges(),
+                                          "active": 0.0})
         s["active"] = self.clock()
-        s["seqs"].add(episode.seq)
-        if episode.seq >= s["next_seq"]:
-            s["missing"] += episode.seq - s["next_seq"]
-            s["next_seq"] = episode.seq + 1
+        s["seqs"].add(seq)
+        if seq >= s["next_seq"]:
+            s["missing"] += seq - s["next_seq"]
+            s["next_seq"] = seq + 1
         else:
             s["missing"] -= 1  # a late arrival fills a gap
+        return s
 
     @property
     def missing(self) -> int:

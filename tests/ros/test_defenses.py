@@ -91,8 +91,14 @@ def test_tags_are_checked_before_anything_else_and_bind_every_byte():
         with pytest.raises(MessageRejected) as error:
             decode(msg, key)
         reasons[name] = error.value.reason
+        assert error.value.episode_key is None  # a message that fails its tag settles no seq of anyone's
     assert reasons == {"untagged": "untagged", "tampered": "bad_tag", "relabelled": "bad_tag",
                        "other_key": "bad_tag", "garbage": "bad_tag", "keyless": "unexpected_tag"}
+    wrong_object = _episode(5)
+    wrong_object.object_id = 10**6
+    with pytest.raises(MessageRejected) as error:  # tagged and labelled, refused for what it holds
+        decode(episode_msg(wrong_object, KEY), KEY)
+    assert (error.value.reason, error.value.episode_key) == ("unknown_object", (wrong_object.stream, 5))
 
     payload = b"\x00" * 100
     weights = parse_weights(weights_msg(payload, 7, "ab12", 99, KEY), KEY)
@@ -176,6 +182,18 @@ def test_streams_are_capped_and_idle_ones_make_room():
         assert copy.summary(with_seqs=True) == streams.summary(with_seqs=True)
         assert copy.admit(_episode(5, session="c3")) == "duplicate" and copy.missing == streams.missing == 4
 
+
+
+def test_a_refused_seq_is_settled_once_and_never_missing():
+    streams = EpisodeStreams(max_streams=2)
+    streams.accept(_episode(0, session="a1"))
+    assert streams.refuse("fake0/a1", 1) is None  # refused for its content: seen, not received, not missing
+    assert streams.refuse("fake0/a1", 1) == "duplicate" and streams.admit(_episode(1, session="a1")) == "duplicate"
+    streams.accept(_episode(2, session="a1"))
+    assert streams.summary()["fake0/a1"] == {"received": 2, "next_seq": 3, "missing": 0}
+    assert streams.ranges()["fake0/a1"] == [[0, 3]]  # what the acks tell the actor: seq 1 is not resent
+    assert streams.refuse("fake0/b2", 0) is None and streams.refuse("fake0/c3", 0) == "too_many_streams"
+    assert set(streams.streams) == {"fake0/a1", "fake0/b2"}
 
 # ------------------------------------------------------------------------------------------ actor's weights
 

@@ -34,12 +34,14 @@ from kuka_rl.config import agent_kwargs, load_config
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
     Acks,
+    MessageRejected,
     acks_msg,
     action_to_twist,
     bounded_subscription,
     encode_policy,
     episode_msg,
     ns_to_stamp,
+    parse_acks,
     pose_msg,
     status_from_msg,
     weights_msg,
@@ -166,12 +168,25 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
             updates_before = watch.learner()["updates"]
             huge = _episode(0, session="dead")
             huge.obs[0, 0] = 3e38
+            acks: list[Acks] = []
+
+            def on_acks(msg: UInt8MultiArray) -> None:
+                try:
+                    acks.append(parse_acks(msg))
+                except MessageRejected:  # the forged acks this test sends below
+                    pass
+
+            node.create_subscription(UInt8MultiArray, contract.EPISODE_ACKS, on_acks, qos.ACKS)
             pubs["episodes"].publish(episode_msg(huge))
+            # refused for what it holds, it is settled: acknowledged, so a real sender would not resend it
+            watch.until(lambda: any(a.stream == huge.stream and a.ranges[0][0] <= 0 < a.ranges[0][1]
+                                    for a in acks if a.ranges),
+                        60, "the refused episode was not acknowledged", logs)
             for k in range(70):
                 pubs["episodes"].publish(episode_msg(forged_success(0, session=f"f{k:03x}")))
             oversized = Float32MultiArray(data=array.array("f", bytes(400_000)))
             pubs["episodes"].publish(oversized)
-            want = {"implausible": 1, "too_many_streams": 68, "oversize": 1}  # 1 actor + 2 fakes fill max_streams 3
+            want = {"implausible": 1, "too_many_streams": 69, "oversize": 1}  # actor, refused, 1 fake: max_streams 3
             watch.until(lambda: watch.learner()["rejected_by_reason"] == want
                         and watch.learner()["streams"]["live"] == 3, 60, "episode attacks not counted", logs)
             watch.until(lambda: watch.learner()["updates"] > updates_before + 20, 60, "training stopped", logs)
@@ -260,7 +275,7 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
         assert summary["episodes_received"] == budget and summary["training_errors"] == 0
         assert summary["updates"] > updates_after_attacks
         assert {k: summary["rejected_by_reason"][k] for k in ("implausible", "too_many_streams", "oversize")} == {
-            "implausible": 1, "too_many_streams": 68, "oversize": 1}
+            "implausible": 1, "too_many_streams": 69, "oversize": 1}
         assert sim.alive() and actor.wait(timeout=30) == 0  # through every attack; the learner's done acks end it
         for process in logs:  # nothing crashed, no sender string was logged whole
             text = process.log()

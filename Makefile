@@ -68,8 +68,11 @@ ablations: $(STAMP)
 	for a in $(ABLATIONS); do $(VENV)/bin/kuka_rl experiment config/experiments/ablation_$$a.yaml || exit 1; done
 	$(MAKE) ablation-figures
 
+# The recipe's runs are named recipe_mix and its ablation's ablation_mix_* (the names without "mix" are of the
+# ten-object recipe, config/experiments/ten_objects/, drawn here as the "without the mix" curve).
 ablation-figures: $(STAMP)
-	$(VENV)/bin/kuka_rl plot $(wildcard $(CURVES)/recipe/recipe/seed*/) $(foreach a,$(ABLATIONS),$(wildcard $(CURVES)/ablation_$(a)/recipe/seed*/)) \
+	$(VENV)/bin/kuka_rl plot $(wildcard $(CURVES)/recipe_mix/recipe/seed*/) $(wildcard $(CURVES)/recipe/recipe/seed*/) \
+		$(foreach a,$(ABLATIONS),$(wildcard $(CURVES)/ablation_mix_$(a)/recipe/seed*/)) \
 		--group --figures success --prefix ablation_ --out $(FIGURES)
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER

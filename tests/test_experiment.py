@@ -288,11 +288,13 @@ def test_study_files_are_valid():
     assert len(study.methods) == 12 and len(study.seeds) >= 3 and study.eval_episodes > 0
     assert set(study.reference) == set(study.methods) and study.eval_splits == ["default", "test"]
     shipped = load_experiment("config/experiments/shipped.yaml")
-    recipe = load_experiment("config/experiments/recipe.yaml")  # the shipped runs are the recipe's seeds 0 and 1
+    recipe = load_experiment("config/experiments/ten_objects/recipe.yaml")  # shipped: its seeds 0 and 1
     assert shipped.methods == recipe.methods == ["recipe"] and shipped.overrides == recipe.overrides
     assert (shipped.episodes, shipped.select_episodes, shipped.eval_episodes, shipped.eval_splits) == (
         recipe.episodes, recipe.select_episodes, recipe.eval_episodes, recipe.eval_splits)
     assert set(shipped.seeds) <= set(recipe.seeds) and shipped.eval_episodes >= 200
+    current = load_experiment("config/experiments/recipe.yaml")  # the recipe as config/recipe.yaml has it
+    assert "sim_node.objects" not in current.overrides and current.eval_splits[:2] == ["default", "test"]
     demo = load_experiment("config/experiments/ger3d_demo.yaml", check_overrides=False)
     assert demo.methods == ["ddpg_per_ger_3d"] and demo.episodes == study.episodes and demo.seeds == study.seeds
     report = load_experiment("config/experiments/report10k.yaml", check_overrides=False)  # its burn-in is made first

@@ -331,8 +331,11 @@ def cmd_burn_in(args: argparse.Namespace) -> int:
     if args.scripted:
         if not args.config:
             raise ValueError("--scripted needs --config, the method file whose env the transitions are for")
-        summary = collect_scripted_burn_in(load_config(args.config), args.transitions, args.out, seed=args.seed)
+        summary = collect_scripted_burn_in(load_config(args.config), args.transitions, args.out, seed=args.seed,
+                                           workers=args.workers)
     else:
+        if args.workers != 1:
+            raise ValueError("--workers splits a --scripted burn-in; an agent's runs in one process")
         summary = collect_burn_in(_policy_path(args.checkpoint), args.transitions, args.out, explore=args.explore,
                                   seed=args.seed, physics=args.physics)
     print(f"burn-in: {summary['transitions']} transitions from {summary['episodes']} episodes "
@@ -650,6 +653,8 @@ def build_parser() -> argparse.ArgumentParser:
     bi.add_argument("--physics", choices=("exact", "fast"), default=None,
                     help="with --checkpoint: the physics profile to collect in (default: the agent's own)")
     bi.add_argument("--seed", type=int, default=0)
+    bi.add_argument("--workers", type=_positive_int, default=1,
+                    help="with --scripted: processes that collect it (the same file with any number)")
     bi.set_defaults(func=cmd_burn_in)
 
     pl = sub.add_parser("plot", help="report figures from run directories")

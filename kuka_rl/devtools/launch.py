@@ -281,8 +281,8 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
         if dry_run:
             notices.append(f"would collect {config.learner.burn_in_transitions} scripted burn-in transitions into "
                            f"{out_dir / SCRIPTED_BURN_IN_FILE} first")
-        else:  # here, before the graph: the learner has no simulator
-            burnt = prepare_scripted_burn_in(config, out_dir).learner
+        else:  # here, before the graph (the learner has no simulator), on every core: nothing else runs yet
+            burnt = prepare_scripted_burn_in(config, out_dir, workers=os.cpu_count() or 1).learner
             learner_params = {"burn_in_file": burnt.burn_in_file, "burn_in_scripted": False}
     key_path = None
     if run_key is not None:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import copy
+import itertools
 import sys
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,7 +27,8 @@ from kuka_rl.training.common import (
     sim_feature_names,
     wilson_interval,
 )
-from kuka_rl.training.episode import rollout
+from kuka_rl.training.episode import Episode, rollout
+from kuka_rl.training.workers import ordered_map
 
 if TYPE_CHECKING:
     from kuka_rl.video import VideoRecorder
@@ -153,44 +155,89 @@ def collect_burn_in(
         return agent.act(agent_obs(config, obs, goal_dim), explore=explore)
 
     source = {"checkpoint": str(checkpoint_path), "explore": explore, "physics": config.sim.physics}
-    return _collect(config, act, agent.reset, transitions, out, seed, source)
+    return _collect(config, _episodes(config, act, agent.reset, seed), transitions, out, source)
 
 
-def collect_scripted_burn_in(config: Config, transitions: int, out: str | Path, *, seed: int = 0) -> dict[str, Any]:
+#: Episodes per task when a scripted burn-in is split over processes: a few seconds of work per env built.
+BURN_IN_BLOCK = 40
+
+
+def collect_scripted_burn_in(config: Config, transitions: int, out: str | Path, *, seed: int = 0,
+                             workers: int = 1, block: int = BURN_IN_BLOCK) -> dict[str, Any]:
     """Burn-in transitions from the scripted controller (``kuka_rl.envs.scripted``) instead of a trained agent.
 
     The report's §4.4/§4.5 assume "a set of transition tuples of rewarded trajectories or a trained agent";
     a hand-written controller that centres the gripper over the object is the cheapest such source (with
     the footprint features it also turns the gripper to the footprint's long side).
-    Continuous actions only (the controller has no discrete form).
+    Continuous actions only (the controller has no discrete form). ``workers`` > 1 splits the episodes over
+    that many processes in blocks of ``block`` episodes; each episode depends only on its seed, so the file
+    is the same as with one.
     """
     if config.discrete:
         raise ValueError("scripted burn-in needs a continuous action_type (the scripted controller is continuous)")
-    height_hack = config.sim.height_hack
+    if workers < 1 or block < 1:
+        raise ValueError(f"workers and block must be >= 1, got {workers} and {block}")
     names = sim_feature_names(config)
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        return scripted_action(obs, height_hack, names)
-
     source = {"scripted": True, "seed": seed, "physics": config.sim.physics, "features": list(names)}
-    return _collect(config, act, lambda: None, transitions, out, seed, source)
+    if workers == 1:
+        episodes = _episodes(config, _scripted_policy(config), lambda: None, seed)
+    else:
+        episodes = _scripted_blocks(config, seed, workers, block)
+    return _collect(config, episodes, transitions, out, source)
+
+
+def _scripted_policy(config: Config) -> Callable[[np.ndarray], np.ndarray]:
+    height_hack, names = config.sim.height_hack, sim_feature_names(config)
+    return lambda obs: scripted_action(obs, height_hack, names)
+
+
+def _burn_in_seed(seed: int, episode: int) -> int:
+    return episode_seed(seed + 2 * EVAL_SEED_OFFSET, episode)
+
+
+def _episodes(config: Config, act: Callable[[np.ndarray], Any], reset: Callable[[], None], seed: int,
+              first: int = 0, count: int | None = None) -> Iterator[Episode]:
+    """Burn-in episodes ``first``, ``first + 1``, ... (``count`` of them, else without end) from one env."""
+    env = make_env(config)
+    try:
+        for episode in itertools.count(first) if count is None else range(first, first + count):
+            yield rollout(env, act, seed=_burn_in_seed(seed, episode), reset_policy=reset)[0]
+    finally:
+        env.close()
+
+
+def _scripted_block(config_data: dict[str, Any], seed: int, first: int, count: int) -> list[Episode]:
+    """One block of scripted burn-in episodes: a top-level function, so that a worker process can run it."""
+    config = config_from_dict(config_data, source="scripted burn-in worker")
+    return list(_episodes(config, _scripted_policy(config), lambda: None, seed, first, count))
+
+
+def _scripted_blocks(config: Config, seed: int, workers: int, block: int) -> Iterator[Episode]:
+    tasks = ((config.to_dict(), seed, first, block) for first in itertools.count(0, block))
+    blocks = ordered_map(_scripted_block, tasks, workers, "burn-in")
+    try:
+        for episodes in blocks:
+            yield from episodes
+    finally:
+        blocks.close()  # enough collected: the blocks not yet started are cancelled
 
 
 SCRIPTED_BURN_IN_FILE = "burn_in.safetensors"
 
 
-def prepare_scripted_burn_in(config: Config, out: str | Path) -> Config:
+def prepare_scripted_burn_in(config: Config, out: str | Path, workers: int = 1) -> Config:
     """``learner_node.burn_in_scripted``: collects the run's scripted transitions into
     ``<out>/burn_in.safetensors`` (seeded by the run; one already there from the same seed, count and
     physics is kept: a rerun after a crash) and returns the config that burns in from that file.
-    Without the key, ``config`` unchanged. One place for `kuka_rl train` and `kuka_rl launch`."""
+    Without the key, ``config`` unchanged. One place for `kuka_rl train` and `kuka_rl launch` (``workers``:
+    processes that collect it, the same file with any number)."""
     lc = config.learner
     if not lc.burn_in_scripted:
         return config
     path = Path(out) / SCRIPTED_BURN_IN_FILE
     if not _scripted_file_matches(path, lc.burn_in_transitions, lc.seed, config):
         Path(out).mkdir(parents=True, exist_ok=True)
-        summary = collect_scripted_burn_in(config, lc.burn_in_transitions, path, seed=lc.seed)
+        summary = collect_scripted_burn_in(config, lc.burn_in_transitions, path, seed=lc.seed, workers=workers)
         print(f"scripted burn-in: {summary['transitions']} transitions from {summary['episodes']} episodes "
               f"({summary['successes']} successes) in {path}", file=sys.stderr)
     data = config.to_dict()
@@ -210,17 +257,17 @@ def _scripted_file_matches(path: Path, transitions: int, seed: int, config: Conf
             and len(arrays["reward"]) == transitions)
 
 
-def _collect(config: Config, act: Callable[[np.ndarray], np.ndarray], reset: Callable[[], None], transitions: int,
-             out: str | Path, seed: int, source: dict[str, Any]) -> dict[str, Any]:
+def _collect(config: Config, source_episodes: Iterator[Episode], transitions: int, out: str | Path,
+             source: dict[str, Any]) -> dict[str, Any]:
+    """Episodes in order until ``transitions`` are in, cut there, saved with what made them."""
     from tqdm import tqdm
 
-    env = make_env(config)
     parts: list[dict[str, np.ndarray]] = []
     collected = episodes = successes = 0
     bar = tqdm(total=transitions, desc="burn-in", unit="transition", file=sys.stderr, mininterval=2.0)
     try:
         while collected < transitions:
-            ep, _ = rollout(env, act, seed=episode_seed(seed + 2 * EVAL_SEED_OFFSET, episodes), reset_policy=reset)
+            ep = next(source_episodes)
             parts.append(ep.transitions(config.discrete))
             collected += len(ep)
             episodes += 1
@@ -229,9 +276,9 @@ def _collect(config: Config, act: Callable[[np.ndarray], np.ndarray], reset: Cal
             bar.set_postfix(episodes=episodes, successes=successes)
     finally:
         bar.close()
-        env.close()
+        source_episodes.close()
     arrays = {key: np.concatenate([part[key] for part in parts])[:transitions] for key in TRANSITION_KEYS}
-    meta = {"feature_names": list(env.feature_names), "action_type": config.sim.action_type,
+    meta = {"feature_names": list(sim_feature_names(config)), "action_type": config.sim.action_type,
             "height_hack": config.sim.height_hack, "episodes": episodes, "successes": successes, **source}
     save_burn_in(out, arrays, meta)
     return {"transitions": int(len(arrays["reward"])), "episodes": episodes, "successes": successes}

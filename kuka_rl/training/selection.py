@@ -12,13 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
-from collections import deque
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from itertools import islice
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +20,7 @@ from kuka_rl.checkpoint import atomic_write_bytes, export_policy, load_policy, w
 from kuka_rl.envs.objects import VALIDATION_SPLITS
 from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, evaluate_policy, greedy_policy, load_acting_policy
 from kuka_rl.training.learner import SNAPSHOTS
+from kuka_rl.training.workers import ordered_map
 
 VALIDATION_SEED_OFFSET = 3 * EVAL_SEED_OFFSET  # burn-in uses 2x, evaluation 1x, training 0
 SELECTED_POLICY = "selected_policy"
@@ -76,39 +71,12 @@ def _score(path: Path, split: str | None, episodes: int, seed: int, first_episod
     return result.successes, result.episodes, validation_split, config.sim.physics
 
 
-def _one_torch_thread() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-
-
-def _scores_in_order(tasks: list[tuple], workers: int) -> Iterator[tuple[int, int, str, str]]:
-    """``_score`` of each task, in task order; ``workers`` > 1: that many spawned processes, with no more tasks
-    handed out than are running, so that Ctrl-C or a failure cancels everything not yet started."""
-    if workers == 1:
-        yield from (_score(*task) for task in tasks)
-        return
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                   initializer=_one_torch_thread)
-    queued = iter(tasks)
-    running: deque = deque(executor.submit(_score, *task) for task in islice(queued, workers))
-    try:
-        while running:
-            score = running.popleft().result()
-            running.extend(executor.submit(_score, *task) for task in islice(queued, 1))
-            yield score
-    except BrokenProcessPool as error:
-        raise ValueError(f"a selection worker process died ({error}); rerun with --workers 1 to see why") from None
-    finally:
-        executor.shutdown(wait=True, cancel_futures=True)
-
-
 def _score_all(pool: list[Candidate], split: str | None, episodes: int, seed: int, first_episode: int,
                workers: int, progress: bool, label: str) -> list[tuple[int, int, str, str]]:
     """Scores ``pool`` (``workers`` processes; 1: this one) and prints each score in candidate order."""
     tasks = [(c.path, split, episodes, seed, first_episode) for c in pool]
     results = []
-    for candidate, score in zip(pool, _scores_in_order(tasks, workers), strict=True):
+    for candidate, score in zip(pool, ordered_map(_score, tasks, workers, "selection"), strict=True):
         results.append(score)
         if progress:
             print(f"select{label}: episode {candidate.episode:6d}: {score[0]}/{score[1]} "

@@ -13,7 +13,9 @@ import torch
 
 from kuka_rl.checkpoint import CheckpointError, load_checkpoint, load_policy, restore_agent
 from kuka_rl.cli import main
+from kuka_rl.config import load_config
 from kuka_rl.training.common import load_burn_in
+from kuka_rl.training.evaluate import collect_scripted_burn_in
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[2]
@@ -153,6 +155,22 @@ def test_scripted_burn_in_seeds_a_run(tmp_path, capsys):
         with pytest.raises(SystemExit) as exc:
             main(argv)
         assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_a_scripted_burn_in_split_over_processes_is_the_one_process_file(tmp_path, capsys):
+    """Blocks of 3 episodes over 2 workers, cut mid-episode: the same transitions, counts and record."""
+    config = load_config("config/recipe.yaml")
+    files = {}
+    for workers in (1, 2):
+        files[workers] = tmp_path / f"workers{workers}.safetensors"
+        summary = collect_scripted_burn_in(config, 61, files[workers], seed=4, workers=workers, block=3)
+        assert summary["transitions"] == 61 and summary["episodes"] >= 61 // 8
+    (one, one_meta), (two, two_meta) = load_burn_in(files[1]), load_burn_in(files[2])
+    assert one.keys() == two.keys() and all(np.array_equal(one[k], two[k]) for k in one)
+    assert one_meta == two_meta and one_meta["episodes"] > 3 * 2  # more blocks than workers
+    with pytest.raises(SystemExit) as exc:
+        main(["burn-in", "--checkpoint", "shipped", "--workers", "2", "--out", str(tmp_path / "x.safetensors")])
+    assert exc.value.code == 2 and "--workers splits a --scripted burn-in" in capsys.readouterr().err
 
 
 def test_export_select_by_picks_the_best_evaluated_run(tmp_path, capsys):

@@ -88,7 +88,7 @@ class LearnerNode(Node):
             self.acks.finish(self.streams.ranges())
         self.pub_metrics = self.create_publisher(DiagnosticArray, contract.LEARNER_METRICS, qos.STATUS)
         messages.bounded_subscription(self, Float32MultiArray, contract.EPISODES, self._on_episode, qos.EPISODES,
-                                      messages.max_episode_bytes(self.episode_layout), self._on_bad_message)
+                                      messages.max_episode_bytes(self.episode_layout), self._refuse)
         self.create_service(Trigger, contract.LEARNER_SAVE, self._on_save)
         self.create_timer(float(metrics_period), self._publish_metrics)
         self._rate_mark = (time.monotonic(), self.learner.updates)
@@ -98,11 +98,9 @@ class LearnerNode(Node):
             self.weights.publish(self.weights_version, self._weights_payload())
         self.thread = threading.Thread(target=self._train_loop, name="learner-train", daemon=True)
         self.thread.start()
-        lc = config.learner
         self.get_logger().info(
-            f"learner: {lc.method} ({lc.agent}, replay {lc.replay}, GER {lc.ger_mode}, HER {lc.her}); budget "
-            f"{lc.episodes} episodes, {lc.updates_per_step} updates/step, weights every {self.weights_every} updates; "
-            f"out {self.out}; session {self.session}" + (", run key on" if self.run_key else "")
+            f"learner: {self.learner.describe()}, weights every {self.weights_every} updates; out {self.out}; "
+            f"session {self.session}" + (", run key on" if self.run_key else "")
             + (f"; resumed at episode {self.learner.episode}" if resume else ""))
 
     # ------------------------------------------------------------------------------ episodes in
@@ -111,10 +109,6 @@ class LearnerNode(Node):
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
         self.get_logger().warning(f"episode rejected ({reason}: {detail}); {sum(self.rejected.values())} rejected "
                                   "so far", throttle_duration_sec=2.0)
-
-    def _on_bad_message(self, error: MessageRejected) -> None:
-        if not self.finished:
-            self._reject(error.reason, error.detail)
 
     def _on_episode(self, msg: Float32MultiArray) -> None:
         if self.budget_in:
@@ -127,14 +121,12 @@ class LearnerNode(Node):
             self._refuse(error)
             return
         with self.lock:
-            refused = self.streams.admit(episode)
-            if refused is None:
-                refused = self._store(episode)
+            refused = self.streams.admit(episode) or self._store(episode)
             if refused in (None, "duplicate"):
                 self.acks.note(episode.stream)  # a duplicate is acknowledged again: its ack was lost
+        if refused not in (None, "storage"):  # (a storage failure is counted already)
+            self._reject(refused, self.streams.refusal_detail(refused, episode.stream, episode.seq))
         if refused is not None:
-            if refused != "storage":  # (counted already)
-                self._reject_admission(refused, episode.stream, episode.seq)
             return
         if self.learner.episode >= self.config.learner.episodes:
             self.budget_in = True  # train on every accepted episode, as the trainer does, then finish
@@ -143,24 +135,16 @@ class LearnerNode(Node):
         self.wake.set()
 
     def _refuse(self, error: MessageRejected) -> None:
-        """Counts a refused episode once: one refused for its content has its seq settled and acknowledged, so
-        its actor drops it instead of resending it every few seconds (each resend then counts as a duplicate)."""
-        if error.episode_key is None:
-            self._reject(error.reason, error.detail)
+        """A tagged episode refused for its content has its seq settled and acknowledged, so its actor drops it
+        instead of resending it every few seconds: counted once (a resend meanwhile as a duplicate)."""
+        if self.finished:
             return
+        key, already = error.episode_key, None
         with self.lock:
-            already = self.streams.refuse(*error.episode_key)
-            if already in (None, "duplicate"):
-                self.acks.note(error.episode_key[0])
-        if already is None:
-            self._reject(error.reason, error.detail)
-        else:
-            self._reject_admission(already, *error.episode_key)
-
-    def _reject_admission(self, reason: str, stream: str, seq: int) -> None:
-        self._reject(reason, f"episode {stream} seq {seq} was already received" if reason == "duplicate" else
-                     f"{self.streams.max_streams} streams are active; a new one needs one idle for "
-                     f"{self.streams.idle_s:g} s")
+            if key is not None and (already := self.streams.refuse(*key)) in (None, "duplicate"):
+                self.acks.note(key[0])
+        self._reject(already or error.reason,
+                     self.streams.refusal_detail(already, *key) if already else error.detail)
 
     def _store(self, episode) -> str | None:
         """Into the episode log and the buffer (then it counts for its stream); "storage" if the disk refused."""
@@ -260,10 +244,7 @@ class LearnerNode(Node):
         if now - self._progress_mark < PROGRESS_PERIOD_S or metrics["episodes_received"] == self._progress_episodes:
             return
         self._progress_mark, self._progress_episodes = now, metrics["episodes_received"]
-        self.get_logger().info(
-            f"progress: {metrics['episodes_received']}/{self.config.learner.episodes} episodes, success rate "
-            f"{metrics['success_rate']:.2f}, {metrics['updates']} updates ({metrics['updates_per_s']:.1f}/s), "
-            f"buffer {metrics['buffer_size']}, rejected {metrics['episodes_rejected']}")
+        self.get_logger().info(contract.progress_line(metrics, self.config.learner.episodes))
 
     def _on_save(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         try:

@@ -92,6 +92,15 @@ LEARNER_METRICS_KEYS = (
     "buffer_size", "env_steps", "updates", "updates_per_s", "critic_loss", "actor_loss", "weights_version",
     "actors", "training_errors", "session", "streams",
 )
+
+
+def progress_line(metrics: dict, budget: int) -> str:
+    """learner_node's progress log line from its ``/learner/metrics`` (what `make run` shows every 10 s)."""
+    return (f"progress: {metrics['episodes_received']}/{budget} episodes, success rate {metrics['success_rate']:.2f}, "
+            f"{metrics['updates']} updates ({metrics['updates_per_s']:.1f}/s), buffer {metrics['buffer_size']}, "
+            f"rejected {metrics['episodes_rejected']}")
+
+
 #: Keys of ``actor_status``.
 ACTOR_STATUS_KEYS = (
     "actor_id", "session", "episodes_sent", "episodes_resent", "episodes_acked", "episodes_unacked",

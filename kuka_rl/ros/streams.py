@@ -102,6 +102,12 @@ class EpisodeStreams:
         self._retire(oldest)
         return None
 
+    def refusal_detail(self, reason: str, key: str, seq: int) -> str:
+        """What the log says of an ``admit`` / ``refuse`` reason."""
+        if reason == "duplicate":
+            return f"episode {key} seq {seq} was already received"
+        return f"{self.max_streams} streams are active; a new one needs one idle for {self.idle_s:g} s"
+
     def _retire(self, key: str) -> None:
         s = self.streams.pop(key)
         self.retired["streams"] += 1

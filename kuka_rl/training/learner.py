@@ -385,6 +385,12 @@ class Learner:
             raise ResumeError(f"cannot resume from {path}: the checkpoint has no replay buffer")
         return checkpoint, agent
 
+    def describe(self) -> str:
+        """One line of what this learner trains, for the logs."""
+        lc = self.config.learner
+        return (f"{lc.method} ({lc.agent}, replay {lc.replay}, GER {lc.ger_mode}, HER {lc.her}); budget {lc.episodes} "
+                f"episodes, {lc.updates_per_step} updates/step")
+
     def metrics(self) -> dict[str, Any]:
         """Counters for status messages and summaries."""
         return {

@@ -149,10 +149,10 @@ def test_sigint_leaves_a_complete_bag_and_sigkill_a_file_bag_info_reads(tmp_path
     try:
         stopped.wait_for(r"^\[bag\] recording /status \(std_msgs/msg/String\)$", 60)
         killed.wait_for(r"^\[bag\] recording /joint_states \(", 60)
-        killed_file = tmp_path / "killed" / "killed_0.mcap"
-        deadline = time.monotonic() + 60
-        while bag.scan_mcap(killed_file)[0].get("/joint_states", ("", 0))[1] < 20:  # flushed chunks on disk
-            assert time.monotonic() < deadline, killed.text
+        files = [tmp_path / "killed" / "killed_0.mcap", tmp_path / "stopped" / "stopped_0.mcap"]
+        deadline = time.monotonic() + 60  # both have 20 on disk (flushed chunks): the --all one may subscribe later
+        while any(bag.scan_mcap(f)[0].get("/joint_states", ("", 0))[1] < 20 for f in files):
+            assert time.monotonic() < deadline, killed.text + stopped.text
             time.sleep(0.2)
         stopped.proc.send_signal(signal.SIGINT)
         assert stopped.proc.wait(timeout=20) == 0, stopped.text

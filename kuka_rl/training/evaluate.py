@@ -213,7 +213,8 @@ def _scripted_block(config_data: dict[str, Any], seed: int, first: int, count: i
 
 
 def _scripted_blocks(config: Config, seed: int, workers: int, block: int) -> Iterator[Episode]:
-    tasks = ((config.to_dict(), seed, first, block) for first in itertools.count(0, block))
+    data = config.to_dict()  # once: each task carries the same config
+    tasks = ((data, seed, first, block) for first in itertools.count(0, block))
     blocks = ordered_map(_scripted_block, tasks, workers, "burn-in")
     try:
         for episodes in blocks:

@@ -16,10 +16,11 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 install: $(STAMP)
 
 # The main job: the recipe (config/recipe.yaml: TD3 with a scripted burn-in, fast physics while training)
-# trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs) for 1,500 episodes, then the best policy
-# snapshot picked on validation scenes (all 15 on 100 scenes, the best 3 on 200 more), plots, and a noise-free
-# exact-physics evaluation on 100 scenes.
-RUN_EPISODES ?= 1500
+# trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs) for 1,000 of the recipe's 1,500 episodes (to
+# fit 25 minutes on 2 cores: docs/results.md, "Through the node graph"), then the
+# best policy snapshot picked on validation scenes (all 10 on 100 scenes, the best 3 on 200 more), plots, and a
+# noise-free exact-physics evaluation on 100 scenes.
+RUN_EPISODES ?= 1000
 RUN_STAMP := $(shell date +%Y%m%d-%H%M%S)
 RUN_DIR ?= runs/make_run-$(RUN_STAMP)
 run: $(STAMP)

@@ -1,0 +1,127 @@
+"""How far a policy is from what the scripted grasp allows: a pose search on the scenes the policy misses.
+
+    python bench/grasp_ceiling.py [--checkpoint kuka_rl/assets/shipped_policy.json] [--split default]
+                                  [--episodes 200] [--seed 0] [--yaws 8] [--offset-m 0.012] [--workers 1]
+
+Each episode ends in the env's scripted close-and-lift at the gripper's last pose, so what any policy can grasp
+is bounded by the poses it can reach. The policy plays the evaluation scenes (`kuka_rl evaluate`'s: same split,
+seed and exact physics); on each scene it misses, a search replays the scene with the footprint controller
+(kuka_rl.envs.scripted) aimed at the footprint's centre plus an xy offset (3 x 3 grid, +-``--offset-m``) and
+turned ``--yaws`` evenly spaced extra angles over the half turn (the gripper is symmetric under a half turn):
+9 x ``yaws`` grasps per missed scene. It prints the policy's success, the scenes the search rescues, and the
+success a policy would have that grasped every scene the policy or the search grasps (an estimate of the
+ceiling from these poses, not a bound: a policy may reach poses off the grid), each with its Wilson interval.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from kuka_rl.envs.physics import wilson_interval  # noqa: E402
+from kuka_rl.task import DA, DV  # noqa: E402
+from kuka_rl.training.common import episode_seed, make_env, sim_feature_names  # noqa: E402
+from kuka_rl.training.episode import rollout  # noqa: E402
+from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, greedy_policy, load_acting_policy  # noqa: E402
+from kuka_rl.training.workers import ordered_map  # noqa: E402
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "kuka_rl" / "assets" / "shipped_policy.json"
+
+
+def aimed_controller(names: tuple[str, ...], offset: tuple[float, float], extra_yaw: float):
+    """The footprint controller aimed at the footprint's centre + ``offset`` (m) and turned ``extra_yaw`` (rad)
+    past its target yaw."""
+    ix, iy = names.index("footprint_dx"), names.index("footprint_dy")
+    i_sin, i_cos = names.index("footprint_axis_sin2"), names.index("footprint_axis_cos2")
+
+    def act(features: np.ndarray) -> np.ndarray:
+        dx = float(np.clip((features[ix] + offset[0]) / DV, -1.0, 1.0))
+        dy = float(np.clip((features[iy] + offset[1]) / DV, -1.0, 1.0))
+        turn = math.atan2(-features[i_sin], -features[i_cos]) / 2 + extra_yaw  # target minus gripper yaw
+        turn = (turn + math.pi / 2) % math.pi - math.pi / 2  # the short way, within +-pi/2
+        return np.array([dx, dy, float(np.clip(-turn / DA, -1.0, 1.0))], dtype=np.float32)
+
+    return act
+
+
+def search_grid(yaws: int, offset_m: float) -> list[tuple[tuple[float, float], float]]:
+    """(offset, extra yaw) pairs: the centre first, then the rest of the 3 x 3 offsets, each with every yaw."""
+    steps = (0.0, -offset_m, offset_m)
+    offsets = list(itertools.product(steps, steps))
+    return [(o, k * math.pi / yaws) for o in offsets for k in range(yaws)]
+
+
+def _config(checkpoint: str):
+    config, agent, _ = load_acting_policy(checkpoint)
+    if not (config.sim.height_hack and config.sim.include_object_footprint):
+        raise SystemExit(f"{checkpoint}: the search needs the height hack and the footprint features")
+    return config, agent
+
+
+def policy_successes(checkpoint: str, split: str, episodes: int, seed: int) -> list[bool]:
+    """The policy's greedy outcome on each evaluation scene (the scenes of `kuka_rl evaluate`)."""
+    config, agent = _config(checkpoint)
+    env = make_env(config, objects=split, physics="exact")
+    act = greedy_policy(config, agent)
+    try:
+        return [bool(rollout(env, act, seed=episode_seed(seed + EVAL_SEED_OFFSET, e), reset_policy=agent.reset)[0]
+                     .success) for e in range(episodes)]
+    finally:
+        env.close()
+
+
+def search_scene(checkpoint: str, split: str, seed: int, episode: int, yaws: int, offset_m: float) -> int:
+    """Grasps of the search grid on one evaluation scene (a top-level function: a worker process runs it)."""
+    config, _ = _config(checkpoint)
+    names = sim_feature_names(config)
+    env = make_env(config, objects=split, physics="exact")
+    try:
+        return sum(int(rollout(env, aimed_controller(names, offset, yaw), seed=episode_seed(seed + EVAL_SEED_OFFSET,
+                                                                                               episode))[0].success)
+                   for offset, yaw in search_grid(yaws, offset_m))
+    finally:
+        env.close()
+
+
+def _rate(successes: int, n: int) -> str:
+    low, high = wilson_interval(successes, n)
+    return f"{successes}/{n} = {successes / n:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--checkpoint", default=str(DEFAULT_CHECKPOINT))
+    parser.add_argument("--split", default="default", choices=["default", "test", "train", "mix"])
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--yaws", type=int, default=8)
+    parser.add_argument("--offset-m", type=float, default=0.012)
+    parser.add_argument("--workers", type=int, default=1)
+    args = parser.parse_args(argv)
+    if args.episodes < 1 or args.yaws < 1 or args.workers < 1 or not 0 <= args.offset_m <= 0.05:
+        parser.error("--episodes, --yaws and --workers must be >= 1, --offset-m within [0, 0.05]")
+    outcomes = policy_successes(args.checkpoint, args.split, args.episodes, args.seed)
+    missed = [e for e, ok in enumerate(outcomes) if not ok]
+    grid = len(search_grid(args.yaws, args.offset_m))
+    print(f"policy {args.checkpoint} on {args.split} (seed {args.seed}, exact physics): "
+          f"{_rate(sum(outcomes), len(outcomes))}; searching {len(missed)} missed scenes, {grid} grasps each",
+          flush=True)
+    tasks = [(args.checkpoint, args.split, args.seed, e, args.yaws, args.offset_m) for e in missed]
+    rescued = 0
+    for episode, grasps in zip(missed, ordered_map(search_scene, tasks, args.workers, "search"), strict=True):
+        rescued += grasps > 0
+        print(f"  scene {episode:4d}: {grasps}/{grid} grasps of the search", flush=True)
+    print(f"rescued by the search: {rescued} of {len(missed)} missed scenes")
+    print(f"policy or search: {_rate(sum(outcomes) + rescued, len(outcomes))}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

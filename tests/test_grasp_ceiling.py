@@ -1,0 +1,51 @@
+"""bench/grasp_ceiling.py: the aimed controller, the search grid, and a search that rescues a missed scene."""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kuka_rl.envs.scripted import scripted_action
+from kuka_rl.task import feature_names
+
+REPO = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("grasp_ceiling", REPO / "bench" / "grasp_ceiling.py")
+ceiling = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(ceiling)
+
+NAMES = feature_names(False, True)
+
+
+def test_unaimed_it_is_the_footprint_controller_and_an_offset_or_a_turn_moves_its_target():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        features = rng.uniform(-0.1, 0.1, len(NAMES)).astype(np.float32)
+        angle = rng.uniform(-math.pi, math.pi)
+        features[NAMES.index("footprint_axis_sin2")], features[NAMES.index("footprint_axis_cos2")] = (
+            math.sin(angle), math.cos(angle))
+        plain = ceiling.aimed_controller(NAMES, (0.0, 0.0), 0.0)(features)
+        np.testing.assert_allclose(plain, scripted_action(features, True, NAMES), atol=1e-6)
+        moved = ceiling.aimed_controller(NAMES, (0.012, 0.0), 0.0)(features)
+        assert moved[0] >= plain[0] and moved[1] == plain[1]
+    features = np.zeros(len(NAMES), dtype=np.float32)
+    features[NAMES.index("footprint_axis_cos2")] = -1.0  # gripper already square: no turn
+    assert ceiling.aimed_controller(NAMES, (0.0, 0.0), 0.0)(features)[2] == 0.0
+    turned = ceiling.aimed_controller(NAMES, (0.0, 0.0), 0.1)(features)[2]  # within one step's reach
+    assert turned == pytest.approx(-0.1 / ceiling.DA)
+
+
+def test_the_grid_starts_at_the_centre_and_covers_offsets_times_yaws():
+    grid = ceiling.search_grid(4, 0.01)
+    assert len(grid) == 36 and grid[0] == ((0.0, 0.0), 0.0)
+    assert {offset for offset, _ in grid} == {(a, b) for a in (0.0, -0.01, 0.01) for b in (0.0, -0.01, 0.01)}
+    assert sorted({yaw for _, yaw in grid}) == pytest.approx([0.0, math.pi / 4, math.pi / 2, 3 * math.pi / 4])
+
+
+def test_the_search_rescues_a_scene_the_shipped_policy_misses(capsys):
+    """Scene 6 of the default objects' evaluation (seed 0): the shipped policy misses it, the search grasps it."""
+    assert ceiling.main(["--episodes", "7", "--yaws", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "6/7 = 0.857" in out and "scene    6:" in out
+    assert "rescued by the search: 1 of 1 missed scenes" in out and "policy or search: 7/7 = 1.000" in out

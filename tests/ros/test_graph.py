@@ -316,6 +316,10 @@ def test_paced_actors_wait_for_each_new_policy_and_the_learner_sends_one_when_ca
     assert summary["episodes_received"] == 6 and summary["episodes_rejected"] == 0
     assert summary["weights_version"] >= 3  # no version from weights_every: each one came when it caught up
     loaded = [(int(v["next_seq"]), int(v["weights_version"])) for v in _values(status) if v["weights_version"] != "0"]
-    assert loaded and loaded[-1][1] >= 3  # the actor followed the caught-up versions
+    assert loaded, "the actor never loaded the learner's weights"
+    # the actor followed the caught-up versions: each episode after the first weights needed a newer one (under
+    # load the first weights can come late, after random warm-up episodes, so count from where they came)
+    first_seq, first_version = loaded[0]
+    assert loaded[-1][1] >= first_version + (6 - first_seq - 1)
     lead = loaded[0][0] - loaded[0][1]  # episodes ahead of the version count when the first weights came
     assert max(seq - version for seq, version in loaded) <= lead + 1  # at most one episode per version after

@@ -14,9 +14,6 @@ kuka_rl.experiment.difference_interval) and the mean episodes to 90 % over the s
 from __future__ import annotations
 
 import argparse
-import csv
-import gzip
-import io
 import json
 import statistics
 import sys
@@ -24,6 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from kuka_rl import experiment  # noqa: E402
 from kuka_rl.experiment import WINDOW, difference_interval, episodes_to_reach  # noqa: E402
 
 SPLITS = {"default": "training objects", "test": "held-out objects"}
@@ -31,14 +29,10 @@ SPLITS = {"default": "training objects", "test": "held-out objects"}
 
 def read_progress(folder: Path) -> list[dict[str, str]]:
     """The run's progress rows, from progress.csv or its gzip archive."""
-    plain, packed = folder / "progress.csv", folder / "progress.csv.gz"
-    if plain.exists():
-        text = plain.read_text()
-    elif packed.exists():
-        text = gzip.decompress(packed.read_bytes()).decode()
-    else:
-        raise SystemExit(f"{folder}: no progress.csv or progress.csv.gz")
-    return list(csv.DictReader(io.StringIO(text)))
+    try:
+        return experiment.read_progress(folder)
+    except ValueError as error:
+        raise SystemExit(f"{folder}: {error}") from None
 
 
 def run_summary(folder: Path) -> dict:

@@ -21,12 +21,10 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kuka_rl.envs.physics import wilson_interval  # noqa: E402
-from kuka_rl.task import DA, DV  # noqa: E402
+from kuka_rl.envs.scripted import scripted_action  # noqa: E402
 from kuka_rl.training.common import episode_seed, make_env, sim_feature_names  # noqa: E402
 from kuka_rl.training.episode import rollout  # noqa: E402
 from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, greedy_policy, load_acting_policy  # noqa: E402
@@ -38,17 +36,7 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "kuka_rl" / "assets" 
 def aimed_controller(names: tuple[str, ...], offset: tuple[float, float], extra_yaw: float):
     """The footprint controller aimed at the footprint's centre + ``offset`` (m) and turned ``extra_yaw`` (rad)
     past its target yaw."""
-    ix, iy = names.index("footprint_dx"), names.index("footprint_dy")
-    i_sin, i_cos = names.index("footprint_axis_sin2"), names.index("footprint_axis_cos2")
-
-    def act(features: np.ndarray) -> np.ndarray:
-        dx = float(np.clip((features[ix] + offset[0]) / DV, -1.0, 1.0))
-        dy = float(np.clip((features[iy] + offset[1]) / DV, -1.0, 1.0))
-        turn = math.atan2(-features[i_sin], -features[i_cos]) / 2 + extra_yaw  # target minus gripper yaw
-        turn = (turn + math.pi / 2) % math.pi - math.pi / 2  # the short way, within +-pi/2
-        return np.array([dx, dy, float(np.clip(-turn / DA, -1.0, 1.0))], dtype=np.float32)
-
-    return act
+    return lambda features: scripted_action(features, True, names, aim=offset, extra_yaw=extra_yaw)
 
 
 def search_grid(yaws: int, offset_m: float) -> list[tuple[tuple[float, float], float]]:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from kuka_rl.envs.scripted import scripted_action
-from kuka_rl.task import feature_names
+from kuka_rl.task import DA, feature_names
 
 REPO = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("grasp_ceiling", REPO / "bench" / "grasp_ceiling.py")
@@ -33,7 +33,7 @@ def test_unaimed_it_is_the_footprint_controller_and_an_offset_or_a_turn_moves_it
     features[NAMES.index("footprint_axis_cos2")] = -1.0  # gripper already square: no turn
     assert ceiling.aimed_controller(NAMES, (0.0, 0.0), 0.0)(features)[2] == 0.0
     turned = ceiling.aimed_controller(NAMES, (0.0, 0.0), 0.1)(features)[2]  # within one step's reach
-    assert turned == pytest.approx(-0.1 / ceiling.DA)
+    assert turned == pytest.approx(-0.1 / DA)
 
 
 def test_the_grid_starts_at_the_centre_and_covers_offsets_times_yaws():

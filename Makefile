@@ -18,17 +18,18 @@ install: $(STAMP)
 # The main job: the recipe (config/recipe.yaml: TD3 with a scripted burn-in, fast physics while training)
 # trained through the ROS 2 node graph (1 learner, 2 sim/actor pairs) for 1,000 of the recipe's 1,500 episodes (to
 # fit 25 minutes on 2 cores: docs/results.md, "Through the node graph"), then the
-# best policy snapshot picked on validation scenes (all 10 on 100 scenes, the best 3 on 200 more), plots, and a
+# best policy snapshot picked on validation scenes (all 10 on 100 scenes, the best 3 on 200 more; `select --during`
+# runs the training and scores each snapshot as it appears, on the CPU time the graph leaves idle), plots, and a
 # noise-free exact-physics evaluation on 100 scenes.
 RUN_EPISODES ?= 1000
 RUN_STAMP := $(shell date +%Y%m%d-%H%M%S)
 RUN_DIR ?= runs/make_run-$(RUN_STAMP)
 run: $(STAMP)
-	$(VENV)/bin/kuka_rl launch config/recipe.yaml --actors 2 --episodes $(RUN_EPISODES) --out $(RUN_DIR)
-	$(VENV)/bin/kuka_rl select $(RUN_DIR) --episodes 100 --finalists 3 --final-episodes 200 --workers 2
+	$(VENV)/bin/kuka_rl select $(RUN_DIR) --episodes 100 --finalists 3 --final-episodes 200 --workers 2 \
+		--during "$(VENV)/bin/kuka_rl launch config/recipe.yaml --actors 2 --episodes $(RUN_EPISODES) --out $(RUN_DIR)"
 	$(VENV)/bin/kuka_rl plot $(RUN_DIR) --out $(RUN_DIR)/plots
 	$(VENV)/bin/kuka_rl evaluate --checkpoint $(RUN_DIR)/selected_policy.json --split default --episodes 100 \
-		--json $(RUN_DIR)/eval_default.json
+		--workers 2 --json $(RUN_DIR)/eval_default.json
 	@echo "run directory: $(RUN_DIR) (progress.csv, summary.json, checkpoint/, snapshots/, selected_policy.json, plots/)"
 
 # The recipe's three seeds (docs/results.md "The recipe"): about 20 minutes per run, two at a time. Resumable.

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import shutil
 import signal
 import sys
 import threading
@@ -204,7 +206,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     checkpoint = _policy_path(args.checkpoint)
     recorder = _video_recorder(args)  # checked before any episode runs
-    result = evaluate(checkpoint, split=args.split, episodes=args.episodes, seed=args.seed, recorder=recorder)
+    result = evaluate(checkpoint, split=args.split, episodes=args.episodes, seed=args.seed, recorder=recorder,
+                      workers=args.workers)
     print(result.report())
     if args.json:
         record = {"checkpoint": str(checkpoint), "split": args.split, "seed": args.seed, **result.to_dict()}
@@ -276,14 +279,22 @@ def _run_evaluations(run: Path, trained: int) -> list[dict]:
 def cmd_select(args: argparse.Namespace) -> int:
     """The best snapshot of the runs on validation scenes (training objects or --split, training physics) as a
     policy file."""
-    from kuka_rl.training.selection import SELECTED_POLICY, select_policy
+    from kuka_rl.training.selection import SELECTED_POLICY, score_during, select_policy
 
+    known = None
+    if args.during is not None:
+        command = _during_command(args.during)
+        code, known = score_during(command, [Path(run) for run in args.runs], args.split, args.episodes, args.seed)
+        if code != 0:
+            how = f"exited with {code}" if code > 0 else f"was stopped by {signal.Signals(-code).name}"
+            print(f"kuka_rl select: the training command {how}; nothing selected", file=sys.stderr)
+            return code if code > 0 else 1
     for run in args.runs:
         if not Path(run).is_dir():
             raise ValueError(f"{run!r} is not a run directory")
     best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, split=args.split, out=args.out,
                                last=args.last, finalists=args.finalists, final_episodes=args.final_episodes,
-                               workers=args.workers)
+                               workers=args.workers, known=known)
     out = Path(args.out) if args.out else Path(args.runs[0]) / SELECTED_POLICY
     finalists = sum(1 for c in pool if c.final_episodes)
     final = f" + {best.final_successes}/{best.final_episodes} in the final round of {finalists}" if finalists else ""
@@ -291,6 +302,19 @@ def cmd_select(args: argparse.Namespace) -> int:
           f"successes{final}, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
           f"its evaluation: kuka_rl evaluate --checkpoint {out.with_suffix('.json')} --split default")
     return 0
+
+
+def _during_command(text: str) -> list[str]:
+    """``--during``'s command line as arguments, checked before it starts."""
+    try:
+        command = shlex.split(text)
+    except ValueError as error:
+        raise ValueError(f"--during {text!r}: {error}") from None
+    if not command:
+        raise ValueError("--during needs a command, e.g. 'kuka_rl launch config/recipe.yaml --out RUN'")
+    if shutil.which(command[0]) is None:
+        raise ValueError(f"--during: {command[0]!r} is not a program on PATH")
+    return command
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -611,6 +635,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON to FILE")
+    ev.add_argument("--workers", type=_positive_int, default=1,
+                    help="processes that play the episodes (the same result with any number)")
     _add_video_arguments(ev, "the first episodes")
     ev.set_defaults(func=cmd_evaluate)
 
@@ -627,6 +653,10 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--split", default=None, choices=list(VALIDATION_SPLITS),
                     help="validation objects (default: each run's training objects; never the held-out ones)")
     se.add_argument("--out", default=None, help="policy path without suffix (default: <first RUN>/selected_policy)")
+    se.add_argument("--during", default=None, metavar="COMMAND",
+                    help="run COMMAND (the training that writes RUN, e.g. 'kuka_rl launch ... --out RUN') and "
+                         "score each snapshot as it appears, at the lowest CPU priority, while it runs; then "
+                         "select as without it (the same result, sooner)")
     se.set_defaults(func=cmd_select)
 
     xp = sub.add_parser("export", help="write a checkpoint's policy alone (small safetensors + JSON sidecar)")

@@ -51,6 +51,17 @@ class EvalResult:
     def interval(self) -> tuple[float, float]:
         return wilson_interval(self.successes, self.episodes)
 
+    @classmethod
+    def combine(cls, parts: list[EvalResult]) -> EvalResult:
+        """One result from evaluations of disjoint episode blocks of the same policy."""
+        counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
+        for part in parts:
+            for obj, (s, n) in part.per_object.items():
+                counts[obj][0] += s
+                counts[obj][1] += n
+        return cls(sum(p.episodes for p in parts), sum(p.successes for p in parts),
+                   {k: (v[0], v[1]) for k, v in sorted(counts.items())}, parts[0].trained_episodes if parts else None)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (what ``kuka_rl evaluate --json`` writes and the experiment runner reads)."""
         lo, hi = self.interval
@@ -90,14 +101,32 @@ def load_acting_policy(checkpoint_path: str | Path) -> tuple[Any, Any, int | Non
 
 
 def evaluate(checkpoint_path: str | Path, split: str = "test", episodes: int = 100, seed: int = 0,
-             recorder: VideoRecorder | None = None) -> EvalResult:
+             recorder: VideoRecorder | None = None, workers: int = 1) -> EvalResult:
     """Greedy policy (``explore=False``) on the ``split`` objects ("train", "test", "default").
 
     ``recorder`` (``kuka_rl.video.VideoRecorder``) runs the episodes it records; results are the same.
+    ``workers`` > 1 splits the episodes over that many processes in blocks; each episode depends only on its
+    seed, so the result is the same as with one.
     """
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    if workers > 1 and recorder is not None:
+        raise ValueError("--video records its episodes in this process: drop --workers to record")
+    if workers == 1:
+        return _evaluate_block(checkpoint_path, split, seed, 0, episodes, recorder)
+    block = -(-episodes // (2 * workers))  # two blocks per worker: a slow block waits for less
+    tasks = [(checkpoint_path, split, seed, first, min(block, episodes - first))
+             for first in range(0, episodes, block)]
+    return EvalResult.combine(list(ordered_map(_evaluate_block, tasks, workers, "evaluation")))
+
+
+def _evaluate_block(checkpoint_path: str | Path, split: str, seed: int, first: int, count: int,
+                    recorder: VideoRecorder | None = None) -> EvalResult:
+    """Evaluation episodes ``first`` .. ``first + count - 1``: a top-level function, so that a worker process
+    can run it."""
     config, agent, trained_episodes = load_acting_policy(checkpoint_path)
-    return evaluate_policy(config, greedy_policy(config, agent), split, episodes, seed, reset=agent.reset,
-                           recorder=recorder, trained_episodes=trained_episodes)
+    return evaluate_policy(config, greedy_policy(config, agent), split, count, seed, reset=agent.reset,
+                           recorder=recorder, trained_episodes=trained_episodes, first_episode=first)
 
 
 def greedy_policy(config: Config, agent: Any) -> Callable[[np.ndarray], Any]:
@@ -117,8 +146,8 @@ def evaluate_policy(config: Config, act: Callable[[np.ndarray], Any], split: str
                     first_episode: int = 0) -> EvalResult:
     """Any policy on the env features (a kuka_rl agent, a Stable-Baselines3 model in bench/) on the same
     evaluation scenes as ``evaluate``: the exact physics, seeds never used in training. ``physics``,
-    ``seed_offset`` and ``first_episode`` are for policy selection only (kuka_rl.training.selection: its own
-    scenes; ``first_episode`` skips the scenes an earlier round already used)."""
+    ``seed_offset`` are for policy selection only (kuka_rl.training.selection: its own scenes);
+    ``first_episode`` skips the scenes an earlier selection round or another worker's block plays."""
     env = make_env(config, objects=split, physics=physics)  # exact unless a selection asks for its own
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
     successes = 0

@@ -6,12 +6,21 @@ episodes; ``select_policy`` scores each snapshot and the final checkpoint greedi
 in the physics the run trained in, on scenes (``VALIDATION_SEED_OFFSET``) that are neither training, burn-in
 nor evaluation scenes, and writes the winner as ``<run>/selected_policy.json``. The held-out objects and the
 evaluation scenes play no part, so ``kuka_rl evaluate`` of the selected policy stays an honest estimate.
+
+``score_during`` runs the training command itself and scores each snapshot as it appears, at the lowest CPU
+priority (the graph leaves part of the cores idle): the selection afterwards scores only what is left, with
+the same result, since a score depends only on the snapshot's weights and the validation scenes.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import signal
+import subprocess
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,16 +51,14 @@ class Candidate:
         return (self.successes + self.final_successes) / total if total else 0.0
 
 
+Score = tuple[int, int, str, str]  # successes, episodes, validation objects, physics
+
+
 def candidates(run: str | Path) -> list[Candidate]:
     """The run's snapshots and its final checkpoint, by training episode (one per episode: the checkpoint
     wins a tie, it holds the updates paid after the last snapshot)."""
     run = Path(run)
-    found: dict[int, Path] = {}
-    for sidecar in sorted((run / SNAPSHOTS).glob("policy-*.json")):
-        try:
-            found[int(json.loads(sidecar.read_text())["counters"]["episode"])] = sidecar
-        except (OSError, ValueError, KeyError, TypeError) as error:
-            raise ValueError(f"snapshot {str(sidecar)!r} is unreadable ({error}); move it away to select") from None
+    found = {c.episode: c.path for c in snapshots(run)}
     if (run / "checkpoint").is_dir():
         _, _, episode = load_acting_policy(run / "checkpoint")
         found[int(episode or 0)] = run / "checkpoint"
@@ -60,9 +67,19 @@ def candidates(run: str | Path) -> list[Candidate]:
     return [Candidate(path, episode) for episode, path in sorted(found.items())]
 
 
-def _score(path: Path, split: str | None, episodes: int, seed: int, first_episode: int) -> tuple[int, int, str, str]:
-    """(successes, episodes, validation objects, physics) of one candidate: a top-level function, so that a
-    worker process can run it."""
+def snapshots(run: Path) -> list[Candidate]:
+    """The run's snapshots alone (none yet: an empty list), by training episode."""
+    found: dict[int, Path] = {}
+    for sidecar in sorted((run / SNAPSHOTS).glob("policy-*.json")):
+        try:
+            found[int(json.loads(sidecar.read_text())["counters"]["episode"])] = sidecar
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise ValueError(f"snapshot {str(sidecar)!r} is unreadable ({error}); move it away to select") from None
+    return [Candidate(path, episode) for episode, path in sorted(found.items())]
+
+
+def _score(path: Path, split: str | None, episodes: int, seed: int, first_episode: int) -> Score:
+    """One candidate's score: a top-level function, so that a worker process can run it."""
     config, agent, _ = load_acting_policy(path)
     validation_split = split or config.sim.objects
     result = evaluate_policy(config, greedy_policy(config, agent), validation_split, episodes, seed,
@@ -72,22 +89,92 @@ def _score(path: Path, split: str | None, episodes: int, seed: int, first_episod
 
 
 def _score_all(pool: list[Candidate], split: str | None, episodes: int, seed: int, first_episode: int,
-               workers: int, progress: bool, label: str) -> list[tuple[int, int, str, str]]:
-    """Scores ``pool`` (``workers`` processes; 1: this one) and prints each score in candidate order."""
-    tasks = [(c.path, split, episodes, seed, first_episode) for c in pool]
+               workers: int, progress: bool, label: str, known: dict[str, Score] | None = None) -> list[Score]:
+    """Scores ``pool`` (``workers`` processes; 1: this one) but the ones ``known`` holds (by
+    ``snapshot_key``), and prints each score in candidate order."""
+    known = known or {}
+    keys = [snapshot_key(c.path) for c in pool]
+    tasks = [(c.path, split, episodes, seed, first_episode) for c, key in zip(pool, keys, strict=True)
+             if key not in known]
+    fresh = ordered_map(_score, tasks, workers, "selection")
     results = []
-    for candidate, score in zip(pool, ordered_map(_score, tasks, workers, "selection"), strict=True):
+    for candidate, key in zip(pool, keys, strict=True):
+        score = known[key] if key in known else next(fresh)
         results.append(score)
         if progress:
+            when = " (scored while training)" if key in known else ""
             print(f"select{label}: episode {candidate.episode:6d}: {score[0]}/{score[1]} "
-                  f"({candidate.path.name})", file=sys.stderr, flush=True)
+                  f"({candidate.path.name}){when}", file=sys.stderr, flush=True)
     return results
+
+
+def snapshot_key(path: Path) -> str | None:
+    """What a snapshot's score depends on (its sidecar names its weights' sha256); None for a checkpoint
+    directory, which changes while a run trains."""
+    try:
+        return None if path.is_dir() else f"{path}:{hashlib.sha256(path.read_bytes()).hexdigest()}"
+    except OSError:
+        return None
+
+
+def score_during(command: Sequence[str], runs: list[Path], split: str | None, episodes: int, seed: int,
+                 progress: bool = True, poll_s: float = 2.0, nice: int = 19) -> tuple[int, dict[str, Score]]:
+    """Runs ``command`` (the training that writes ``runs``' snapshots) and meanwhile, in this process at
+    ``nice``, scores each snapshot as it appears, as the first round of ``select_policy`` would. Returns the
+    command's exit code and the scores by ``snapshot_key``. The snapshots not scored when it exits are left
+    to the selection's workers. Ctrl-C reaches the command too (same process group); SIGTERM is passed on."""
+    from kuka_rl.training.workers import one_torch_thread
+
+    child = subprocess.Popen(list(command))
+    previous = signal.signal(signal.SIGTERM, lambda *_: child.terminate())
+    os.nice(nice)  # after the start: the training keeps its priority, the scoring takes what it leaves idle
+    one_torch_thread()
+    scores: dict[str, Score] = {}
+    unscored: set[str | None] = set()  # a snapshot that fails here fails again, with its message, in select
+    try:
+        while child.poll() is None:
+            pending = [c for c in _readable_snapshots(runs) if snapshot_key(c.path) not in scores.keys() | unscored]
+            if not pending:
+                try:
+                    child.wait(timeout=poll_s)
+                except subprocess.TimeoutExpired:
+                    pass
+                continue
+            candidate, key = pending[0], snapshot_key(pending[0].path)
+            try:
+                scores[key] = score = _score(candidate.path, split, episodes, seed, 0)
+            except Exception:  # noqa: BLE001 - never stops the training; select reports it
+                unscored.add(key)
+                continue
+            if progress:
+                print(f"select (while training): episode {candidate.episode:6d}: {score[0]}/{score[1]} "
+                      f"({candidate.path.name})", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:  # the training had the Ctrl-C too: let it stop as it does
+        child.wait()
+        raise
+    except BaseException:
+        child.terminate()
+        child.wait()
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    return child.returncode, scores
+
+
+def _readable_snapshots(runs: list[Path]) -> list[Candidate]:
+    found = []
+    for run in runs:
+        try:
+            found += snapshots(run)
+        except ValueError:
+            pass  # select names it afterwards
+    return found
 
 
 def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed: int = 0, split: str | None = None,
                   out: str | Path | None = None, last: int | None = None, finalists: int = 0,
-                  final_episodes: int = 0, workers: int = 1,
-                  progress: bool = True) -> tuple[Candidate, list[Candidate]]:
+                  final_episodes: int = 0, workers: int = 1, progress: bool = True,
+                  known: dict[str, Score] | None = None) -> tuple[Candidate, list[Candidate]]:
     """Scores every candidate of ``runs`` (one run, or several seeds to ship the best of; ``last``: only each
     run's last ones) on the same ``episodes`` validation scenes; the best (latest on a tie) is written as the
     policy file ``out`` (default ``<first run>/selected_policy``) and every score beside it (``selection.json``).
@@ -97,7 +184,7 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
     ``finalists`` > 0: the best ``finalists`` of that round (a tie at the cut: the later episodes) play
     ``final_episodes`` more validation scenes each, and the most successes over both rounds wins. Picking the
     best of many on 100 scenes overrates the winner (a candidate that drew easy scenes); the second round's
-    fresh scenes shrink that winner's curse."""
+    fresh scenes shrink that winner's curse. ``known``: first-round scores already played (``score_during``)."""
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     if last is not None and last < 1:
@@ -113,7 +200,7 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
     runs = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
     out = runs[0] / SELECTED_POLICY if out is None else Path(out)
     pool = [c for run in runs for c in candidates(run)[-(last or 0):]]
-    scores = _score_all(pool, split, episodes, seed, 0, workers, progress, "")
+    scores = _score_all(pool, split, episodes, seed, 0, workers, progress, "", known)
     for candidate, score in zip(pool, scores, strict=True):
         candidate.successes, candidate.episodes = score[:2]
     validation_split, physics = scores[-1][2:]

@@ -16,7 +16,8 @@ from multiprocessing import get_context
 from typing import Any
 
 
-def _one_torch_thread() -> None:
+def one_torch_thread() -> None:
+    """Scoring and collection are small networks: more threads only contend for the cores."""
     import torch
 
     torch.set_num_threads(1)
@@ -29,7 +30,7 @@ def ordered_map(function: Callable[..., Any], tasks: Iterable[tuple], workers: i
         yield from (function(*task) for task in tasks)
         return
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                   initializer=_one_torch_thread)
+                                   initializer=one_torch_thread)
     queued = iter(tasks)
     running: deque = deque(executor.submit(function, *task) for task in islice(queued, workers))
     try:

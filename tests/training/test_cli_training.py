@@ -284,3 +284,19 @@ def test_an_interrupted_train_checkpoints_every_finished_episode(tmp_path, sig):
     assert [int(line.split(",")[0]) for line in progress.read_text().splitlines()[1:]] == list(range(1, rows + 1))
     assert main(["train", "--resume", "--out", str(run), "--episodes", "2"]) == 0
     assert len(progress.read_text().splitlines()) - 1 == rows + 2
+
+
+def test_evaluation_split_over_processes_is_the_same_evaluation(tmp_path, capsys):
+    records = []
+    for workers in ("1", "2"):  # 5 episodes, 2 workers: blocks of 2, 2 and 1
+        record = tmp_path / f"w{workers}.json"
+        assert main(["evaluate", "--checkpoint", "shipped", "--split", "default", "--episodes", "5",
+                     "--workers", workers, "--json", str(record)]) == 0
+        records.append(json.loads(record.read_text()))
+    assert records[0] == records[1] and records[0]["episodes"] == 5
+    assert sum(n for _, n in records[0]["per_object"].values()) == 5
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", "--checkpoint", "shipped", "--episodes", "1", "--workers", "2",
+              "--video", str(tmp_path / "v.mp4")])
+    assert exc.value.code == 2 and "drop --workers" in capsys.readouterr().err

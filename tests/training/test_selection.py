@@ -3,7 +3,10 @@ physics, the best (the later on a tie) becomes the selected policy file, byte-fo
 
 import importlib
 import json
+import shlex
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -199,3 +202,64 @@ def test_split_validates_a_default_run_on_the_900_objects_and_never_on_the_held_
     with pytest.raises(SystemExit) as exc:
         main(["select", str(run), "--split", "test"])
     assert exc.value.code == 2 and "invalid choice: 'test'" in capsys.readouterr().err
+
+
+COPY_SNAPSHOTS = """
+import os, shutil, sys, time, pathlib
+source, run, marks = map(pathlib.Path, sys.argv[1:4])
+(run / "snapshots").mkdir(parents=True)
+for n in (1, 2):  # as the learner writes them: weights, then the sidecar, each by an atomic rename
+    for suffix in (".safetensors", ".json"):
+        name = f"policy-{n:07d}{suffix}"
+        shutil.copy(source / name, run / name)
+        os.replace(run / name, run / "snapshots" / name)
+    deadline = time.monotonic() + 120
+    while not (marks / f"scored-{n}").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+"""
+
+
+def test_snapshots_are_scored_while_the_training_runs_and_not_again(run, tmp_path, monkeypatch):
+    calls, marks = [], tmp_path / "marks"
+    marks.mkdir()
+
+    def fake_score(path, split, episodes, seed, first_episode):
+        episode = json.loads(path.read_text())["counters"]["episode"]
+        calls.append((path.name, first_episode))
+        (marks / f"scored-{episode}").touch()  # the training goes on to its next snapshot once this one is scored
+        return episode, episodes, "default", "fast"
+
+    monkeypatch.setattr(selection, "_score", fake_score)
+    target = tmp_path / "followed"
+    command = [sys.executable, "-c", COPY_SNAPSHOTS, str(run / "snapshots"), str(target), str(marks)]
+    code, known = selection.score_during(command, [target], None, 4, 0, progress=False, poll_s=0.05, nice=0)
+    assert code == 0 and calls == [("policy-0000001.json", 0), ("policy-0000002.json", 0)]
+    assert sorted(score[0] for score in known.values()) == [1, 2]
+    best, pool = selection.select_policy(target, episodes=4, progress=False, known=known)
+    assert len(calls) == 2 and best.episode == 2  # nothing scored twice
+    assert [(c.episode, c.successes) for c in pool] == [(1, 1), (2, 2)]
+    code, _ = selection.score_during([sys.executable, "-c", "raise SystemExit(3)"], [tmp_path / "none"], None, 4, 0,
+                                     progress=False, poll_s=0.05, nice=0)
+    assert code == 3
+
+
+def test_select_during_a_training_selects_what_select_afterwards_does(tmp_path, capsys):
+    followed = tmp_path / "followed"
+    train = shlex.join([sys.executable, "-m", "kuka_rl.cli", "train", "--config", "config/td3.yaml", "--episodes",
+                        "3", "--out", str(followed), *SETS])
+    select = [sys.executable, "-m", "kuka_rl.cli", "select", str(followed), "--episodes", "2", "--finalists", "1",
+              "--final-episodes", "1"]
+    done = subprocess.run([*select, "--during", train], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr  # its own process: --during lowers its priority for good
+    during = json.loads((followed / "selection.json").read_text())
+    assert main(["select", str(followed), "--episodes", "2", "--finalists", "1", "--final-episodes", "1"]) == 0
+    assert json.loads((followed / "selection.json").read_text()) == during
+    assert [c["episode"] for c in during["candidates"]] == [1, 2, 3]
+    capsys.readouterr()
+    done = subprocess.run([*select, "--during", f"{shlex.quote(sys.executable)} -c 'exit(4)'"], capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 4 and "exited with 4; nothing selected" in done.stderr
+    for bad, message in (("", "needs a command"), ("no-such-program-here x", "not a program"), ("'open", "quotation")):
+        with pytest.raises(SystemExit) as exc:
+            main(["select", str(tmp_path / "x"), "--during", bad])
+        assert exc.value.code == 2 and message in capsys.readouterr().err

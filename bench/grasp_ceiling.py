@@ -27,7 +27,7 @@ from kuka_rl.envs.physics import wilson_interval  # noqa: E402
 from kuka_rl.envs.scripted import scripted_action  # noqa: E402
 from kuka_rl.training.common import episode_seed, make_env, sim_feature_names  # noqa: E402
 from kuka_rl.training.episode import rollout  # noqa: E402
-from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, greedy_policy, load_acting_policy  # noqa: E402
+from kuka_rl.training.evaluate import EVAL_SEED_OFFSET, evaluate, load_acting_policy  # noqa: E402
 from kuka_rl.training.workers import ordered_map  # noqa: E402
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "kuka_rl" / "assets" / "shipped_policy.json"
@@ -51,18 +51,6 @@ def _config(checkpoint: str):
     if not (config.sim.height_hack and config.sim.include_object_footprint):
         raise SystemExit(f"{checkpoint}: the search needs the height hack and the footprint features")
     return config, agent
-
-
-def policy_successes(checkpoint: str, split: str, episodes: int, seed: int) -> list[bool]:
-    """The policy's greedy outcome on each evaluation scene (the scenes of `kuka_rl evaluate`)."""
-    config, agent = _config(checkpoint)
-    env = make_env(config, objects=split, physics="exact")
-    act = greedy_policy(config, agent)
-    try:
-        return [bool(rollout(env, act, seed=episode_seed(seed + EVAL_SEED_OFFSET, e), reset_policy=agent.reset)[0]
-                     .success) for e in range(episodes)]
-    finally:
-        env.close()
 
 
 def search_scene(checkpoint: str, split: str, seed: int, episode: int, yaws: int, offset_m: float) -> int:
@@ -95,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.yaws < 1 or args.workers < 1 or not 0 <= args.offset_m <= 0.05:
         parser.error("--episodes, --yaws and --workers must be >= 1, --offset-m within [0, 0.05]")
-    outcomes = policy_successes(args.checkpoint, args.split, args.episodes, args.seed)
+    _config(args.checkpoint)  # before the policy's episodes: a policy the search cannot aim for fails at once
+    outcomes = evaluate(args.checkpoint, args.split, args.episodes, args.seed, workers=args.workers).outcomes
     missed = [e for e, ok in enumerate(outcomes) if not ok]
     grid = len(search_grid(args.yaws, args.offset_m))
     print(f"policy {args.checkpoint} on {args.split} (seed {args.seed}, exact physics): "

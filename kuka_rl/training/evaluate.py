@@ -42,6 +42,7 @@ class EvalResult:
     successes: int
     per_object: dict[int, tuple[int, int]] = field(default_factory=dict)  # id -> (successes, episodes)
     trained_episodes: int | None = None  # the checkpoint's training episodes: which policy was evaluated
+    outcomes: list[bool] = field(default_factory=list)  # success of each episode, in scene order (not in to_dict)
 
     @property
     def success_rate(self) -> float:
@@ -60,7 +61,8 @@ class EvalResult:
                 counts[obj][0] += s
                 counts[obj][1] += n
         return cls(sum(p.episodes for p in parts), sum(p.successes for p in parts),
-                   {k: (v[0], v[1]) for k, v in sorted(counts.items())}, parts[0].trained_episodes if parts else None)
+                   {k: (v[0], v[1]) for k, v in sorted(counts.items())}, parts[0].trained_episodes if parts else None,
+                   [ok for part in parts for ok in part.outcomes])
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (what ``kuka_rl evaluate --json`` writes and the experiment runner reads)."""
@@ -150,17 +152,18 @@ def evaluate_policy(config: Config, act: Callable[[np.ndarray], Any], split: str
     ``first_episode`` skips the scenes an earlier selection round or another worker's block plays."""
     env = make_env(config, objects=split, physics=physics)  # exact unless a selection asks for its own
     counts: dict[int, list[int]] = defaultdict(lambda: [0, 0])
-    successes = 0
+    outcomes = []
     run = recorder.rollout if recorder is not None else rollout
     try:
         for episode in range(first_episode, first_episode + episodes):
             ep, _ = run(env, act, seed=episode_seed(seed + seed_offset, episode), reset_policy=reset)
-            successes += int(ep.success)
+            outcomes.append(bool(ep.success))
             counts[ep.object_id][0] += int(ep.success)
             counts[ep.object_id][1] += 1
     finally:
         env.close()
-    return EvalResult(episodes, successes, {k: (v[0], v[1]) for k, v in counts.items()}, trained_episodes)
+    return EvalResult(episodes, sum(outcomes), {k: (v[0], v[1]) for k, v in counts.items()}, trained_episodes,
+                      outcomes)
 
 
 def collect_burn_in(

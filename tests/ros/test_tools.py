@@ -10,6 +10,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -192,15 +193,18 @@ def test_list_info_and_node_list_against_the_talker():
     talker = _talker(env, NS)
     listener = _start([sys.executable, str(FIXTURES / "chatter.py"), "listen", "--topic", f"{NS}/joint_states"], env)
     try:
-        # info first waits for the topic, so the talker is up when list and node list start; each listing
-        # is what discovery found by then: on a loaded machine, ask once more
-        for _attempt in range(2):
+        # each listing is what discovery found by then, and on a loaded machine the talker or the listener may
+        # still be starting (the topic exists once either is up): ask again until both are seen, up to a deadline
+        deadline = time.monotonic() + 120
+        while True:
             (info,) = _cli_all(env, ["topic", "info", f"{NS}/joint_states", "-v"])
-            if "Publisher count: 1" in info.stdout and "Subscription count: 1" in info.stdout:
+            if ("Publisher count: 1" in info.stdout and "Subscription count: 1" in info.stdout
+                    or time.monotonic() > deadline):
                 break
-        for _attempt in range(2):
+        while True:
             listing, nodes = _cli_all(env, ["topic", "list", "-t"], ["node", "list"])
-            if f"{NS}/joint_states" in listing.stdout and f"{NS}/fixture_talker" in nodes.stdout:
+            if (f"{NS}/joint_states" in listing.stdout and f"{NS}/fixture_talker" in nodes.stdout
+                    or time.monotonic() > deadline):
                 break
     finally:
         _stop(talker)

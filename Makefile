@@ -132,9 +132,10 @@ video: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/kuka_rl demo
 
+# Two lanes (pytest-xdist): the ROS 2 tests one after another in one (tests/conftest.py), the rest beside them.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

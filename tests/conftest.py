@@ -17,3 +17,14 @@ def train_env() -> KukaGraspEnv:
     e = KukaGraspEnv(objects="train")
     yield e
     e.close()
+
+
+# Tests that start ROS 2 processes or contexts run one after another on one pytest-xdist worker (`make test` runs
+# two): their graphs never share the cores with another graph, and their pid-derived ROS_DOMAIN_IDs never meet.
+ROS_TEST_FILES = ("tests/ros/", "tests/training/test_learner.py", "tests/test_cli.py", "tests/devtools/test_bag.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.nodeid.startswith(ROS_TEST_FILES):
+            item.add_marker(pytest.mark.xdist_group("ros"))

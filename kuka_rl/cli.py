@@ -279,10 +279,11 @@ def _run_evaluations(run: Path, trained: int) -> list[dict]:
 def cmd_select(args: argparse.Namespace) -> int:
     """The best snapshot of the runs on validation scenes (training objects or --split, training physics) as a
     policy file."""
-    from kuka_rl.training.selection import SELECTED_POLICY, score_during, select_policy
+    from kuka_rl.training.selection import SELECTED_POLICY, check_selection, score_during, select_policy
 
     known = None
     if args.during is not None:
+        check_selection(args.episodes, args.last, args.finalists, args.final_episodes, args.workers, args.split)
         command = _during_command(args.during)
         code, known = score_during(command, [Path(run) for run in args.runs], args.split, args.episodes, args.seed)
         if code != 0:

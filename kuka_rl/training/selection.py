@@ -171,6 +171,23 @@ def _readable_snapshots(runs: list[Path]) -> list[Candidate]:
     return found
 
 
+def check_selection(episodes: int, last: int | None, finalists: int, final_episodes: int, workers: int,
+                    split: str | None) -> None:
+    """``select_policy``'s arguments, checked before anything runs (with ``--during``: before the training)."""
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    if last is not None and last < 1:
+        raise ValueError(f"--last must be >= 1, got {last}")
+    if finalists < 0 or final_episodes < 0 or bool(finalists) != bool(final_episodes):
+        raise ValueError(f"--finalists and --final-episodes go together, both >= 1 (got {finalists} and "
+                         f"{final_episodes})")
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    if split not in (None, *VALIDATION_SPLITS):
+        raise ValueError(f"--split must be one of {', '.join(VALIDATION_SPLITS)}, got {split!r}: the held-out objects "
+                         "play no part in selection, so their evaluation stays honest")
+
+
 def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed: int = 0, split: str | None = None,
                   out: str | Path | None = None, last: int | None = None, finalists: int = 0,
                   final_episodes: int = 0, workers: int = 1, progress: bool = True,
@@ -185,18 +202,7 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
     ``final_episodes`` more validation scenes each, and the most successes over both rounds wins. Picking the
     best of many on 100 scenes overrates the winner (a candidate that drew easy scenes); the second round's
     fresh scenes shrink that winner's curse. ``known``: first-round scores already played (``score_during``)."""
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
-    if last is not None and last < 1:
-        raise ValueError(f"--last must be >= 1, got {last}")
-    if finalists < 0 or final_episodes < 0 or bool(finalists) != bool(final_episodes):
-        raise ValueError(f"--finalists and --final-episodes go together, both >= 1 (got {finalists} and "
-                         f"{final_episodes})")
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
-    if split not in (None, *VALIDATION_SPLITS):
-        raise ValueError(f"--split must be one of {', '.join(VALIDATION_SPLITS)}, got {split!r}: the held-out objects "
-                         "play no part in selection, so their evaluation stays honest")
+    check_selection(episodes, last, finalists, final_episodes, workers, split)
     runs = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
     out = runs[0] / SELECTED_POLICY if out is None else Path(out)
     pool = [c for run in runs for c in candidates(run)[-(last or 0):]]

@@ -263,3 +263,7 @@ def test_select_during_a_training_selects_what_select_afterwards_does(tmp_path, 
         with pytest.raises(SystemExit) as exc:
             main(["select", str(tmp_path / "x"), "--during", bad])
         assert exc.value.code == 2 and message in capsys.readouterr().err
+    marker = tmp_path / "trained"  # a selection that would fail afterwards fails before the training starts
+    with pytest.raises(SystemExit) as exc:
+        main(["select", str(tmp_path / "x"), "--finalists", "2", "--during", f"touch {marker}"])
+    assert exc.value.code == 2 and "go together" in capsys.readouterr().err and not marker.exists()

@@ -93,7 +93,7 @@ def _score_all(pool: list[Candidate], split: str | None, episodes: int, seed: in
     """Scores ``pool`` (``workers`` processes; 1: this one) but the ones ``known`` holds (by
     ``snapshot_key``), and prints each score in candidate order."""
     known = known or {}
-    keys = [snapshot_key(c.path) for c in pool]
+    keys = [snapshot_key(c.path) if known else None for c in pool]  # no scores to look up: no files to hash
     tasks = [(c.path, split, episodes, seed, first_episode) for c, key in zip(pool, keys, strict=True)
              if key not in known]
     fresh = ordered_map(_score, tasks, workers, "selection")
@@ -133,14 +133,15 @@ def score_during(command: Sequence[str], runs: list[Path], split: str | None, ep
     unscored: set[str | None] = set()  # a snapshot that fails here fails again, with its message, in select
     try:
         while child.poll() is None:
-            pending = [c for c in _readable_snapshots(runs) if snapshot_key(c.path) not in scores.keys() | unscored]
+            done = scores.keys() | unscored
+            pending = [(c, key) for c in _readable_snapshots(runs) if (key := snapshot_key(c.path)) not in done]
             if not pending:
                 try:
                     child.wait(timeout=poll_s)
                 except subprocess.TimeoutExpired:
                     pass
                 continue
-            candidate, key = pending[0], snapshot_key(pending[0].path)
+            candidate, key = pending[0]
             try:
                 scores[key] = score = _score(candidate.path, split, episodes, seed, 0)
             except Exception:  # noqa: BLE001 - never stops the training; select reports it

@@ -24,7 +24,8 @@ time, the others waiting in order) and then:
   (128 + the signal: 143 for SIGTERM).
 
 No orphans: each child runs in its own process group (so one SIGINT reaches it and whatever it spawned,
-and the terminal's Ctrl-C reaches only the launcher, which forwards it once), and is started with
+and the terminal's Ctrl-C reaches only the launcher, which forwards it once) inside the launcher's session
+(so `nice kuka_rl ...` lowers the children as well, also against other sessions), and is started with
 ``PR_SET_PDEATHSIG`` = SIGKILL on Linux, so even a SIGKILLed launcher takes its children with it.
 When a child exits, its process group is killed, so no grandchild outlives it either.
 """
@@ -81,22 +82,27 @@ class ChildExit:
     stopped: bool  # it ended while the launcher was stopping everything (after an interrupt or a required exit)
 
 
-def _pdeathsig_preexec():
-    """A preexec_fn that asks Linux to SIGKILL the child when the launcher dies (None elsewhere)."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        import ctypes
+def _child_preexec():
+    """The preexec_fn of every child: its own process group (``setpgid``, not a new session: the child stays in
+    the launcher's session, so ``nice`` on the launcher and Linux's per-session autogroup scheduling rank the
+    whole graph together, where a new session would give each child a full share of the CPU of its own), and
+    on Linux ``PR_SET_PDEATHSIG`` = SIGKILL, so a dead launcher takes its children with it."""
+    prctl = None
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
 
-        prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, in the parent
-    except (OSError, AttributeError):
-        return None
+            prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, in the parent
+        except (OSError, AttributeError):
+            prctl = None
     parent = os.getpid()
 
     def preexec() -> None:
-        prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
-        if os.getppid() != parent:  # the launcher died between fork and prctl
-            os._exit(1)
+        os.setpgid(0, 0)
+        if prctl is not None:
+            prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+            if os.getppid() != parent:  # the launcher died between fork and prctl
+                os._exit(1)
 
     return preexec
 
@@ -158,7 +164,7 @@ class Launcher:
         self._interrupts = 0  # Ctrl-C / SIGTERM / SIGHUP count
         self._first_signal = signal.SIGINT
         self._start_failed = False  # a required process could not be started
-        self._preexec = _pdeathsig_preexec()
+        self._preexec = _child_preexec()
 
     @property
     def interrupted(self) -> bool:
@@ -225,7 +231,7 @@ class Launcher:
 
     def _popen(self, spec: ProcessSpec, env: dict[str, str], argv: list[str]) -> subprocess.Popen:
         options = dict(stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT, env=env, cwd=spec.cwd,
-                       start_new_session=True, preexec_fn=self._preexec)
+                       preexec_fn=self._preexec)
         if spec.log_file is None:
             return subprocess.Popen(argv, stdout=subprocess.PIPE, **options)
         path = Path(spec.log_file)
@@ -268,7 +274,7 @@ class Launcher:
     def _on_exit(self, child: _Child, code: int, stopping: bool) -> int | None:
         """Handles one child's death; returns an exit code when the launch should end."""
         self.log(f"{child.spec.name} (pid {child.proc.pid}) {_describe_exit(code)}", routine=True)
-        # start_new_session made the child the leader of group <pid>: what it spawned and left behind
+        # the preexec made the child the leader of group <pid>: what it spawned and left behind
         # is still in that group; kill it now, while the id cannot have been reused
         self._kill_group(child.proc.pid, signal.SIGKILL)
         child.proc, child.kill_at = None, None

@@ -5,6 +5,7 @@ Children are tests/ros/fixtures/proc.py (a plain process) and one-line Python sc
 from __future__ import annotations
 
 import io
+import os
 import re
 import signal
 import sys
@@ -167,3 +168,18 @@ def test_a_required_child_that_keeps_dying_ends_the_launch_with_its_code():
     out = io.StringIO()
     assert Launcher([spec], out=out).run() == 1
     assert "not respawning, it died 3 times in a row: stopping everything" in out.getvalue()
+
+
+def test_each_child_leads_its_own_process_group_inside_the_launchers_session(tmp_path):
+    """A group of its own (one SIGINT reaches what it spawned) but not a session of its own: on Linux each
+    session is a scheduler autogroup, so a child in a new session would take a full CPU share of its own
+    however `nice` the launcher is."""
+    ids = tmp_path / "ids.txt"
+    script = (f"import os; open({str(ids)!r}, 'w').write(' '.join(map(str, (os.getpid(), os.getpgid(0), "
+              "os.getsid(0), os.nice(0)))))")
+    launcher = Launcher([ProcessSpec("ids", [sys.executable, "-c", script])], out=io.StringIO())
+    assert launcher.run() == 0
+    pid, pgid, sid, nice = map(int, ids.read_text().split())
+    assert pgid == pid != os.getpgid(0)
+    assert sid == os.getsid(0)
+    assert nice == os.nice(0)

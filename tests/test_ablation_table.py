@@ -1,13 +1,10 @@
 """bench/ablation_table.py: rows from runner results files, differences from the full recipe over seeds."""
 
-import importlib.util
 import json
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("ablation_table", REPO / "bench" / "ablation_table.py")
-table = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(table)
+from tests.bench_scripts import load_bench
+
+table = load_bench("ablation_table")
 
 
 def _results(default: list[float], test: list[float], to_90: float | None, unfinished: int = 0) -> dict:

@@ -1,7 +1,6 @@
 """bench/action_ensemble.py: the ensemble acts with the mean of its members' greedy actions, plays the
 evaluation scenes, and refuses members it cannot average."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -9,20 +8,14 @@ import pytest
 
 from kuka_rl.cli import main
 from kuka_rl.training.evaluate import greedy_policy, load_acting_policy
+from tests.bench_scripts import TINY_RUN_SETS, load_bench
 
-REPO = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("action_ensemble", REPO / "bench" / "action_ensemble.py")
-ensemble = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(ensemble)
-
-SETS = ["--set", "learner_node.batch_size=4", "--set", "learner_node.warmup_steps=3",
-        "--set", "learner_node.tensorboard=false", "--set", "learner_node.agent_params.hidden_sizes=[8]",
-        "--set", "learner_node.snapshot_every=1", "--set", "sim_node.physics=fast"]
+ensemble = load_bench("action_ensemble")
 
 
 def _snapshots(tmp_path: Path, config: str) -> list[str]:
     run = tmp_path / Path(config).stem
-    assert main(["train", "--config", config, "--episodes", "2", "--out", str(run), *SETS]) == 0
+    assert main(["train", "--config", config, "--episodes", "2", "--out", str(run), *TINY_RUN_SETS]) == 0
     return [str(p) for p in sorted((run / "snapshots").glob("policy-*.json"))]
 
 

@@ -1,16 +1,14 @@
 """bench/baseline_table.py: per-run rows and group means from archived run folders."""
 
 import gzip
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("baseline_table", REPO / "bench" / "baseline_table.py")
-table = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(table)
+from tests.bench_scripts import load_bench
+
+table = load_bench("baseline_table")
 
 
 def _run(folder: Path, successes: list[int], default: float, test: float, packed: bool = False) -> Path:

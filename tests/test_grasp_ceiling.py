@@ -1,19 +1,15 @@
 """bench/grasp_ceiling.py: the aimed controller, the search grid, and a search that rescues a missed scene."""
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from kuka_rl.envs.scripted import scripted_action
 from kuka_rl.task import DA, feature_names
+from tests.bench_scripts import load_bench
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("grasp_ceiling", REPO / "bench" / "grasp_ceiling.py")
-ceiling = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(ceiling)
+ceiling = load_bench("grasp_ceiling")
 
 NAMES = feature_names(False, True)
 

@@ -1,18 +1,15 @@
 """bench/report_claims.py: the verdict rules on synthetic finished runs."""
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
 from kuka_rl.curves import archive_run
+from tests.bench_scripts import load_bench
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("report_claims", REPO / "bench" / "report_claims.py")
-claims = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(claims)
+claims = load_bench("report_claims")
 
 
 def _run(root: Path, method: str, seed: int, rate: float, greedy: float, episodes: int = claims.BUDGET) -> None:

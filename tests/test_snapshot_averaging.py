@@ -1,28 +1,20 @@
 """bench/snapshot_averaging.py: the averaged policy carries the mean of the snapshots' weights, and it is
 scored on validation scenes like a selection candidate."""
 
-import importlib.util
-from pathlib import Path
 
 import pytest
 import torch
 
 from kuka_rl.checkpoint import load_policy
 from kuka_rl.cli import main
+from tests.bench_scripts import TINY_RUN_SETS, load_bench
 
-REPO = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("snapshot_averaging", REPO / "bench" / "snapshot_averaging.py")
-averaging = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(averaging)
-
-SETS = ["--set", "learner_node.batch_size=4", "--set", "learner_node.warmup_steps=3",
-        "--set", "learner_node.tensorboard=false", "--set", "learner_node.agent_params.hidden_sizes=[8]",
-        "--set", "learner_node.snapshot_every=1", "--set", "sim_node.physics=fast"]
+averaging = load_bench("snapshot_averaging")
 
 
 def test_the_average_of_two_snapshots_is_their_mean_and_it_is_scored(tmp_path, capsys):
     run = tmp_path / "run"
-    assert main(["train", "--config", "config/td3.yaml", "--episodes", "3", "--out", str(run), *SETS]) == 0
+    assert main(["train", "--config", "config/td3.yaml", "--episodes", "3", "--out", str(run), *TINY_RUN_SETS]) == 0
     snapshots = sorted((run / "snapshots").glob("policy-*.json"))
     assert len(snapshots) == 3
     _, agent = averaging.averaged_agent(snapshots[:2])

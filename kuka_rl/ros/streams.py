@@ -105,7 +105,8 @@ class EpisodeStreams:
     def refusal_detail(self, reason: str, key: str, seq: int) -> str:
         """What the log says of an ``admit`` / ``refuse`` reason."""
         if reason == "duplicate":
-            return f"episode {key} seq {seq} was already received"
+            return (f"episode {key} seq {seq} was already received (an actor resends what it saw no ack for: "
+                    "acknowledged again, not kept twice)")
         return f"{self.max_streams} streams are active; a new one needs one idle for {self.idle_s:g} s"
 
     def _retire(self, key: str) -> None:

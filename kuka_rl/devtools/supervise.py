@@ -94,7 +94,7 @@ def _child_preexec():
 
             prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, in the parent
         except (OSError, AttributeError):
-            prctl = None
+            pass  # no PDEATHSIG; the process group still holds
     parent = os.getpid()
 
     def preexec() -> None:

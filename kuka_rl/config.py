@@ -48,6 +48,7 @@ from kuka_rl.rewards.ger import (
     MODES,
     error_bound,
 )
+from kuka_rl.task import feature_names, feature_normalization
 
 METHODS: dict[str, str] = {
     "ddqn": "Double DQN, discrete actions (report §2, baseline)",
@@ -150,6 +151,10 @@ class LearnerConfig(Section):
     n_step: int = Field(1, ge=1, le=8, description="n-step returns (Sutton & Barto 2018 §7.1): each stored "
                         "transition sums up to n discounted rewards and bootstraps with gamma^n; 8 = the whole "
                         "episode (Monte Carlo). 1 = the one-step TD target of every paper here")
+    normalize_features: bool = Field(False, description="the networks see each feature as (x - centre) / spread "
+                                     "from the task's geometry (kuka_rl.task.FEATURE_NORMALIZATION), inputs of "
+                                     "order 1 instead of centimetres; fixed, so a real driver's features get the "
+                                     "same transform (ours)")
     updates_per_step: float = Field(1.0, ge=0, description="gradient steps per env step (update-to-data ratio; "
                                     "SB3 DDPG: 1)")
     replay: Literal["uniform", "per"] = Field("uniform", description="'uniform' or 'per' (prioritized, report §4.2)")
@@ -299,6 +304,14 @@ class Config(BaseModel):
         if lr.burn_in_scripted and (self.discrete or lr.burn_in_file):
             _inconsistent("learner_node.burn_in_scripted", "needs continuous actions and burn_in_file '' (the "
                           "scripted controller is continuous; it makes the file)")
+        if lr.normalize_features and {"input_shift", "input_scale"} & set(lr.agent_params):
+            _inconsistent("learner_node.normalize_features", "sets agent_params.input_shift and input_scale itself: "
+                          "drop them from agent_params, or set normalize_features false")
+        obs_dim = len(agent_feature_names(self))
+        for key in ("input_shift", "input_scale"):
+            if len(lr.agent_params.get(key, ())) not in (0, obs_dim):
+                _inconsistent(f"learner_node.agent_params.{key}", f"needs one value per observation column "
+                              f"({obs_dim}), got {len(lr.agent_params[key])}")
         if lr.n_step > 1 and (lr.her or self.ger_enabled):
             _inconsistent("learner_node.n_step", "> 1 cannot be combined with HER or a GER (both rewrite one-step "
                           "transitions after they are stored)")
@@ -503,6 +516,13 @@ def _check_agent_params(agent: str, params: Mapping[str, Any]) -> None:
 
 
 def _check_agent_value(name: str, key: str, value: Any, hint: Any) -> None:
+    if typing.get_origin(hint) is tuple and typing.get_args(hint)[0] is float:
+        if not (isinstance(value, list | tuple) and all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+            _inconsistent(name, f"must be a list of finite numbers, got {value!r}")
+        if key == "input_scale" and not all(v > 0 for v in value):
+            _inconsistent(name, f"must be > 0 in every column, got {value!r}")
+        return
     if typing.get_origin(hint) is tuple:
         if not (isinstance(value, list | tuple) and value and all(
                 isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)):
@@ -524,8 +544,21 @@ def _check_agent_value(name: str, key: str, value: Any, hint: Any) -> None:
 
 
 def agent_kwargs(config: Config) -> dict[str, Any]:
-    """``agent_params`` with lists turned into tuples, ready for ``make_agent``."""
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in config.learner.agent_params.items()}
+    """``agent_params`` with lists turned into tuples, ready for ``make_agent``; with ``normalize_features``, the
+    input normalization of the agent's observation (the features, then HER's goal)."""
+    params = {k: tuple(v) if isinstance(v, list) else v for k, v in config.learner.agent_params.items()}
+    if config.learner.normalize_features:
+        params["input_shift"], params["input_scale"] = feature_normalization(agent_feature_names(config))
+    return params
+
+
+def agent_feature_names(config: Config) -> tuple[str, ...]:
+    """The agent's observation columns: the sim's features, then HER's goal (the relative position)."""
+    from kuka_rl.replay.her import goal_feature_names
+
+    s = config.sim
+    names = feature_names(s.include_object_yaw, s.include_object_footprint)
+    return names + (goal_feature_names(s.height_hack) if config.learner.her else ())
 
 
 def method_config_path(method: str) -> Path:

@@ -101,6 +101,39 @@ FEATURE_RANGES: dict[str, tuple[float, float]] = {
 }
 
 
+#: (centre, spread) of each feature from the task's geometry: the drop area (x 0.4-0.7 m, y +-0.15 m), the
+#: gripper's descent (0.48 m to GRASP_HEIGHT), about one action's reach DV for relative positions, the footprints of
+#: the grasped meshes (sides 5-15 cm). ``learner_node.normalize_features`` feeds the networks (x - centre) / spread,
+#: inputs of order 1 instead of centimetres (the policy's precision is in the offsets). Fixed rather than fitted, so
+#: a real driver's features get the transform the simulator's got, and a policy file needs no statistics.
+FEATURE_NORMALIZATION: dict[str, tuple[float, float]] = {
+    "gripper_x": (0.55, 0.1),
+    "gripper_y": (0.0, 0.1),
+    "gripper_z": (0.3, 0.1),
+    "gripper_yaw": (0.0, math.pi / 2),
+    "object_dx": (0.0, 0.05),
+    "object_dy": (0.0, 0.05),
+    "object_dz": (-0.3, 0.1),
+    "object_yaw_sin": (0.0, 1.0),
+    "object_yaw_cos": (0.0, 1.0),
+    "footprint_dx": (0.0, 0.05),
+    "footprint_dy": (0.0, 0.05),
+    "footprint_axis_sin2": (0.0, 1.0),
+    "footprint_axis_cos2": (0.0, 1.0),
+    "footprint_length": (0.1, 0.03),
+    "footprint_width": (0.08, 0.03),
+    "steps_left": (0.5, 0.5),
+}
+
+
+def feature_normalization(names: Sequence[str]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(shift, scale) per column of ``names``: the networks see (x - shift) / scale (`FEATURE_NORMALIZATION`)."""
+    unknown = [n for n in names if n not in FEATURE_NORMALIZATION]
+    if unknown:
+        raise ValueError(f"no normalization for features {unknown}; known: {', '.join(FEATURE_NORMALIZATION)}")
+    return (tuple(FEATURE_NORMALIZATION[n][0] for n in names), tuple(FEATURE_NORMALIZATION[n][1] for n in names))
+
+
 def feature_names(include_object_yaw: bool = False, include_object_footprint: bool = False) -> tuple[str, ...]:
     return (BASE_FEATURES + (YAW_FEATURES if include_object_yaw else ())
             + (FOOTPRINT_FEATURES if include_object_footprint else ()) + TIME_FEATURES)

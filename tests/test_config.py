@@ -146,7 +146,8 @@ def test_layered_method_file_gives_the_former_full_file(method):
                 "learner_node.n_step": 1, "learner_node.burn_in_scripted": False, "learner_node.snapshot_every": 0,
                 "sim_node.future_tolerance_s": 2.0, "actor_node.future_tolerance_s": 2.0,
                 "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0,
-                "actor_node.episodes_per_weights": 0, "sim_node.include_object_footprint": False}
+                "actor_node.episodes_per_weights": 0, "sim_node.include_object_footprint": False,
+                "learner_node.normalize_features": False}
     assert values == {**former_values(method), **new_keys}
     assert config.per_alpha == 0.4  # the former files' explicit 0.4 is the report scheme's own
 

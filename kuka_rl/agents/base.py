@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from kuka_rl.agents.networks import input_normalization
 from kuka_rl.agents.noise import ActionNoise
 
 
@@ -196,6 +197,16 @@ def numpy_rng_from_tensor(rng: np.random.Generator, t: torch.Tensor) -> None:
     }
 
 
+@dataclasses.dataclass
+class InputConfig:
+    """The observation normalization every agent config carries (networks.InputNormalization); empty = none.
+    ``learner_node.normalize_features`` fills it from kuka_rl.task.FEATURE_NORMALIZATION
+    (kuka_rl.config.agent_kwargs)."""
+
+    input_shift: tuple[float, ...] = ()
+    input_scale: tuple[float, ...] = ()
+
+
 class Agent(ABC):
     """Common interface of DDQN, DDPG, TD3 and SAC.
 
@@ -339,6 +350,10 @@ class Agent(ABC):
             raise KeyError(f"unexpected policy keys {unexpected}; expected prefixes {list(modules)}")
         for prefix, module in modules.items():
             module.load_state_dict(_strip(state, prefix))
+
+    def _input_norm(self) -> nn.Module:
+        """The networks' first stage: (obs - input_shift) / input_scale, or the identity."""
+        return input_normalization(self.obs_dim, self.config.input_shift, self.config.input_scale)
 
     def hparams(self) -> dict[str, Any]:
         """JSON-safe description (for safetensors metadata, logs): rebuild with ``make_agent(**...)``."""

@@ -19,6 +19,7 @@ import torch
 
 from kuka_rl.agents.base import (
     BatchLike,
+    InputConfig,
     NoisyDeterministicAgent,
     freeze,
     make_adam,
@@ -31,7 +32,7 @@ from kuka_rl.agents.noise import make_noise
 
 
 @dataclass
-class DDPGConfig:
+class DDPGConfig(InputConfig):
     hidden_sizes: tuple[int, ...] = DEFAULT_HIDDEN  # report 4.1; Lillicrap et al. section 7
     actor_lr: float = 1e-4  # Lillicrap et al. section 7 (the report only says "ADAM")
     critic_lr: float = 1e-3  # Lillicrap et al. section 7
@@ -59,8 +60,9 @@ class DDPG(NoisyDeterministicAgent):
         cfg = config or DDPGConfig()
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
-            self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes, cfg.final_init)
-            self.critic = QCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.final_init)
+            norm = self._input_norm()
+            self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes, cfg.final_init, input_norm=norm)
+            self.critic = QCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.final_init, input_norm=norm)
         self.actor.to(self.device)
         self.critic.to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)

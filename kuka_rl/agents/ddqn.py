@@ -20,14 +20,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from kuka_rl.agents.base import Agent, BatchLike, make_adam, polyak_update, seeded_torch, weighted_mean
+from kuka_rl.agents.base import Agent, BatchLike, InputConfig, make_adam, polyak_update, seeded_torch, weighted_mean
 from kuka_rl.agents.networks import DEFAULT_HIDDEN, DiscreteQNetwork
 
 LOSSES = ("huber", "mse")
 
 
 @dataclass
-class DDQNConfig:
+class DDQNConfig(InputConfig):
     hidden_sizes: tuple[int, ...] = DEFAULT_HIDDEN  # report 4.1 sizes, so DDQN and DDPG are comparable
     learning_rate: float = 1e-4  # SB3 DQN default (the report gives none)
     gamma: float = 0.99
@@ -63,7 +63,7 @@ class DDQN(Agent):
         super().__init__(obs_dim, num_actions, cfg, seed, device)
         self.num_actions = int(num_actions)
         with seeded_torch(seed):
-            self.q = DiscreteQNetwork(obs_dim, num_actions, cfg.hidden_sizes).to(self.device)
+            self.q = DiscreteQNetwork(obs_dim, num_actions, cfg.hidden_sizes, self._input_norm()).to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.opt = make_adam(self.q.parameters(), cfg.learning_rate)
         self._online = list(self.q.parameters())

@@ -47,6 +47,36 @@ def mlp(
     return nn.Sequential(*layers)
 
 
+class InputNormalization(nn.Module):
+    """x -> (x - shift) / scale on the observation: inputs of order 1 for features in centimetres
+    (kuka_rl.task.FEATURE_NORMALIZATION). The buffers are not saved: they come from the agent config, so
+    state dicts, checkpoints and policy messages keep their layout with or without it."""
+
+    def __init__(self, shift: Sequence[float], scale: Sequence[float]) -> None:
+        super().__init__()
+        shift_t = torch.as_tensor(tuple(shift), dtype=torch.float32)
+        scale_t = torch.as_tensor(tuple(scale), dtype=torch.float32)
+        if shift_t.shape != scale_t.shape or shift_t.ndim != 1:
+            raise ValueError(f"input_shift ({len(shift)}) and input_scale ({len(scale)}) need one value per feature")
+        if not (torch.isfinite(shift_t).all() and torch.isfinite(scale_t).all() and (scale_t > 0).all()):
+            raise ValueError("input_shift must be finite and input_scale finite and > 0")
+        self.register_buffer("shift", shift_t, persistent=False)
+        self.register_buffer("inv_scale", 1.0 / scale_t, persistent=False)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.shift) * self.inv_scale
+
+
+def input_normalization(obs_dim: int, shift: Sequence[float] = (), scale: Sequence[float] = ()) -> nn.Module:
+    """`InputNormalization`, or the identity when both are empty (every agent's default)."""
+    if not shift and not scale:
+        return nn.Identity()
+    if len(shift) != obs_dim or len(scale) != obs_dim:
+        raise ValueError(f"input_shift and input_scale need {obs_dim} values (the observation), got "
+                         f"{len(shift)} and {len(scale)}")
+    return InputNormalization(shift, scale)
+
+
 class DeterministicActor(nn.Module):
     """mu(s) = tanh(MLP(s)): a deterministic policy with actions in [-1, 1]^act_dim (DDPG, TD3)."""
 
@@ -56,12 +86,14 @@ class DeterministicActor(nn.Module):
         action_dim: int,
         hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
         final_init: float | None = None,
+        input_norm: nn.Module | None = None,
     ) -> None:
         super().__init__()
+        self.input_norm = input_norm or nn.Identity()
         self.net = mlp(obs_dim, hidden_sizes, action_dim, final_init=final_init)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.net(obs))
+        return torch.tanh(self.net(self.input_norm(obs)))
 
 
 class ResidualActor(nn.Module):
@@ -109,22 +141,24 @@ class QCritic(nn.Module):
         hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
         final_init: float | None = None,
         layer_norm: bool = False,
+        input_norm: nn.Module | None = None,
     ) -> None:
         super().__init__()
+        self.input_norm = input_norm or nn.Identity()
         self.net = mlp(obs_dim + action_dim, hidden_sizes, 1, final_init=final_init, layer_norm=layer_norm)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
+        return self.net(torch.cat([self.input_norm(obs), action], dim=-1)).squeeze(-1)
 
 
 class TwinQCritic(nn.Module):
     """Two independent Q networks (clipped double-Q of TD3 and SAC)."""
 
     def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
-                 layer_norm: bool = False) -> None:
+                 layer_norm: bool = False, input_norm: nn.Module | None = None) -> None:
         super().__init__()
-        self.q1 = QCritic(obs_dim, action_dim, hidden_sizes, layer_norm=layer_norm)
-        self.q2 = QCritic(obs_dim, action_dim, hidden_sizes, layer_norm=layer_norm)
+        self.q1 = QCritic(obs_dim, action_dim, hidden_sizes, layer_norm=layer_norm, input_norm=input_norm)
+        self.q2 = QCritic(obs_dim, action_dim, hidden_sizes, layer_norm=layer_norm, input_norm=input_norm)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.q1(obs, action), self.q2(obs, action)
@@ -133,12 +167,14 @@ class TwinQCritic(nn.Module):
 class DiscreteQNetwork(nn.Module):
     """Q(s, .) = MLP(s) -> shape (batch, num_actions) (Double DQN)."""
 
-    def __init__(self, obs_dim: int, num_actions: int, hidden_sizes: Sequence[int] = DEFAULT_HIDDEN) -> None:
+    def __init__(self, obs_dim: int, num_actions: int, hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
+                 input_norm: nn.Module | None = None) -> None:
         super().__init__()
+        self.input_norm = input_norm or nn.Identity()
         self.net = mlp(obs_dim, hidden_sizes, num_actions)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs)
+        return self.net(self.input_norm(obs))
 
 
 class TanhGaussianActor(nn.Module):
@@ -154,8 +190,10 @@ class TanhGaussianActor(nn.Module):
         hidden_sizes: Sequence[int] = DEFAULT_HIDDEN,
         log_std_min: float = -20.0,
         log_std_max: float = 2.0,
+        input_norm: nn.Module | None = None,
     ) -> None:
         super().__init__()
+        self.input_norm = input_norm or nn.Identity()
         self.trunk = mlp(obs_dim, hidden_sizes, None)
         last = hidden_sizes[-1] if len(hidden_sizes) else obs_dim
         self.mean = nn.Linear(last, action_dim)
@@ -165,7 +203,7 @@ class TanhGaussianActor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Returns (mean, log_std) of the pre-squash Gaussian."""
-        h = self.trunk(obs)
+        h = self.trunk(self.input_norm(obs))
         log_std = self.log_std(h).clamp(self.log_std_min, self.log_std_max)
         return self.mean(h), log_std
 

@@ -22,6 +22,7 @@ import torch
 from kuka_rl.agents.base import (
     Agent,
     BatchLike,
+    InputConfig,
     freeze,
     make_adam,
     polyak_update,
@@ -32,7 +33,7 @@ from kuka_rl.agents.networks import DEFAULT_HIDDEN, TanhGaussianActor, TwinQCrit
 
 
 @dataclass
-class SACConfig:
+class SACConfig(InputConfig):
     hidden_sizes: tuple[int, ...] = DEFAULT_HIDDEN  # Haarnoja et al. used [256, 256]; [400, 300] to compare
     actor_lr: float = 3e-4  # Haarnoja et al. 2018, table 1
     critic_lr: float = 3e-4  # Haarnoja et al. 2018
@@ -65,8 +66,10 @@ class SAC(Agent):
             raise ValueError(f"init_alpha must be > 0, got {cfg.init_alpha}")
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
-            self.actor = TanhGaussianActor(obs_dim, action_dim, cfg.hidden_sizes, cfg.log_std_min, cfg.log_std_max)
-            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm)
+            norm = self._input_norm()
+            self.actor = TanhGaussianActor(obs_dim, action_dim, cfg.hidden_sizes, cfg.log_std_min, cfg.log_std_max,
+                                           input_norm=norm)
+            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm, input_norm=norm)
         self.actor.to(self.device)
         self.critic.to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)

@@ -18,6 +18,7 @@ import torch
 
 from kuka_rl.agents.base import (
     BatchLike,
+    InputConfig,
     NoisyDeterministicAgent,
     freeze,
     make_adam,
@@ -30,7 +31,7 @@ from kuka_rl.agents.noise import make_noise
 
 
 @dataclass
-class TD3Config:
+class TD3Config(InputConfig):
     hidden_sizes: tuple[int, ...] = DEFAULT_HIDDEN  # Fujimoto et al. 2018 (and the report's 4.1)
     actor_lr: float = 1e-3  # Fujimoto et al. 2018, appendix C
     critic_lr: float = 1e-3  # Fujimoto et al. 2018
@@ -63,10 +64,11 @@ class TD3(NoisyDeterministicAgent):
             raise ValueError(f"policy_delay must be >= 1, got {cfg.policy_delay}")
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
-            self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes)
+            norm = self._input_norm()  # the residual base reads the raw features: only its correction sees it
+            self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes, input_norm=norm)
             if cfg.residual:
                 self.actor = ResidualActor(self.actor, action_dim)
-            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm)
+            self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm, input_norm=norm)
         self.actor.to(self.device)
         self.critic.to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)

@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -595,8 +595,30 @@ def _add_ros_parsers(sub) -> None:
     cd.set_defaults(func=cmd_check_driver)
 
 
+class _StoreOnce(argparse._StoreAction):
+    """``store``, except that an option given twice is an error: argparse keeps the last value silently, so
+    ``--config a.yaml --config b.yaml`` would train on b alone (layer files with --set instead)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        seen = namespace.__dict__.setdefault("_given_once", set())
+        if option_string is not None and self.dest in seen:
+            parser.error(f"{'/'.join(self.option_strings)} given twice; give it once (override single keys with --set)")
+        seen.add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Every subcommand's parser (subparsers take their parent's class) stores single options once."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.register("action", None, _StoreOnce)
+        self.register("action", "store", _StoreOnce)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="kuka_rl", description="Kuka grasping: train, evaluate, run nodes.")
+    parser = _Parser(prog="kuka_rl", description="Kuka grasping: train, evaluate, run nodes.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="scripted vs random grasping in KukaGraspEnv")
     demo.add_argument("--episodes", type=_positive_int, default=30)

@@ -29,6 +29,15 @@ def test_bad_flags_exit_with_usage_error(argv, capsys):
     assert "error" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv", [["train", "--config", "config/recipe.yaml", "--config", "config/td3.yaml"],
+                                  ["demo", "--episodes", "2", "--episodes", "3"]])
+def test_an_option_given_twice_is_an_error_not_the_last_value(argv, capsys):
+    with pytest.raises(SystemExit) as excinfo:
+        main(argv)
+    assert excinfo.value.code == 2
+    assert f"{argv[-2]} given twice" in capsys.readouterr().err
+
+
 def test_bad_object_set_is_a_clear_error(capsys):
     with pytest.raises(SystemExit) as excinfo:
         main(["demo", "--episodes", "1", "--objects", "everything"])

@@ -603,7 +603,8 @@ class _StoreOnce(argparse._StoreAction):
                  option_string: str | None = None) -> None:
         seen = namespace.__dict__.setdefault("_given_once", set())
         if option_string is not None and self.dest in seen:
-            parser.error(f"{'/'.join(self.option_strings)} given twice; give it once (override single keys with --set)")
+            hint = " (override single keys with --set)" if self.dest == "config" else ""
+            parser.error(f"{'/'.join(self.option_strings)} given twice; give it once{hint}")
         seen.add(self.dest)
         super().__call__(parser, namespace, values, option_string)
 

@@ -308,6 +308,8 @@ class Config(BaseModel):
             _inconsistent("learner_node.normalize_features", "sets agent_params.input_shift and input_scale itself: "
                           "drop them from agent_params, or set normalize_features false")
         obs_dim = len(agent_feature_names(self))
+        if bool(lr.agent_params.get("input_shift")) != bool(lr.agent_params.get("input_scale")):
+            _inconsistent("learner_node.agent_params.input_shift", "and input_scale go together: set both or neither")
         for key in ("input_shift", "input_scale"):
             if len(lr.agent_params.get(key, ())) not in (0, obs_dim):
                 _inconsistent(f"learner_node.agent_params.{key}", f"needs one value per observation column "
@@ -517,9 +519,9 @@ def _check_agent_params(agent: str, params: Mapping[str, Any]) -> None:
 
 def _check_agent_value(name: str, key: str, value: Any, hint: Any) -> None:
     if typing.get_origin(hint) is tuple and typing.get_args(hint)[0] is float:
-        if not (isinstance(value, list | tuple) and all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
-            _inconsistent(name, f"must be a list of finite numbers, got {value!r}")
+        if not (isinstance(value, list | tuple) and all(isinstance(v, float) and math.isfinite(v) for v in value)):
+            # floats only: a ROS params file refuses a list that mixes 1 and 0.05, so every node would fail at start
+            _inconsistent(name, f"must be a list of finite floats (write 1.0, not 1), got {value!r}")
         if key == "input_scale" and not all(v > 0 for v in value):
             _inconsistent(name, f"must be > 0 in every column, got {value!r}")
         return

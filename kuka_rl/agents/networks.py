@@ -49,8 +49,8 @@ def mlp(
 
 class InputNormalization(nn.Module):
     """x -> (x - shift) / scale on the observation: inputs of order 1 for features in centimetres
-    (kuka_rl.task.FEATURE_NORMALIZATION). The buffers are not saved: they come from the agent config, so
-    state dicts, checkpoints and policy messages keep their layout with or without it."""
+    (kuka_rl.task.FEATURE_NORMALIZATION). Its buffers travel with the weights: a learner and an actor that
+    disagree on it see different keys, and the actor rejects the weights instead of acting on other inputs."""
 
     def __init__(self, shift: Sequence[float], scale: Sequence[float]) -> None:
         super().__init__()
@@ -60,8 +60,8 @@ class InputNormalization(nn.Module):
             raise ValueError(f"input_shift ({len(shift)}) and input_scale ({len(scale)}) need one value per feature")
         if not (torch.isfinite(shift_t).all() and torch.isfinite(scale_t).all() and (scale_t > 0).all()):
             raise ValueError("input_shift must be finite and input_scale finite and > 0")
-        self.register_buffer("shift", shift_t, persistent=False)
-        self.register_buffer("inv_scale", 1.0 / scale_t, persistent=False)
+        self.register_buffer("shift", shift_t)
+        self.register_buffer("inv_scale", 1.0 / scale_t)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return (obs - self.shift) * self.inv_scale

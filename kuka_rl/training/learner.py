@@ -381,6 +381,10 @@ class Learner:
             raise ResumeError(f"cannot resume from {path}: {error}") from None
         if agent.hparams()["obs_dim"] != self.layout.obs_dim or type(agent) is not type(self.agent):
             raise ResumeError(f"cannot resume from {path}: the checkpoint's agent does not fit this config")
+        for key in ("input_shift", "input_scale"):  # the actors build theirs from the config
+            if list(getattr(agent.config, key)) != list(getattr(self.agent.config, key)):
+                raise ResumeError(f"cannot resume from {path}: its agent's {key} differs from this config's "
+                                  "(learner_node.normalize_features changed?)")
         if checkpoint.buffer_state is None:
             raise ResumeError(f"cannot resume from {path}: the checkpoint has no replay buffer")
         return checkpoint, agent

@@ -29,13 +29,15 @@ def test_no_normalization_is_the_identity():
 
 @pytest.mark.parametrize("name", ["td3", "sac", "ddpg", "ddqn"])
 def test_a_normalized_agent_on_raw_features_acts_as_the_plain_one_on_normalized_features(name):
-    """Same seed, same weights and the same state-dict layout: only the input transform differs."""
+    """Same seed, same weights: only the input transform differs."""
     names = feature_names(include_object_footprint=True)
     shift, scale = feature_normalization(names)
     dims = {"action_dim": 7} if name == "ddqn" else {"action_dim": 3}
     plain = make_agent(name, len(names), seed=3, **dims)
     normalized = make_agent(name, len(names), seed=3, input_shift=shift, input_scale=scale, **dims)
-    assert plain.state_dict().keys() == normalized.state_dict().keys()
+    extra = set(normalized.policy_state_dict()) - set(plain.policy_state_dict())
+    assert extra and all(".input_norm." in k for k in extra)
+    assert set(plain.policy_state_dict()) <= set(normalized.policy_state_dict())
     raw = np.random.default_rng(0).normal(np.array(shift), np.array(scale), (16, len(names))).astype(np.float32)
     scaled = ((raw - np.array(shift)) / np.array(scale)).astype(np.float32)
     np.testing.assert_allclose(normalized.act(raw, explore=False), plain.act(scaled, explore=False), atol=1e-5)
@@ -64,11 +66,32 @@ def test_normalize_features_and_a_hand_set_normalization_are_refused_together():
 
 
 @pytest.mark.parametrize("value, match", [([1.0] * 3, "one value per observation column"),
-                                          (["a"] * 14, "finite numbers"), ([0.0] * 14, "> 0"),
-                                           ([float("inf")] * 14, "finite numbers")])
+                                          (["a"] * 14, "finite floats"), ([0.0] * 14, "> 0"),
+                                          ([float("inf")] * 14, "finite floats"),
+                                          ([1] * 14, "finite floats")])
 def test_a_hand_set_normalization_is_checked_when_the_config_loads(value, match):
     with pytest.raises(Exception, match=match):
-        load_config(method_config_path("recipe"), overrides={"learner_node.agent_params": {"input_scale": value}})
+        load_config(method_config_path("recipe"), overrides={
+            "learner_node.agent_params": {"input_shift": [0.0] * len(value), "input_scale": value}})
+
+
+def test_a_shift_without_a_scale_is_refused():
+    with pytest.raises(Exception, match="set both or neither"):
+        load_config(method_config_path("recipe"), overrides={"learner_node.agent_params": {"input_shift": [0.0] * 14}})
+
+
+def test_a_plain_actor_refuses_the_weights_of_a_normalized_learner():
+    """The buffers travel with the weights, so a learner and an actor that disagree cannot act on other inputs."""
+    names = feature_names(include_object_footprint=True)
+    shift, scale = feature_normalization(names)
+    normalized = make_agent("td3", len(names), 3, input_shift=shift, input_scale=scale)
+    plain = make_agent("td3", len(names), 3)
+    with pytest.raises(RuntimeError, match="input_norm"):
+        plain.load_policy_state_dict(normalized.policy_state_dict())
+    twin = make_agent("td3", len(names), 3, seed=5, input_shift=shift, input_scale=scale)
+    twin.load_policy_state_dict(normalized.policy_state_dict())
+    obs = np.asarray(shift, dtype=np.float32)
+    np.testing.assert_array_equal(twin.act(obs, explore=False), normalized.act(obs, explore=False))
 
 
 def test_every_feature_has_a_normalization():

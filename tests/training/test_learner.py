@@ -88,6 +88,8 @@ def test_resume_restores_state_and_trims_the_progress_log(tmp_path):
         Learner(_config(tmp_path, **{"sim_node.include_object_yaw": True}), tmp_path, resume=True)
     with pytest.raises(ResumeError, match="cannot resume"):
         Learner(_config(tmp_path), tmp_path / "empty", resume=True)
+    with pytest.raises(ResumeError, match="input_shift differs"):  # the actors would build another input transform
+        Learner(_config(tmp_path, **{"learner_node.normalize_features": True}), tmp_path, resume=True)
 
 
 def test_trainer_and_learner_node_store_and_log_the_same_episodes(tmp_path, monkeypatch):

@@ -19,8 +19,9 @@ def train_env() -> KukaGraspEnv:
     e.close()
 
 
-# Tests that start ROS 2 processes or contexts run one after another on one pytest-xdist worker (`make test` runs
-# two): their graphs never share the cores with another graph, and their pid-derived ROS_DOMAIN_IDs never meet.
+# Tests that start ROS 2 processes or contexts are marked to run on one pytest-xdist worker (`make test` runs two).
+# pytest-xdist 3.8 with this pytest was seen to spread them over both workers anyway (2026-12-21: two graphs met on
+# one domain id), so tests/ros/graph.new_domain_id gives each worker its own domain ids as well.
 ROS_TEST_FILES = ("tests/ros/", "tests/training/test_learner.py", "tests/test_cli.py", "tests/devtools/test_bag.py")
 
 

@@ -31,8 +31,12 @@ _counter = itertools.count()
 
 
 def new_domain_id() -> int:
-    """A domain id for one test, 1..101, distinct for consecutive calls in one process."""
-    return 1 + (os.getpid() * 7 + next(_counter) * 29) % 101
+    """A domain id for one test, 1..101, distinct for consecutive calls in one process and never one another
+    pytest-xdist worker can pick: worker k of n takes the ids k + 1 + n j (its ROS tests may run beside the other
+    worker's, whatever the scheduler does with their xdist_group)."""
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw") or 0)
+    workers = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    return 1 + worker % workers + workers * ((os.getpid() * 7 + next(_counter) * 29) % (101 // workers))
 
 
 def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:

@@ -20,8 +20,8 @@ def train_env() -> KukaGraspEnv:
 
 
 # Tests that start ROS 2 processes or contexts are marked to run on one pytest-xdist worker (`make test` runs two).
-# pytest-xdist 3.8 with this pytest was seen to spread them over both workers anyway (2026-12-21: two graphs met on
-# one domain id), so tests/ros/graph.new_domain_id gives each worker its own domain ids as well.
+# pytest-xdist 3.8 with this pytest spreads them over both workers anyway (checked 2026-12-21), so two graphs could
+# meet on one domain id: tests/ros/graph.new_domain_id gives each worker domain ids of its own.
 ROS_TEST_FILES = ("tests/ros/", "tests/training/test_learner.py", "tests/test_cli.py", "tests/devtools/test_bag.py")
 
 

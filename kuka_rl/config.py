@@ -554,13 +554,17 @@ def agent_kwargs(config: Config) -> dict[str, Any]:
     return params
 
 
+def sim_feature_names(config: Config) -> tuple[str, ...]:
+    """The observation features the config's sim (env or sim_node + actor) produces, in order."""
+    return feature_names(config.sim.include_object_yaw, config.sim.include_object_footprint)
+
+
 def agent_feature_names(config: Config) -> tuple[str, ...]:
     """The agent's observation columns: the sim's features, then HER's goal (the relative position)."""
     from kuka_rl.replay.her import goal_feature_names
 
-    s = config.sim
-    names = feature_names(s.include_object_yaw, s.include_object_footprint)
-    return names + (goal_feature_names(s.height_hack) if config.learner.her else ())
+    her_goal = goal_feature_names(config.sim.height_hack) if config.learner.her else ()
+    return sim_feature_names(config) + her_goal
 
 
 def method_config_path(method: str) -> Path:

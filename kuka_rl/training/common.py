@@ -12,10 +12,9 @@ from safetensors.numpy import load as load_numpy_bytes
 from safetensors.numpy import save as save_numpy_bytes
 
 from kuka_rl.checkpoint import atomic_write_bytes
-from kuka_rl.config import Config
+from kuka_rl.config import Config, sim_feature_names  # noqa: F401  (callers import it here)
 from kuka_rl.envs.physics import wilson_interval  # noqa: F401  (one Wilson interval; evaluation imports it here)
 from kuka_rl.replay import goal_conditioned
-from kuka_rl.task import feature_names
 
 BURN_IN_FORMAT = "kuka_rl.burn_in"
 TRANSITION_KEYS = ("obs", "action", "reward", "next_obs", "done", "object_id")
@@ -36,11 +35,6 @@ def make_env(config: Config, objects: str | None = None, physics: str | None = N
         include_object_footprint=s.include_object_footprint,
         physics=s.physics if physics is None else physics,
     )
-
-
-def sim_feature_names(config: Config) -> tuple[str, ...]:
-    """The observation features the config's sim (env or sim_node + actor) produces, in order."""
-    return feature_names(config.sim.include_object_yaw, config.sim.include_object_footprint)
 
 
 def agent_obs(config: Config, obs: np.ndarray, goal_dim: int) -> np.ndarray:

@@ -79,7 +79,8 @@ class ActorNode(Node):
         self.arm = RemoteArm(self, height_hack=sim.height_hack, timeout_s=config.actor.sim_timeout_s,
                              include_object_yaw=sim.include_object_yaw, object_ids=resolve_object_ids(sim.objects),
                              on_reject=self._reject, future_tolerance_s=config.actor.future_tolerance_s,
-                             discrete=config.discrete, include_object_footprint=sim.include_object_footprint)
+                             discrete=config.discrete, include_object_footprint=sim.include_object_footprint,
+                             include_object_silhouette=sim.include_object_silhouette)
         self.follower = WeightsFollower(config.actor.weights_session_timeout_s)
         own_payload = messages.encode_policy(self.agent.policy_state_dict(), 0, lc.agent)
         self.want_shapes = {k: tuple(v.shape) for k, v in self.agent.policy_state_dict().items()}

@@ -105,6 +105,10 @@ class SimConfig(Section):
         False, description="add the object's footprint to the features: the rectangle around its top-down "
         "silhouette (centre, long-axis angle, length, width) relative to the gripper, what a top-down "
         "camera's segmentation gives; a real driver publishes it on /object_footprint")
+    include_object_silhouette: bool = Field(
+        False, description="with include_object_footprint, add the shape inside the footprint: the area centroid "
+        "of the silhouette's convex hull and its width at five stations along the long axis (kuka_rl.task."
+        "silhouette_features); the rectangle cannot tell an object from its half turn, these can")
     physics: Literal["exact", "fast"] = Field(
         "exact", description="'exact': the stock env's physics, bit for bit; 'fast': a cheaper training profile "
         "(kuka_rl/envs/physics.py); evaluate under 'exact'")
@@ -295,6 +299,9 @@ class Config(BaseModel):
         if (lr.agent in DISCRETE_AGENTS) != self.discrete:
             _inconsistent("sim_node.action_type", f"{s.action_type!r} does not fit agent {lr.agent!r}")
         _check_agent_params(lr.agent, lr.agent_params)
+        if s.include_object_silhouette and not s.include_object_footprint:
+            _inconsistent("sim_node.include_object_silhouette", "needs sim_node.include_object_footprint: true (the "
+                          "silhouette features describe the footprint's inside)")
         if self.ger_enabled and lr.ger_dim != (2 if s.height_hack else 3):
             _inconsistent("learner_node.ger_dim", f"must be {2 if s.height_hack else 3} with sim_node.height_hack="
                           f"{s.height_hack} (report §4.5, §7)")
@@ -556,7 +563,8 @@ def agent_kwargs(config: Config) -> dict[str, Any]:
 
 def sim_feature_names(config: Config) -> tuple[str, ...]:
     """The observation features the config's sim (env or sim_node + actor) produces, in order."""
-    return feature_names(config.sim.include_object_yaw, config.sim.include_object_footprint)
+    return feature_names(config.sim.include_object_yaw, config.sim.include_object_footprint,
+                         config.sim.include_object_silhouette)
 
 
 def agent_feature_names(config: Config) -> tuple[str, ...]:

@@ -24,6 +24,11 @@ footprint_axis_*   -      (optional) sin/cos of twice (footprint long-axis yaw m
                           rectangle and a two-finger gripper look the same turned by pi
 footprint_length   m      (optional) the footprint's long side
 footprint_width    m      (optional) the footprint's short side
+silhouette_*       m      (optional, with the footprint) the shape inside the rectangle, from the convex hull
+                          of the silhouette (`silhouette_features`): its area centroid along / across the
+                          long axis from the rectangle's centre, and its width across the long axis at
+                          five stations along it; the long axis points along the gripper's y axis, so an
+                          object and its half turn differ here where the rectangle cannot tell them apart
 steps_left         -      (max_steps - steps taken) / max_steps, in [0, 1]; makes the horizon visible
 =================  =====  ==========================================================================
 """
@@ -81,6 +86,10 @@ YAW_FEATURES = ("object_yaw_sin", "object_yaw_cos")
 FOOTPRINT_FEATURES = (
     "footprint_dx", "footprint_dy", "footprint_axis_sin2", "footprint_axis_cos2", "footprint_length", "footprint_width",
 )
+#: Where the silhouette's width is measured: fractions of the footprint's length along its long axis.
+SILHOUETTE_STATIONS = (-0.4, -0.2, 0.0, 0.2, 0.4)
+SILHOUETTE_FEATURES = ("silhouette_centroid_along", "silhouette_centroid_across") + tuple(
+    f"silhouette_width_{k}" for k in range(len(SILHOUETTE_STATIONS)))
 #: A footprint side longer than this (m) is not an object this gripper can grasp: refused as input.
 MAX_FOOTPRINT_SIDE = 1.0
 TIME_FEATURES = ("steps_left",)
@@ -97,6 +106,9 @@ FEATURE_RANGES: dict[str, tuple[float, float]] = {
     "footprint_axis_cos2": (-1.0, 1.0),
     "footprint_length": (0.0, MAX_FOOTPRINT_SIDE),
     "footprint_width": (0.0, MAX_FOOTPRINT_SIDE),
+    "silhouette_centroid_along": (-MAX_FOOTPRINT_SIDE / 2, MAX_FOOTPRINT_SIDE / 2),
+    "silhouette_centroid_across": (-MAX_FOOTPRINT_SIDE / 2, MAX_FOOTPRINT_SIDE / 2),
+    **{f"silhouette_width_{k}": (0.0, MAX_FOOTPRINT_SIDE) for k in range(len(SILHOUETTE_STATIONS))},
     "steps_left": (0.0, 1.0),
 }
 
@@ -122,6 +134,9 @@ FEATURE_NORMALIZATION: dict[str, tuple[float, float]] = {
     "footprint_axis_cos2": (0.0, 1.0),
     "footprint_length": (0.1, 0.03),
     "footprint_width": (0.08, 0.03),
+    "silhouette_centroid_along": (0.0, 0.01),
+    "silhouette_centroid_across": (0.0, 0.01),
+    **{f"silhouette_width_{k}": (0.07, 0.03) for k in range(len(SILHOUETTE_STATIONS))},
     "steps_left": (0.5, 0.5),
 }
 
@@ -134,9 +149,13 @@ def feature_normalization(names: Sequence[str]) -> tuple[tuple[float, ...], tupl
     return (tuple(FEATURE_NORMALIZATION[n][0] for n in names), tuple(FEATURE_NORMALIZATION[n][1] for n in names))
 
 
-def feature_names(include_object_yaw: bool = False, include_object_footprint: bool = False) -> tuple[str, ...]:
+def feature_names(include_object_yaw: bool = False, include_object_footprint: bool = False,
+                  include_object_silhouette: bool = False) -> tuple[str, ...]:
+    if include_object_silhouette and not include_object_footprint:
+        raise ValueError("the silhouette features describe the footprint's inside: they need the footprint")
     return (BASE_FEATURES + (YAW_FEATURES if include_object_yaw else ())
-            + (FOOTPRINT_FEATURES if include_object_footprint else ()) + TIME_FEATURES)
+            + (FOOTPRINT_FEATURES if include_object_footprint else ())
+            + (SILHOUETTE_FEATURES if include_object_silhouette else ()) + TIME_FEATURES)
 
 
 def feature_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -202,6 +221,79 @@ def rectangle_geometry(corners: np.ndarray) -> tuple[float, float, float, float,
             float(np.hypot(*first)), float(np.hypot(*second)))
 
 
+def convex_hull(points_xy: np.ndarray) -> np.ndarray:
+    """The convex hull (M x 2, counter-clockwise, float32) of ``points_xy``: the silhouette's outline as a
+    top-down segmentation gives it. Non-finite points are left out; fewer than 3 distinct points give them.
+
+    The points are rounded to float32 first, as a geometry_msgs/Polygon carries them, so the hull of a hull is
+    itself: the actor, which takes the hull of what it receives, composes the env's features bit for bit."""
+    points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    points = points[np.isfinite(points).all(axis=1)].astype(np.float32).astype(np.float64)
+    points = np.unique(points, axis=0)  # sorted by x, then y
+    if len(points) < 3:
+        return points.astype(np.float32)
+
+    def half(ordered: np.ndarray) -> list[np.ndarray]:
+        chain: list[np.ndarray] = []
+        for point in ordered:
+            while len(chain) >= 2 and _cross(chain[-2], chain[-1], point) <= 0:
+                chain.pop()
+            chain.append(point)
+        return chain
+
+    lower, upper = half(points), half(points[::-1])
+    return np.asarray(lower[:-1] + upper[:-1], dtype=np.float32)
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def silhouette_features(hull: np.ndarray, corners: np.ndarray, gripper_yaw: float) -> list[float]:
+    """The `SILHOUETTE_FEATURES` of a silhouette's convex hull (`convex_hull`) inside its footprint rectangle.
+
+    The rectangle is symmetric under a half turn, most objects are not: where the centroid sits and how the
+    width runs along the long axis say which end is which, and so where to close. The axis is signed towards
+    the gripper's y axis (its fingers close along x, so at a grasp the long axis lies along y, far from where
+    the sign flips).
+    """
+    cx, cy, yaw, length, _ = rectangle_geometry(corners)
+    axis = np.array([math.cos(yaw), math.sin(yaw)])
+    if axis @ np.array([-math.sin(gripper_yaw), math.cos(gripper_yaw)]) < 0:
+        axis = -axis
+    normal = np.array([-axis[1], axis[0]])
+    relative = np.asarray(hull, dtype=np.float64).reshape(-1, 2) - (cx, cy)
+    along, across = relative @ axis, relative @ normal
+    centroid = _polygon_centroid(along, across)
+    widths = [_width_at(along, across, f * length) for f in SILHOUETTE_STATIONS]
+    return [centroid[0], centroid[1], *widths]
+
+
+def _polygon_centroid(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Area centroid of a polygon (shoelace); the points' mean where it has no area."""
+    if len(x) == 0:
+        return 0.0, 0.0
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cross = x * y1 - x1 * y
+    area = cross.sum() / 2.0
+    if abs(area) < 1e-12:
+        return float(x.mean()), float(y.mean())
+    return float(((x + x1) * cross).sum() / (6 * area)), float(((y + y1) * cross).sum() / (6 * area))
+
+
+def _width_at(x: np.ndarray, y: np.ndarray, station: float) -> float:
+    """Extent in y of a convex polygon's cut by the line x = ``station`` (0 where the line misses it)."""
+    if len(x) < 3:
+        return 0.0
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    crossing = (np.minimum(x, x1) <= station) & (station <= np.maximum(x, x1)) & (x != x1)
+    if not crossing.any():
+        return 0.0
+    t = (station - x[crossing]) / (x1[crossing] - x[crossing])
+    cut = y[crossing] + t * (y1[crossing] - y[crossing])
+    return float(cut.max() - cut.min())
+
+
 def footprint_features(corners: np.ndarray, gripper_position: Sequence[float], gripper_yaw: float) -> list[float]:
     """The `FOOTPRINT_FEATURES` of a footprint rectangle, seen from the gripper."""
     cx, cy, yaw, length, width = rectangle_geometry(corners)
@@ -218,10 +310,13 @@ def compose_features(
     max_steps: int,
     include_object_yaw: bool = False,
     footprint: np.ndarray | None = None,
+    silhouette: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The feature vector of `feature_names(include_object_yaw, footprint is not None)`, as float32.
+    """The feature vector of `feature_names(include_object_yaw, footprint is not None, silhouette is not None)`,
+    as float32.
 
-    ``footprint``: the object's footprint rectangle (4 x 2 world-xy corners, `footprint_rectangle`).
+    ``footprint``: the object's footprint rectangle (4 x 2 world-xy corners, `footprint_rectangle`);
+    ``silhouette``: its silhouette's convex hull (M x 2 world xy, `convex_hull`), only with a footprint.
 
     Written once: ``KukaGraspEnv`` calls it with PyBullet's poses, ``actor_node`` with the poses of
     the arm's messages, so in-process and ROS training see identical observations.
@@ -238,5 +333,9 @@ def compose_features(
         values += [math.sin(relative_yaw), math.cos(relative_yaw)]
     if footprint is not None:
         values += footprint_features(footprint, gripper_position, gripper_yaw)
+    if silhouette is not None:
+        if footprint is None:
+            raise ValueError("the silhouette features need the footprint")
+        values += silhouette_features(silhouette, footprint, gripper_yaw)
     values.append((max_steps - steps_taken) / max_steps)
     return np.asarray(values, dtype=np.float32)

@@ -6,7 +6,8 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
   (geometry_msgs/PoseStamped, frame ``world``), ``episode_status`` (diagnostic_msgs/DiagnosticArray)
   and ``/clock`` (rosgraph_msgs/Clock, sim time), once per answered command or reset, every one
   stamped with the stamp of what it answers; with ``include_object_footprint`` also ``object_footprint``
-  (geometry_msgs/PolygonStamped: the env's ``observed_footprint`` corners);
+  (geometry_msgs/PolygonStamped: the env's ``observed_footprint`` corners) and with ``include_object_silhouette``
+  ``object_silhouette`` (the env's ``observed_silhouette`` hull);
 - subscribes ``ee_cmd`` (geometry_msgs/TwistStamped): one env step per accepted command; a command
   whose stamp is not newer than the last accepted one or the episode's reset stamp (stale or
   duplicate), or that arrives while no episode runs, is refused; one stamped more than
@@ -21,9 +22,9 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
 The env always runs with continuous actions (a discrete actor sends the equivalent continuous
 vector, ``kuka_rl.task.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
 run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``,
-``include_object_footprint``, ``physics``, ``future_tolerance_s``; ``action_type`` is accepted for the
-shared file but the env is continuous), plus ``seed`` (episode seeds, as the in-process trainer derives
-them), ``joint_names`` (names published in ``joint_states``) and ``publish_clock`` (``/clock`` is global:
+``include_object_footprint``, ``include_object_silhouette``, ``physics``, ``future_tolerance_s``; ``action_type``
+is accepted for the shared file but the env is continuous), plus ``seed`` (episode seeds, as the in-process trainer
+derives them), ``joint_names`` (names published in ``joint_states``) and ``publish_clock`` (``/clock`` is global:
 with several sims in one graph, let one publish it).
 """
 
@@ -50,6 +51,7 @@ from kuka_rl.ros.messages import (
     joint_state_msg,
     ns_to_stamp,
     pose_msg,
+    silhouette_to_msg,
     stamp_to_ns,
     status_msg,
     twist_to_action,
@@ -73,7 +75,8 @@ class SimNode(Node):
         self.action_dtype = np.float64 if s.action_type == "discrete" else np.float32
         self.env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
                                 num_objects=s.num_objects, include_object_yaw=s.include_object_yaw, physics=s.physics,
-                                include_object_footprint=s.include_object_footprint)
+                                include_object_footprint=s.include_object_footprint,
+                                include_object_silhouette=s.include_object_silhouette)
         default_names = list(self.env.arm.joint_names)
         names = own.joint_names or default_names
         if len(names) != len(default_names):
@@ -90,6 +93,8 @@ class SimNode(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, contract.EPISODE_STATUS, qos.STATE)
         self.pub_footprint = (self.create_publisher(PolygonStamped, contract.OBJECT_FOOTPRINT, qos.STATE)
                               if s.include_object_footprint else None)
+        self.pub_silhouette = (self.create_publisher(PolygonStamped, contract.OBJECT_SILHOUETTE, qos.STATE)
+                               if s.include_object_silhouette else None)
         self.pub_clock = self.create_publisher(Clock, contract.CLOCK, qos.CLOCK)
         bounded_subscription(self, TwistStamped, contract.EE_CMD, self._on_command, qos.COMMAND,
                              contract.MAX_BYTES[contract.EE_CMD], self._malformed)
@@ -105,7 +110,7 @@ class SimNode(Node):
         self.get_logger().info(
             f"ready: objects={s.objects} num_objects={s.num_objects} height_hack={s.height_hack} "
             f"include_object_yaw={s.include_object_yaw} include_object_footprint={s.include_object_footprint} "
-            f"seed={self.seed}")
+            f"include_object_silhouette={s.include_object_silhouette} seed={self.seed}")
 
     # ---------------------------------------------------------------------------------- handlers
 
@@ -180,6 +185,8 @@ class SimNode(Node):
         self.pub_object.publish(pose_msg(object_position, object_orientation, stamp))
         if self.pub_footprint is not None:
             self.pub_footprint.publish(footprint_to_msg(self.env.observed_footprint, stamp))
+        if self.pub_silhouette is not None:
+            self.pub_silhouette.publish(silhouette_to_msg(self.env.observed_silhouette, stamp))
         values = {"episode": self.episode, **self.last, **self.counters}
         self.pub_status.publish(status_msg(contract.EPISODE_STATUS_NAME, values, stamp,
                                            hardware_id=self.get_namespace()))

@@ -102,3 +102,72 @@ def test_footprint_rectangle_leaves_out_non_finite_points_and_needs_one():
     np.testing.assert_array_equal(task.footprint_rectangle([[0.4, 0.1]]), np.tile(np.float32([0.4, 0.1]), (4, 1)))
     with pytest.raises(ValueError, match="finite point"):
         task.footprint_rectangle([[np.nan, 0.0]])
+
+
+def _triangle(centre, yaw):
+    """A wedge 10 cm long: 8 cm wide at its local -x end, a point at +x (its area centroid 1/3 of the way)."""
+    local = np.array([[-0.05, -0.04], [-0.05, 0.04], [0.05, 0.0]])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return local @ np.array([[c, s], [-s, c]]) + centre
+
+
+def test_convex_hull_keeps_the_outline_counter_clockwise_and_drops_inside_points():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    inside = np.array([[0.5, 0.5], [0.2, 0.7], [1.0, 0.5], [np.nan, 3.0]])  # (1, 0.5) lies on an edge
+    hull = task.convex_hull(np.vstack([inside, square, square]))
+    assert hull.dtype == np.float32
+    assert sorted(map(tuple, hull.tolist())) == sorted(map(tuple, square.tolist()))
+    x, y = hull[:, 0].astype(float), hull[:, 1].astype(float)
+    assert (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() / 2 == pytest.approx(1.0)  # positive: counter-clockwise
+    assert task.convex_hull([[0.1, 0.2], [0.1, 0.2]]).shape == (1, 2)  # fewer than 3 distinct points: the points
+    rng = np.random.default_rng(3)
+    for _ in range(100):  # the hull of a hull is itself, bit for bit (the actor re-takes the received one's)
+        hull = task.convex_hull(rng.normal(0.5, 0.04, (300, 2)))
+        np.testing.assert_array_equal(task.convex_hull(hull), hull)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.5, 2.0, -2.5])
+def test_silhouette_features_tell_a_wedge_from_its_half_turn(yaw):
+    gripper_yaw = yaw - np.pi / 2  # gripper y axis along the wedge's local +x: the long axis points to its tip
+    points = _triangle([0.55, 0.0], yaw)
+    along, across, *widths = task.silhouette_features(task.convex_hull(points), task.footprint_rectangle(points),
+                                                      gripper_yaw)
+    assert along == pytest.approx(-0.05 / 3, abs=1e-6) and across == pytest.approx(0.0, abs=1e-6)
+    # the width falls linearly from 8 cm at the wide end to 0 at the tip: 8 cm x (0.5 - f) at f of the length
+    assert widths == pytest.approx([0.08 * (0.5 - f) for f in task.SILHOUETTE_STATIONS], abs=1e-6)
+    turned = _triangle([0.55, 0.0], yaw + np.pi)  # the same rectangle, the wedge's tip the other way
+    assert task.footprint_features(task.footprint_rectangle(turned), (0.5, 0, 0.3), gripper_yaw) == pytest.approx(
+        task.footprint_features(task.footprint_rectangle(points), (0.5, 0, 0.3), gripper_yaw), abs=1e-6)
+    t_along, _, *t_widths = task.silhouette_features(task.convex_hull(turned), task.footprint_rectangle(turned),
+                                                     gripper_yaw)
+    assert t_along == pytest.approx(-along, abs=1e-6) and t_widths == pytest.approx(widths[::-1], abs=1e-6)
+    # a gripper turned a half turn sees the same (the fingers are symmetric): the axis follows its y axis
+    assert task.silhouette_features(task.convex_hull(points), task.footprint_rectangle(points),
+                                    gripper_yaw + np.pi) == pytest.approx([-along, across, *widths[::-1]], abs=1e-6)
+
+
+def test_silhouette_features_of_a_degenerate_outline_are_finite():
+    for points in ([[0.4, 0.1]], [[0.4, 0.1], [0.5, 0.1]]):
+        points = np.asarray(points)
+        features = task.silhouette_features(task.convex_hull(points), task.footprint_rectangle(points), 0.0)
+        assert len(features) == len(task.SILHOUETTE_FEATURES) and np.isfinite(features).all()
+        assert features[2:] == [0.0] * len(task.SILHOUETTE_STATIONS)
+
+
+def test_the_silhouette_needs_the_footprint():
+    names = task.feature_names(include_object_footprint=True, include_object_silhouette=True)
+    assert names[-1 - len(task.SILHOUETTE_FEATURES):-1] == task.SILHOUETTE_FEATURES
+    with pytest.raises(ValueError, match="need the footprint"):
+        task.feature_names(include_object_silhouette=True)
+    points = _triangle([0.6, 0.1], 0.3)
+    gripper, down = (0.5, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0)
+    obs = task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False,
+                                task.footprint_rectangle(points), task.convex_hull(points))
+    assert len(obs) == len(names)
+    values = dict(zip(names, obs, strict=True))
+    expected = task.silhouette_features(task.convex_hull(points), task.footprint_rectangle(points),
+                                        task.yaw_from_quaternion(down))
+    assert [values[n] for n in task.SILHOUETTE_FEATURES] == pytest.approx(expected, abs=1e-6)
+    with pytest.raises(ValueError, match="need the footprint"):
+        task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False, None,
+                              task.convex_hull(points))

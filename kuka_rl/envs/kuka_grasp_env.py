@@ -57,6 +57,7 @@ from kuka_rl.task import (  # the task spec: control, action tables, features (p
     TIME_STEP,
     compose_features,
     continuous_action_dim,
+    convex_hull,
     discrete_actions,
     feature_bounds,
     feature_names,
@@ -99,6 +100,8 @@ class KukaGraspEnv(gym.Env):
         include_object_yaw: add sin/cos of the object yaw relative to the gripper.
         include_object_footprint: add the object's footprint (the rectangle around its top-down
             silhouette, fitted to its mesh in its settled pose) relative to the gripper.
+        include_object_silhouette: with the footprint, add the shape inside it (`kuka_rl.task.silhouette_features`
+            of the convex hull of the mesh seen from above).
         skip_futile_grasp: skip grasp steps that cannot change the outcome (see module doc).
         physics: "exact" (the stock env's physics, bit for bit) or "fast" (a cheaper training
             profile, statistically equal; `kuka_rl.envs.physics.PROFILES`). A `PhysicsProfile`
@@ -117,6 +120,7 @@ class KukaGraspEnv(gym.Env):
         num_objects: int = 1,
         include_object_yaw: bool = False,
         include_object_footprint: bool = False,
+        include_object_silhouette: bool = False,
         skip_futile_grasp: bool = True,
         physics: str | PhysicsProfile = "exact",
         render_mode: str | None = None,
@@ -138,9 +142,11 @@ class KukaGraspEnv(gym.Env):
         self.num_objects = int(num_objects)
         self.include_object_yaw = bool(include_object_yaw)
         self.include_object_footprint = bool(include_object_footprint)
+        self.include_object_silhouette = bool(include_object_silhouette)
         self.skip_futile_grasp = bool(skip_futile_grasp)
         self.render_mode = render_mode
-        self.feature_names = feature_names(self.include_object_yaw, self.include_object_footprint)
+        self.feature_names = feature_names(self.include_object_yaw, self.include_object_footprint,
+                                           self.include_object_silhouette)
         self._relative_columns = relative_columns(self.feature_names)
 
         if action_type == "discrete":
@@ -166,6 +172,8 @@ class KukaGraspEnv(gym.Env):
         self.observed_poses: tuple | None = None
         #: The footprint corners (4 x 2, world xy) of the last observation, with include_object_footprint
         self.observed_footprint: np.ndarray | None = None
+        #: The silhouette's convex hull (M x 2, world xy) of the last observation, with include_object_silhouette
+        self.observed_silhouette: np.ndarray | None = None
         self._mesh_vertices: dict[int, np.ndarray] = {}
         self._view_matrix = p.computeViewMatrixFromYawPitchRoll([0.23, 0.2, 0.54], 1.0, 245, -56, 0, 2)
         self._projection_matrix = p.computeProjectionMatrixFOV(20.0, 1.0, 0.01, 10.0)
@@ -424,23 +432,26 @@ class KukaGraspEnv(gym.Env):
         # what the features were composed from: sim_node publishes exactly these poses
         self.observed_poses = (end_effector_position, gripper_orientation, object_position, object_orientation)
         if self.include_object_footprint:
-            self.observed_footprint = self._footprint(object_position, object_orientation)
+            silhouette_xy = self._silhouette_points(object_position, object_orientation)
+            self.observed_footprint = footprint_rectangle(silhouette_xy)
+            if self.include_object_silhouette:
+                self.observed_silhouette = convex_hull(silhouette_xy)
         return compose_features(
             end_effector_position, gripper_orientation, object_position, object_orientation,
-            self._env_step, MAX_STEPS, self.include_object_yaw, self.observed_footprint,
+            self._env_step, MAX_STEPS, self.include_object_yaw, self.observed_footprint, self.observed_silhouette,
         )
 
-    def _footprint(self, position, orientation) -> np.ndarray:
-        """The footprint rectangle of the first object: its mesh in its current pose, seen from above."""
+    def _silhouette_points(self, position, orientation) -> np.ndarray:
+        """The first object's mesh in its current pose, seen from above (N x 2, world xy)."""
         object_id = self._episode_object_ids[0]
         if object_id not in self._mesh_vertices:
             vertices = object_mesh_vertices(object_id, self._data_path)
             self._mesh_vertices[object_id] = vertices[np.isfinite(vertices).all(axis=1)]
         vertices = self._mesh_vertices[object_id]
         if len(vertices) == 0:  # random_urdfs/168: every vertex is NaN, the body has no shape (it falls away)
-            return footprint_rectangle(np.asarray(position)[None, :2])
+            return np.asarray(position, dtype=np.float64)[None, :2]
         rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
-        return footprint_rectangle((vertices @ rotation.T + np.asarray(position))[:, :2])
+        return (vertices @ rotation.T + np.asarray(position))[:, :2]
 
     def _observation(self, features: np.ndarray):
         if self.observation_type == "image":

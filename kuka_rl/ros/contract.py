@@ -31,6 +31,10 @@ Footprint (``object_footprint``, geometry_msgs/PolygonStamped, only with ``sim_n
 the rectangle a top-down perception fits around the object's silhouette (``kuka_rl.task.footprint_rectangle``),
 4 corners in frame ``world``, long side first; one more answer per command/reset, stamped like the others.
 Point32 is float32, as the env's corners are: the actor composes the env's features bit for bit.
+
+Silhouette (``object_silhouette``, geometry_msgs/PolygonStamped, only with ``sim_node.include_object_silhouette``,
+which needs the footprint): the convex hull of the object's top-down silhouette (``kuka_rl.task.convex_hull``),
+up to ``MAX_SILHOUETTE_POINTS`` points in frame ``world``; one more answer, stamped like the others.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from kuka_rl.task import ACTION_PERIOD_S, DA, DV, MAX_STEPS
 
 WORLD_FRAME = "world"
 MAX_EPISODE_STEPS = MAX_STEPS
+MAX_SILHOUETTE_POINTS = 256  # a mesh's hull here has at most 33; a camera's outline may be finer
 LINEAR_SPEED_PER_UNIT = DV / ACTION_PERIOD_S  # m/s of a unit action (0.18 m/s)
 YAW_RATE_PER_UNIT = DA / ACTION_PERIOD_S  # rad/s of a unit action (0.75 rad/s)
 
@@ -49,6 +54,7 @@ JOINT_STATES = "joint_states"
 GRIPPER_POSE = "gripper_pose"
 OBJECT_POSE = "object_pose"
 OBJECT_FOOTPRINT = "object_footprint"  # only with sim_node.include_object_footprint
+OBJECT_SILHOUETTE = "object_silhouette"  # only with sim_node.include_object_silhouette
 EPISODE_STATUS = "episode_status"
 EE_CMD = "ee_cmd"
 RESET_EPISODE = "reset_episode"
@@ -72,6 +78,7 @@ MAX_BYTES = {
     GRIPPER_POSE: 4096,
     OBJECT_POSE: 4096,
     OBJECT_FOOTPRINT: 4096,
+    OBJECT_SILHOUETTE: 4096,
     EPISODE_STATUS: 16_384,
     EE_CMD: 4096,
 }
@@ -135,6 +142,10 @@ CONTRACT: tuple[Endpoint, ...] = (
              "one per command/reset (with sim_node.include_object_footprint)", "frame world, m: the 4 corners of "
              "the object's footprint rectangle in order (long side first), stamp = the answered command's "
              "(task level: perception)"),
+    Endpoint(OBJECT_SILHOUETTE, "geometry_msgs/msg/PolygonStamped", "topic", ("sim_node",), ("actor_node",),
+             "state", "one per command/reset (with sim_node.include_object_silhouette)", "frame world, m: the "
+             f"convex hull of the object's top-down silhouette, 1-{MAX_SILHOUETTE_POINTS} points, stamp = the "
+             "answered command's (task level: perception)"),
     Endpoint(EPISODE_STATUS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("sim_node",), ("actor_node",),
              "state", "one per command/reset", "one DiagnosticStatus 'episode' with key/values "
              + ", ".join(EPISODE_STATUS_KEYS) + " (task level: success detector)"),

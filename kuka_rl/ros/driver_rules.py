@@ -123,7 +123,8 @@ RULES: tuple[Rule, ...] = (
          "For every accepted command publish one `gripper_pose`, `object_pose` and `episode_status`, stamped "
          "with the command's `header.stamp` exactly, once the action is done, within `actor_node.sim_timeout_s` "
          "(5 s by default). These three are all the actor waits for; with `sim_node.include_object_footprint` "
-         "also `object_footprint` (geometry_msgs/msg/PolygonStamped), stamped alike.",
+         "also `object_footprint` (geometry_msgs/msg/PolygonStamped), with `sim_node.include_object_silhouette` "
+         "`object_silhouette` (the same type), stamped alike.",
          "waits for the three; `ArmTimeout` 'wait_step': the episode is dropped, the reset retried"),
     Rule("R13", MUST, "answers only",
          "The answer topics carry answers only (one per reset or accepted command), no periodic re-publishing.",

@@ -52,7 +52,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt8MultiArray
 
 from kuka_rl.ros import auth, contract
-from kuka_rl.task import MAX_FOOTPRINT_SIDE, feature_bounds, relative_columns
+from kuka_rl.task import MAX_FOOTPRINT_SIDE, convex_hull, feature_bounds, relative_columns
 from kuka_rl.training.episode import Episode
 
 EPISODE_EXTRA_FIELDS = 6  # reward, done, object_id, final_rel_x/y/z
@@ -287,6 +287,36 @@ def footprint_from_msg(msg: PolygonStamped) -> np.ndarray:
     if lengths.max() > MAX_FOOTPRINT_SIDE:
         raise MessageRejected("range", f"a footprint side of {lengths.max():.3g} m, at most {MAX_FOOTPRINT_SIDE} m")
     return corners
+
+
+def silhouette_to_msg(hull: np.ndarray, stamp: Time) -> PolygonStamped:
+    """The silhouette's convex hull (M x 2 world xy, ``kuka_rl.task.convex_hull``) as a polygon at z = 0;
+    float32 points are carried exactly."""
+    msg = PolygonStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = contract.WORLD_FRAME
+    xy = np.asarray(hull, dtype=np.float32).reshape(-1, 2)
+    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in xy]
+    return msg
+
+
+def silhouette_from_msg(msg: PolygonStamped) -> np.ndarray:
+    """The silhouette's outline (M x 2 float32, world xy): frame ``world``, 1 to ``contract.MAX_SILHOUETTE_POINTS``
+    finite points, no two further apart than ``MAX_FOOTPRINT_SIDE``. Its convex hull is what the features read,
+    so a driver may send the outline unordered or not convex; z is not used."""
+    if msg.header.frame_id != contract.WORLD_FRAME:
+        raise MessageRejected("frame", f"frame_id {clip(msg.header.frame_id)!r}, expected {contract.WORLD_FRAME!r}")
+    points = msg.polygon.points
+    if not 1 <= len(points) <= contract.MAX_SILHOUETTE_POINTS:
+        raise MessageRejected("size", f"{len(points)} points, a silhouette has 1 to {contract.MAX_SILHOUETTE_POINTS}")
+    if not all(math.isfinite(v) for p in points for v in (p.x, p.y, p.z)):
+        raise MessageRejected("non_finite", "silhouette contains NaN/inf")
+    outline = np.asarray([(p.x, p.y) for p in points], dtype=np.float32)
+    spread = outline.astype(np.float64)
+    diameter = float(np.sqrt(((spread[:, None, :] - spread[None, :, :]) ** 2).sum(axis=-1).max()))
+    if diameter > MAX_FOOTPRINT_SIDE:
+        raise MessageRejected("range", f"silhouette points {diameter:.3g} m apart, at most {MAX_FOOTPRINT_SIDE} m")
+    return convex_hull(outline)
 
 
 # --------------------------------------------------------------------------------------- commands

@@ -8,7 +8,8 @@ The lock-step protocol of kuka_rl/ros/contract.py lives here and nowhere else:
 - ``step(action)`` publishes ``ee_cmd`` with a fresh stamp (strictly increasing) and waits for the three
   answers carrying that stamp.
 
-With ``include_object_footprint`` ``object_footprint`` is a fourth answer, awaited and checked like the others.
+With ``include_object_footprint`` ``object_footprint`` is a fourth answer, awaited and checked like the others;
+with ``include_object_silhouette`` also ``object_silhouette``.
 
 Observations are composed by ``kuka_rl.task.compose_features``, the in-process env's function. Every
 wait ends after ``timeout_s`` with ``ArmTimeout``; a failed or malformed reset raises ``ArmResetFailed``;
@@ -54,6 +55,7 @@ from kuka_rl.ros.messages import (
     joint_state_from_msg,
     ns_to_stamp,
     pose_from_msg,
+    silhouette_from_msg,
     stamp_to_ns,
 )
 from kuka_rl.task import compose_features, discrete_to_continuous, feature_names
@@ -63,8 +65,9 @@ POLL_S = 0.01
 MAX_RESET_RESPONSE_CHARS = 4096  # reset_episode's JSON is under 100 characters
 ANSWER_KINDS = {"gripper": contract.GRIPPER_POSE, "object": contract.OBJECT_POSE, "status": contract.EPISODE_STATUS}
 FOOTPRINT_KIND = "footprint"  # the fourth answer, with include_object_footprint
+SILHOUETTE_KIND = "silhouette"  # the fifth, with include_object_silhouette
 ANSWER_TYPES = {"gripper": PoseStamped, "object": PoseStamped, "status": DiagnosticArray,
-                FOOTPRINT_KIND: PolygonStamped}
+                FOOTPRINT_KIND: PolygonStamped, SILHOUETTE_KIND: PolygonStamped}
 
 
 class ArmTimeout(TimeoutError):
@@ -80,14 +83,16 @@ class ArmStopped(RuntimeError):
 
 
 def features_from_messages(gripper: PoseStamped, obj: PoseStamped, step: int, include_object_yaw: bool,
-                           footprint: np.ndarray | None = None) -> np.ndarray:
+                           footprint: np.ndarray | None = None, silhouette: np.ndarray | None = None) -> np.ndarray:
     """The observation of the in-process env, composed from the arm's messages (same function).
 
-    ``footprint``: the corners of ``object_footprint`` (``footprint_from_msg``), None without the footprint.
+    ``footprint``: the corners of ``object_footprint`` (``footprint_from_msg``), None without the footprint;
+    ``silhouette``: the hull of ``object_silhouette`` (``silhouette_from_msg``), None without it.
     """
     gp, go = pose_from_msg(gripper)
     op, oo = pose_from_msg(obj)
-    return compose_features(gp, go, op, oo, step, contract.MAX_EPISODE_STEPS, include_object_yaw, footprint)
+    return compose_features(gp, go, op, oo, step, contract.MAX_EPISODE_STEPS, include_object_yaw, footprint,
+                            silhouette)
 
 
 def _parse_answer(kind: str, msg: Any) -> Any:
@@ -96,6 +101,8 @@ def _parse_answer(kind: str, msg: Any) -> Any:
         return episode_status_from_msg(msg)
     if kind == FOOTPRINT_KIND:
         return footprint_from_msg(msg)
+    if kind == SILHOUETTE_KIND:
+        return silhouette_from_msg(msg)
     pose_from_msg(msg)
     return msg
 
@@ -105,15 +112,20 @@ class RemoteArm:
 
     def __init__(self, node: Node, *, height_hack: bool, discrete: bool, include_object_yaw: bool, timeout_s: float,
                  on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0,
-                 object_ids: Collection[int] | None = None, include_object_footprint: bool = False) -> None:
+                 object_ids: Collection[int] | None = None, include_object_footprint: bool = False,
+                 include_object_silhouette: bool = False) -> None:
         self.node = node
         self.height_hack, self.discrete, self.include_object_yaw = height_hack, discrete, include_object_yaw
         self.include_object_footprint = bool(include_object_footprint)
-        self.feature_names = feature_names(include_object_yaw, self.include_object_footprint)
+        self.include_object_silhouette = bool(include_object_silhouette)
+        self.feature_names = feature_names(include_object_yaw, self.include_object_footprint,
+                                           self.include_object_silhouette)
         #: the answers awaited per stamp: kind -> topic
         self.answer_kinds = dict(ANSWER_KINDS)
         if self.include_object_footprint:
             self.answer_kinds[FOOTPRINT_KIND] = contract.OBJECT_FOOTPRINT
+        if self.include_object_silhouette:
+            self.answer_kinds[SILHOUETTE_KIND] = contract.OBJECT_SILHOUETTE
         self.timeout_s = float(timeout_s)
         self.future_tolerance_s = float(future_tolerance_s)
         self.on_reject = on_reject
@@ -234,7 +246,8 @@ class RemoteArm:
         self.rules.check_answer(answer)
         status = answer["status"]
         return status, features_from_messages(answer["gripper"], answer["object"], status.step,
-                                              self.include_object_yaw, answer.get(FOOTPRINT_KIND))
+                                              self.include_object_yaw, answer.get(FOOTPRINT_KIND),
+                                              answer.get(SILHOUETTE_KIND))
 
     def _on_answer(self, kind: str, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)

@@ -33,6 +33,7 @@ def make_env(config: Config, objects: str | None = None, physics: str | None = N
         num_objects=s.num_objects,
         include_object_yaw=s.include_object_yaw,
         include_object_footprint=s.include_object_footprint,
+        include_object_silhouette=s.include_object_silhouette,
         physics=s.physics if physics is None else physics,
     )
 

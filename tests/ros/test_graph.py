@@ -28,6 +28,7 @@ from kuka_rl.ros.messages import (
     footprint_to_msg,
     ns_to_stamp,
     pose_msg,
+    silhouette_to_msg,
     stamp_to_ns,
     status_from_msg,
     status_msg,
@@ -175,50 +176,73 @@ def _malformed_footprints() -> dict[str, PolygonStamped]:
             "oversize": footprint(np.tile(square, (100, 1)))}
 
 
+def _malformed_silhouettes() -> dict[str, PolygonStamped]:
+    """One malformed ``object_silhouette`` per reason actor_node must count it under."""
+    triangle = np.array([[0.5, 0.0], [0.6, 0.0], [0.55, 0.1]], dtype=np.float32)
+
+    def silhouette(points, frame=contract.WORLD_FRAME):
+        msg = silhouette_to_msg(triangle, ns_to_stamp(HOSTILE_NS))
+        msg.header.frame_id = frame
+        msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in points]
+        return msg
+
+    return {"frame": silhouette(triangle, "camera"), "size": silhouette(triangle[:0]),
+            "non_finite": silhouette(np.where(np.eye(3, 2, dtype=bool), np.nan, triangle)),
+            "range": silhouette(triangle * 20.0), "oversize": silhouette(np.tile(triangle, (200, 1)))}
+
+
 def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_counted(tmp_path):
-    """With sim_node.include_object_footprint the sim answers every reset and command with a footprint
-    stamped like the other answers, and the episodes the actor composes from the messages are the
-    in-process env's, bit for bit (replayed here with the same seeds and actions); malformed
-    footprints are rejected by reason and the actor goes on."""
+    """With sim_node.include_object_footprint (and include_object_silhouette) the sim answers every reset and
+    command with a footprint and a silhouette stamped like the other answers, and the episodes the actor composes
+    from the messages are the in-process env's, bit for bit (replayed here with the same seeds and actions);
+    malformed footprints and silhouettes are rejected by reason and the actor goes on."""
     episodes, ns, seed = 3, "/arm3", 5
     config = write_config(tmp_path, episodes=100, hidden=(16, 16), sim_timeout_s=30.0,
-                          sim={"include_object_footprint": True})
-    names = feature_names(False, True)
+                          sim={"include_object_footprint": True, "include_object_silhouette": True})
+    names = feature_names(False, True, True)
     with Graph() as g, g.client() as c:
         status = c.collect(DiagnosticArray, f"{ns}/actor_status", qos.STATUS)
         # deep histories (reliable, volatile, keep_last 1000): a test process descheduled on a loaded machine
         # must not lose answers from a 10-deep queue
         answers = c.collect(DiagnosticArray, f"{ns}/episode_status", qos.EPISODES)
         footprints = c.collect(PolygonStamped, f"{ns}/{contract.OBJECT_FOOTPRINT}", qos.EPISODES)
+        silhouettes = c.collect(PolygonStamped, f"{ns}/{contract.OBJECT_SILHOUETTE}", qos.EPISODES)
         sent = c.collect(Float32MultiArray, contract.EPISODES, qos.EPISODES)
         sim = g.start("sim_node.sim_node", namespace=ns, params_file=config,
                       params={"config": str(config), "seed": seed})
         # hear the sim before the actor starts: every answer of the run reaches this client
         assert c.spin_until(lambda: c.node.count_publishers(f"{ns}/{contract.OBJECT_FOOTPRINT}") > 0
+                            and c.node.count_publishers(f"{ns}/{contract.OBJECT_SILHOUETTE}") > 0
                             and c.node.count_publishers(f"{ns}/episode_status") > 0, 60), sim.log()
         hostile = c.node.create_publisher(PolygonStamped, f"{ns}/{contract.OBJECT_FOOTPRINT}", qos.STATE)
+        hostile_silhouette = c.node.create_publisher(PolygonStamped, f"{ns}/{contract.OBJECT_SILHOUETTE}", qos.STATE)
         actor = g.start("actor_node.actor_node", namespace=ns, params_file=config,
                         params={"config": str(config), "episodes": episodes, "status_period_s": 0.2})
         # matched by this client's collector and the actor's subscription
-        assert c.spin_until(lambda: hostile.get_subscription_count() >= 2, 60), actor.log()
+        assert c.spin_until(lambda: hostile.get_subscription_count() >= 2
+                            and hostile_silhouette.get_subscription_count() >= 2, 60), actor.log()
         for msg in _malformed_footprints().values():
             hostile.publish(msg)
+        for msg in _malformed_silhouettes().values():
+            hostile_silhouette.publish(msg)
 
         def last() -> dict:
             return _values(status)[-1] if status else {}
 
         assert c.spin_until(lambda: last().get("state") == "finished", 120), (last(), actor.log()[-2000:])
         want = {f"{contract.OBJECT_FOOTPRINT}:{reason}": 1 for reason in _malformed_footprints()}
+        want |= {f"{contract.OBJECT_SILHOUETTE}:{reason}": 1 for reason in _malformed_silhouettes()}
         assert c.spin_until(lambda: json.loads(last()["messages_rejected"]) == want, 10), last()
         assert last()["sim_timeouts"] == "0" and last()["episodes_dropped"] == "0"  # seq k = the sim's reset k
         assert c.spin_until(lambda: len({m.layout.dim[0].label for m in sent}) >= episodes, 10)
         assert sim.alive() and actor.alive()
 
-    # one footprint per answer, stamped like it
-    real = [stamp_to_ns(m.header.stamp) for m in footprints if stamp_to_ns(m.header.stamp) != HOSTILE_NS]
-    assert sorted(real) == sorted(stamp_to_ns(m.header.stamp) for m in answers) and len(set(real)) == len(real)
+    # one footprint and one silhouette per answer, stamped like it
     values = status_from_msg(answers[-1], contract.EPISODE_STATUS_NAME)
-    assert len(real) == int(values["resets"]) + int(values["commands_accepted"])
+    for shapes in (footprints, silhouettes):
+        real = [stamp_to_ns(m.header.stamp) for m in shapes if stamp_to_ns(m.header.stamp) != HOSTILE_NS]
+        assert sorted(real) == sorted(stamp_to_ns(m.header.stamp) for m in answers) and len(set(real)) == len(real)
+        assert len(real) == int(values["resets"]) + int(values["commands_accepted"])
 
     # the actor's episodes are the in-process env's, bit for bit
     s = load_config(config).sim
@@ -229,7 +253,8 @@ def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_coun
         received[episode.seq] = episode
     assert sorted(received) == list(range(episodes))
     env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
-                       num_objects=s.num_objects, include_object_footprint=True, physics=s.physics)
+                       num_objects=s.num_objects, include_object_footprint=True, include_object_silhouette=True,
+                       physics=s.physics)
     try:
         for seq, episode in sorted(received.items()):
             obs, info = env.reset(seed=episode_seed(seed, seq))

@@ -24,13 +24,21 @@ from kuka_rl.ros.messages import (
     footprint_from_msg,
     footprint_to_msg,
     pose_msg,
+    silhouette_from_msg,
+    silhouette_to_msg,
     status_msg,
     twist_to_action,
     weights_from_msg,
     weights_msg,
 )
 from kuka_rl.ros.remote_arm import features_from_messages
-from kuka_rl.task import MAX_FOOTPRINT_SIDE, discrete_to_continuous, feature_names, footprint_rectangle
+from kuka_rl.task import (
+    MAX_FOOTPRINT_SIDE,
+    convex_hull,
+    discrete_to_continuous,
+    feature_names,
+    footprint_rectangle,
+)
 
 STAMP = Time(sec=12, nanosec=345)
 
@@ -41,19 +49,24 @@ def _over_the_wire(msg):
 
 def _composed(env: KukaGraspEnv, step: int) -> np.ndarray:
     ee, gripper_orn, obj, obj_orn = env.observed_poses
-    footprint = None
+    footprint = silhouette = None
     if env.include_object_footprint:
         footprint = footprint_from_msg(_over_the_wire(footprint_to_msg(env.observed_footprint, STAMP)))
+    if env.include_object_silhouette:
+        silhouette = silhouette_from_msg(_over_the_wire(silhouette_to_msg(env.observed_silhouette, STAMP)))
     return features_from_messages(pose_msg(ee, gripper_orn, STAMP), pose_msg(obj, obj_orn, STAMP), step,
-                                  env.include_object_yaw, footprint)
+                                  env.include_object_yaw, footprint, silhouette)
 
 
-@pytest.mark.parametrize("include_object_footprint", [False, True])
+@pytest.mark.parametrize(("include_object_footprint", "include_object_silhouette"),
+                         [(False, False), (True, False), (True, True)])
 @pytest.mark.parametrize("include_object_yaw", [False, True])
-def test_actor_composes_the_in_process_observation(include_object_yaw, include_object_footprint):
-    env = KukaGraspEnv(include_object_yaw=include_object_yaw, include_object_footprint=include_object_footprint)
+def test_actor_composes_the_in_process_observation(include_object_yaw, include_object_footprint,
+                                                   include_object_silhouette):
+    env = KukaGraspEnv(include_object_yaw=include_object_yaw, include_object_footprint=include_object_footprint,
+                       include_object_silhouette=include_object_silhouette)
     rng = np.random.default_rng(0)
-    assert env.feature_names == feature_names(include_object_yaw, include_object_footprint)
+    assert env.feature_names == feature_names(include_object_yaw, include_object_footprint, include_object_silhouette)
     try:
         for episode in range(2):
             obs, info = env.reset(seed=episode)
@@ -114,6 +127,37 @@ def _footprint_msg(corners) -> PolygonStamped:
 def test_malformed_footprints_are_rejected_with_their_reason(reason, corners):
     with pytest.raises(MessageRejected) as error:
         footprint_from_msg(_over_the_wire(_footprint_msg(corners)))
+    assert error.value.reason == reason
+
+
+def test_silhouette_round_trip_is_exact_and_any_outline_gives_its_hull():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        hull = convex_hull(rng.uniform(-0.06, 0.06, (40, 2)) + rng.uniform(-1, 1, 2))
+        back = silhouette_from_msg(_over_the_wire(silhouette_to_msg(hull, STAMP)))
+        assert back.dtype == np.float32 and np.array_equal(back, hull)
+        shuffled = silhouette_to_msg(np.vstack([rng.permutation(hull), hull.mean(axis=0)]), STAMP)  # + an inside point
+        assert np.array_equal(silhouette_from_msg(shuffled), hull)
+    assert silhouette_from_msg(silhouette_to_msg(np.float32([[0.5, 0.1]]), STAMP)).shape == (1, 2)
+
+
+def _silhouette_msg(points, frame=contract.WORLD_FRAME) -> PolygonStamped:
+    msg = silhouette_to_msg(np.zeros((0, 2)), STAMP)
+    msg.header.frame_id = frame
+    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in points]
+    return msg
+
+
+@pytest.mark.parametrize(("reason", "msg"), [
+    ("frame", _silhouette_msg([[0.5, 0.0], [0.6, 0.0], [0.55, 0.05]], frame="camera")),
+    ("size", _silhouette_msg([])),
+    ("size", _silhouette_msg(np.zeros((contract.MAX_SILHOUETTE_POINTS + 1, 2)))),
+    ("non_finite", _silhouette_msg([[0.5, 0.0], [np.nan, 0.0], [0.55, 0.05]])),
+    ("range", _silhouette_msg([[0.5, 0.0], [0.5 + MAX_FOOTPRINT_SIDE, 0.1], [0.55, 0.05]])),
+])
+def test_malformed_silhouettes_are_rejected_with_their_reason(reason, msg):
+    with pytest.raises(MessageRejected) as error:
+        silhouette_from_msg(_over_the_wire(msg))
     assert error.value.reason == reason
 
 

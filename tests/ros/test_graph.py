@@ -25,10 +25,8 @@ from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
     EpisodeLayout,
     episode_from_msg,
-    footprint_to_msg,
     ns_to_stamp,
     pose_msg,
-    silhouette_to_msg,
     stamp_to_ns,
     status_from_msg,
     status_msg,
@@ -157,38 +155,32 @@ def test_actor_rejects_bad_input_times_out_on_a_silent_sim_and_resumes(tmp_path)
         assert "retrying the reset" in actor.log()
 
 
-HOSTILE_NS = 1_000_000_000  # stamp of the malformed footprints the test sends: no answer carries it
+HOSTILE_NS = 1_000_000_000  # stamp of the malformed polygons the test sends: no answer carries it
+
+
+def _hostile_polygon(points, frame=contract.WORLD_FRAME) -> PolygonStamped:
+    """A polygon stamped ``HOSTILE_NS`` with ``points`` as they are (the builders would refuse or fix some)."""
+    msg = PolygonStamped()
+    msg.header.stamp, msg.header.frame_id = ns_to_stamp(HOSTILE_NS), frame
+    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in points]
+    return msg
 
 
 def _malformed_footprints() -> dict[str, PolygonStamped]:
     """One malformed ``object_footprint`` per reason actor_node must count it under."""
     square = np.array([[0.5, 0.0], [0.6, 0.0], [0.6, 0.1], [0.5, 0.1]], dtype=np.float32)
-
-    def footprint(corners, frame=contract.WORLD_FRAME):
-        msg = footprint_to_msg(square, ns_to_stamp(HOSTILE_NS))
-        msg.header.frame_id = frame
-        msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in corners]
-        return msg
-
-    return {"frame": footprint(square, "camera"), "size": footprint(square[:3]),
-            "non_finite": footprint(np.where(np.eye(4, 2, dtype=bool), np.nan, square)),
-            "shape": footprint(square[[0, 2, 1, 3]]), "range": footprint(square * 20.0),
-            "oversize": footprint(np.tile(square, (100, 1)))}
+    return {"frame": _hostile_polygon(square, "camera"), "size": _hostile_polygon(square[:3]),
+            "non_finite": _hostile_polygon(np.where(np.eye(4, 2, dtype=bool), np.nan, square)),
+            "shape": _hostile_polygon(square[[0, 2, 1, 3]]), "range": _hostile_polygon(square * 20.0),
+            "oversize": _hostile_polygon(np.tile(square, (100, 1)))}
 
 
 def _malformed_silhouettes() -> dict[str, PolygonStamped]:
     """One malformed ``object_silhouette`` per reason actor_node must count it under."""
     triangle = np.array([[0.5, 0.0], [0.6, 0.0], [0.55, 0.1]], dtype=np.float32)
-
-    def silhouette(points, frame=contract.WORLD_FRAME):
-        msg = silhouette_to_msg(triangle, ns_to_stamp(HOSTILE_NS))
-        msg.header.frame_id = frame
-        msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in points]
-        return msg
-
-    return {"frame": silhouette(triangle, "camera"), "size": silhouette(triangle[:0]),
-            "non_finite": silhouette(np.where(np.eye(3, 2, dtype=bool), np.nan, triangle)),
-            "range": silhouette(triangle * 20.0), "oversize": silhouette(np.tile(triangle, (200, 1)))}
+    return {"frame": _hostile_polygon(triangle, "camera"), "size": _hostile_polygon(triangle[:0]),
+            "non_finite": _hostile_polygon(np.where(np.eye(3, 2, dtype=bool), np.nan, triangle)),
+            "range": _hostile_polygon(triangle * 20.0), "oversize": _hostile_polygon(np.tile(triangle, (200, 1)))}
 
 
 def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_counted(tmp_path):

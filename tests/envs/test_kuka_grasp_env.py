@@ -32,9 +32,10 @@ def run_episode(env, policy, seed):
         {"height_hack": False, "action_type": "discrete"},
         {"include_object_yaw": True},
         {"include_object_yaw": True, "include_object_footprint": True},
+        {"include_object_footprint": True, "include_object_silhouette": True},
         {"observation": "image"},
     ],
-    ids=["cont-hack", "disc-hack", "cont-nohack", "disc-nohack", "yaw", "footprint", "image"],
+    ids=["cont-hack", "disc-hack", "cont-nohack", "disc-nohack", "yaw", "footprint", "silhouette", "image"],
 )
 def test_gymnasium_check_env(kwargs):
     env = KukaGraspEnv(**kwargs)
@@ -300,6 +301,32 @@ def test_footprint_is_the_settled_mesh_seen_from_above():
             assert set(FOOTPRINT_FEATURES) <= set(env.feature_names)
     finally:
         env.close()
+
+
+def test_silhouette_is_the_hull_of_the_mesh_seen_from_above():
+    from kuka_rl.envs.objects import object_mesh_vertices
+    from kuka_rl.task import SILHOUETTE_FEATURES, convex_hull, silhouette_features, yaw_from_quaternion
+
+    env = KukaGraspEnv(include_object_footprint=True, include_object_silhouette=True)
+    try:
+        for seed in (1, 2):
+            obs, info = env.reset(seed=seed)
+            position, orientation = p.getBasePositionAndOrientation(env._object_uids[0], physicsClientId=env._client)
+            rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+            xy = (object_mesh_vertices(info["object_id"]) @ rotation.T + position)[:, :2]
+            np.testing.assert_array_equal(env.observed_silhouette, convex_hull(xy))
+            hull = env.observed_silhouette.astype(np.float64)
+            assert len(hull) >= 3 and np.isin(hull, xy.astype(np.float32)).all()  # hull points are mesh points
+            f = dict(zip(env.feature_names, obs, strict=True))
+            _, gripper_orientation = env.arm.gripper_pose()
+            expected = silhouette_features(env.observed_silhouette, env.observed_footprint,
+                                           yaw_from_quaternion(gripper_orientation))
+            assert [f[n] for n in SILHOUETTE_FEATURES] == pytest.approx(expected, abs=1e-6)
+            assert max(f[n] for n in SILHOUETTE_FEATURES[2:]) <= f["footprint_width"] + 1e-6  # cuts fit the box
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="need the footprint"):
+        KukaGraspEnv(include_object_silhouette=True)
 
 
 def test_footprint_controller_ends_centred_and_square_to_the_long_side():

@@ -37,7 +37,6 @@ from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 
 from kuka_rl.agents import make_agent
 from kuka_rl.config import agent_kwargs
-from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.ros import contract, messages, qos
 from kuka_rl.ros.auth import node_run_key
 from kuka_rl.ros.delivery import Outbox
@@ -59,7 +58,7 @@ class ActorNode(Node):
     def __init__(self) -> None:
         super().__init__("actor_node")
         self.config, own = declare_node(self, "actor_node", require_file=True)
-        config, lc, sim = self.config, self.config.learner, self.config.sim
+        config, lc = self.config, self.config.learner
         self.actor_id = own.actor_id or self.get_namespace().strip("/").replace("/", ".") or "actor"
         if not _ID_RE.match(self.actor_id):
             raise ParameterError(f"the namespace gives actor id {self.actor_id!r}, which does not match "
@@ -76,11 +75,7 @@ class ActorNode(Node):
         self.rejected: dict[str, int] = {}
         self.run_key = node_run_key(own.run_key_file)
         self.exit_on_stall, self.exit_code, self.episode_subscribers = own.exit_on_stall, 0, own.episode_subscribers
-        self.arm = RemoteArm(self, height_hack=sim.height_hack, timeout_s=config.actor.sim_timeout_s,
-                             include_object_yaw=sim.include_object_yaw, object_ids=resolve_object_ids(sim.objects),
-                             on_reject=self._reject, future_tolerance_s=config.actor.future_tolerance_s,
-                             discrete=config.discrete, include_object_footprint=sim.include_object_footprint,
-                             include_object_silhouette=sim.include_object_silhouette)
+        self.arm = RemoteArm.from_config(self, config, on_reject=self._reject)
         self.follower = WeightsFollower(config.actor.weights_session_timeout_s)
         own_payload = messages.encode_policy(self.agent.policy_state_dict(), 0, lc.agent)
         self.want_shapes = {k: tuple(v.shape) for k, v in self.agent.policy_state_dict().items()}

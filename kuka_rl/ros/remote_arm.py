@@ -42,6 +42,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from kuka_rl.config import Config
+from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.driver_rules import DriverMonitor
 from kuka_rl.ros.messages import (
@@ -109,6 +111,16 @@ def _parse_answer(kind: str, msg: Any) -> Any:
 
 class RemoteArm:
     """The arm in ``node``'s namespace. ``discrete``: actions are indices of the task's discrete table."""
+
+    @classmethod
+    def from_config(cls, node: Node, config: Config, *, on_reject: Callable[[str, str, str], None]) -> RemoteArm:
+        """The arm a run config describes: its features and objects (sim_node), its waits (actor_node)."""
+        sim = config.sim
+        return cls(node, height_hack=sim.height_hack, discrete=config.discrete,
+                   include_object_yaw=sim.include_object_yaw, timeout_s=config.actor.sim_timeout_s, on_reject=on_reject,
+                   future_tolerance_s=config.actor.future_tolerance_s, object_ids=resolve_object_ids(sim.objects),
+                   include_object_footprint=sim.include_object_footprint,
+                   include_object_silhouette=sim.include_object_silhouette)
 
     def __init__(self, node: Node, *, height_hack: bool, discrete: bool, include_object_yaw: bool, timeout_s: float,
                  on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0,

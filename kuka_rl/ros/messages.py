@@ -257,10 +257,14 @@ FOOTPRINT_ABSOLUTE_TOLERANCE_M = 1e-6
 def footprint_to_msg(corners: np.ndarray, stamp: Time) -> PolygonStamped:
     """The footprint rectangle (4 x 2 world-xy corners, ``kuka_rl.task.footprint_rectangle``) as a polygon
     at z = 0; float32 corners are carried exactly (Point32 is float32)."""
+    return _polygon_msg(np.asarray(corners, dtype=np.float32).reshape(FOOTPRINT_CORNERS, 2), stamp)
+
+
+def _polygon_msg(xy: np.ndarray, stamp: Time) -> PolygonStamped:
+    """Points (N x 2 float32, world xy) as a polygon at z = 0 in frame ``world``."""
     msg = PolygonStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = contract.WORLD_FRAME
-    xy = np.asarray(corners, dtype=np.float32).reshape(FOOTPRINT_CORNERS, 2)
     msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in xy]
     return msg
 
@@ -292,12 +296,7 @@ def footprint_from_msg(msg: PolygonStamped) -> np.ndarray:
 def silhouette_to_msg(hull: np.ndarray, stamp: Time) -> PolygonStamped:
     """The silhouette's convex hull (M x 2 world xy, ``kuka_rl.task.convex_hull``) as a polygon at z = 0;
     float32 points are carried exactly."""
-    msg = PolygonStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = contract.WORLD_FRAME
-    xy = np.asarray(hull, dtype=np.float32).reshape(-1, 2)
-    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in xy]
-    return msg
+    return _polygon_msg(np.asarray(hull, dtype=np.float32).reshape(-1, 2), stamp)
 
 
 def silhouette_from_msg(msg: PolygonStamped) -> np.ndarray:

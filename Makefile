@@ -78,7 +78,7 @@ ablation-figures: $(STAMP)
 		--group --figures success --prefix ablation_ --out $(FIGURES)
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
-# with a scripted burn-in (about 15 minutes), the shipped policy (the recipe, 2 seeds x 3,000 episodes), the figures in docs/figures/
+# with a scripted burn-in (about 15 minutes), the shipped policy (the silhouette recipe, 2 seeds x 3,000 episodes), the figures in docs/figures/
 # and kuka_rl/assets/shipped_policy.*. Resumable: rerun after an interruption and finished runs are skipped.
 KUKA := $(VENV)/bin/kuka_rl
 STUDY := runs/experiments/results

@@ -288,11 +288,11 @@ def test_study_files_are_valid():
     assert len(study.methods) == 12 and len(study.seeds) >= 3 and study.eval_episodes > 0
     assert set(study.reference) == set(study.methods) and study.eval_splits == ["default", "test"]
     shipped = load_experiment("config/experiments/shipped.yaml")
-    recipe = load_experiment("config/experiments/ten_objects/recipe.yaml")  # shipped: its seeds 0 and 1
-    assert shipped.methods == recipe.methods == ["recipe"] and shipped.overrides == recipe.overrides
-    assert (shipped.episodes, shipped.select_episodes, shipped.eval_episodes, shipped.eval_splits) == (
-        recipe.episodes, recipe.select_episodes, recipe.eval_episodes, recipe.eval_splits)
-    assert set(shipped.seeds) <= set(recipe.seeds) and shipped.eval_episodes >= 200
+    first_half = load_experiment("config/experiments/recipe_silhouette.yaml")  # shipped resumes its seeds 0 and 1
+    assert shipped.methods == first_half.methods == ["recipe"] and shipped.overrides == first_half.overrides
+    assert (shipped.select_episodes, shipped.eval_episodes) == (first_half.select_episodes, first_half.eval_episodes)
+    assert shipped.episodes == 2 * first_half.episodes and set(shipped.eval_splits) == set(first_half.eval_splits)
+    assert set(shipped.seeds) <= set(first_half.seeds) and shipped.eval_episodes >= 200
     current = load_experiment("config/experiments/recipe.yaml")  # the recipe as config/recipe.yaml has it
     assert "sim_node.objects" not in current.overrides and current.eval_splits[:2] == ["default", "test"]
     demo = load_experiment("config/experiments/ger3d_demo.yaml", check_overrides=False)

@@ -211,7 +211,7 @@ def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_pat
     meta, agent = load_policy(SHIPPED_POLICY)
     assert SHIPPED_POLICY.with_suffix(".safetensors").stat().st_size < 1_000_000  # small: the actor only
     evaluations = meta["extra"]["evaluations"]
-    assert set(evaluations) == {"default", "test"}
+    assert set(evaluations) == {"default", "test", "train"}
     for record in evaluations.values():  # docs/results.md quotes these: 200 greedy episodes of this checkpoint
         assert record["episodes"] == 200 and record["trained_episodes"] == meta["counters"]["episode"]
     record = tmp_path / "shipped.json"
@@ -219,11 +219,12 @@ def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_pat
                  "--json", str(record)]) == 0
     evaluated = json.loads(record.read_text())
     assert evaluated["checkpoint"] == str(SHIPPED_POLICY)
-    assert evaluated["trained_episodes"] == meta["counters"]["episode"] <= 1500  # the selected snapshot
+    assert evaluated["trained_episodes"] == meta["counters"]["episode"] <= 3000  # the selected snapshot
     assert evaluated["episodes"] == 1 and all(int(i) % 10 == 0 for i in evaluated["per_object"])  # held out
     assert agent.name == meta["agent_hparams"]["name"] == "td3"  # the recipe's
     sim = meta["config"]["sim_node"]["ros__parameters"]
-    assert sim["include_object_footprint"] is True and sim["include_object_yaw"] is False
+    assert sim["include_object_footprint"] is sim["include_object_silhouette"] is True
+    assert sim["include_object_yaw"] is False
 
 
 def test_the_report_methods_policy_is_kept_for_the_studys_burn_in():

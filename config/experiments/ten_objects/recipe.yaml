@@ -1,5 +1,5 @@
 # The recipe as it was before it drew from the mix: config/recipe.yaml on the ten default objects only, 3 seeds x
-# 1,500 episodes (docs/results.md, the ablation's "without the mix" row; the shipped policy is its seed 1): each run's best
+# 1,500 episodes (docs/results.md, the ablation's "without the mix" row; the policy shipped until 2026-12-21 is its seed 1): each run's best
 # snapshot on 100 validation episodes (kuka_rl select: training objects, training physics, scenes of their own)
 # is evaluated greedily in the exact physics on 200 episodes of the training and of the held-out objects.
 #   kuka_rl experiment config/experiments/ten_objects/recipe.yaml

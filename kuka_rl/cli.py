@@ -276,6 +276,19 @@ def _run_evaluations(run: Path, trained: int) -> list[dict]:
     return records
 
 
+def _evaluations_by_name(records: list[dict]) -> dict[str, dict]:
+    """The sidecar's evaluations: the split's name for evaluation seed 0 (what docs quote), ``<split>_seed<N>`` for
+    another seed, so an evaluation on other scenes sits beside the first instead of replacing it."""
+    named: dict[str, dict] = {}
+    for record in records:
+        seed = record.get("seed", 0)
+        name = record["split"] if seed == 0 else f"{record['split']}_seed{seed}"
+        if name in named:
+            raise ValueError(f"two evaluations of split {record['split']!r} with evaluation seed {seed}; keep one")
+        named[name] = record
+    return named
+
+
 def cmd_select(args: argparse.Namespace) -> int:
     """The best snapshot of the runs on validation scenes (training objects or --split, training physics) as a
     policy file."""
@@ -330,7 +343,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         records = [_read_eval_record(p, trained) for p in args.eval_json]
     else:
         records = _run_evaluations(Path(chosen), trained) if Path(chosen).is_dir() else []
-    extra: dict = {"evaluations": {r["split"]: r for r in records}} if records else {}
+    extra: dict = {"evaluations": _evaluations_by_name(records)} if records else {}
     if args.note:
         extra["note"] = args.note
     source = _exported_source(chosen)

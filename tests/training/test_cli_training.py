@@ -195,6 +195,17 @@ def test_export_select_by_picks_the_best_evaluated_run(tmp_path, capsys):
     assert "test" not in meta["extra"]["evaluations"]  # the stale record is not kept...
     assert "evaluated a checkpoint of 0 episodes, this one has 1" in printed.err  # ...and says so
     assert meta["source_checkpoint"] == str(runs[1] / "checkpoint")
+    other_scenes = {"split": "default", "success_rate": 0.5, "trained_episodes": 1, "seed": 1}
+    (runs[1] / "eval_default_seed1.json").write_text(json.dumps(other_scenes))  # `evaluate --seed 1`: beside it
+    assert main(["export", "--checkpoint", str(runs[1]), "--out", str(out)]) == 0
+    kept = json.loads(out.with_suffix(".json").read_text())["extra"]["evaluations"]
+    assert kept["default"]["success_rate"] == 0.75 and kept["default_seed1"] == other_scenes
+    (runs[1] / "eval_default_again.json").write_text(json.dumps({**other_scenes, "seed": 0}))
+    with pytest.raises(SystemExit) as exc:  # two records for one split and seed: which one the docs quote is unclear
+        main(["export", "--checkpoint", str(runs[1]), "--out", str(out)])
+    assert exc.value.code == 2 and "two evaluations of split 'default'" in capsys.readouterr().err
+    (runs[1] / "eval_default_again.json").unlink()
+    (runs[1] / "eval_default_seed1.json").unlink()
     (runs[0] / "eval_default.json").write_text(json.dumps({"split": "default", "success_rate": 0.9,
                                                            "trained_episodes": 0}))
     with pytest.raises(SystemExit) as exc:  # a stale record cannot choose the exported run

@@ -61,8 +61,9 @@ study-figures: $(STAMP)
 	$(call report_figures,runs10k,study10k_)
 	$(call plot_runs,runs10k,ddqn ddqn_per ddpg ddpg_per ddpg_her ddpg_per_ger,success,study10k_all_)
 
-# The recipe's ablation (docs/results.md "Ablation"): each ingredient removed in turn, 3 seeds each (about 35 minutes
-# per run on one core with its selection and evaluations, measured beside one other run; 2-3 times that on a busy machine), then its curves against episodes and wall-clock from the committed archives
+# The recipe's ablation (docs/results.md "Ablation"): each ingredient removed in turn, 3 seeds each (13-17 minutes
+# per run with its selection and evaluations beside one other run on the 2-core VM of 2026-12-24, about 35 on its slower
+# predecessor; 2-3 times that on a busy machine), then its curves against episodes and wall-clock from the committed archives
 # (docs/results/curves/). Resumable; finished runs are archived as they end (commit docs/results/curves/).
 ABLATIONS := no_footprint with_yaw no_burn_in one_step no_layer_norm utd1
 ablations: $(STAMP)

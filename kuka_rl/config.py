@@ -64,6 +64,7 @@ METHODS: dict[str, str] = {
     "ddpg_per_ger_yaw": "DDPG + PER + GER with the object-yaw feature (beyond the report)",
     "ddpg_per_ger_3d": "DDPG + PER + 3-D GER, height hack off (report §7)",
     "recipe": "TD3 + object footprint + scripted burn-in + 3-step returns + 4 updates/step + critic LayerNorm (ours)",
+    "recipe_sac": "the recipe with SAC in place of TD3 (ours)",
 }
 AGENT_NAMES = ("ddqn", "ddpg", "td3", "sac")
 DISCRETE_AGENTS = ("ddqn",)

@@ -135,8 +135,8 @@ def former_values(method: str) -> dict:
             "learner_node.ger_mode": ger_mode, "learner_node.ger_dim": ger_dim}
 
 
-def test_former_table_covers_every_method_but_the_newer_recipe():
-    assert set(FORMER_SPECIFIC) == set(METHODS) - {"recipe"}
+def test_former_table_covers_every_method_but_the_newer_recipes():
+    assert set(FORMER_SPECIFIC) == set(METHODS) - {"recipe", "recipe_sac"}
 
 
 @pytest.mark.parametrize("method", list(FORMER_SPECIFIC))
@@ -163,6 +163,14 @@ def test_the_recipe_is_td3_with_its_documented_ingredients():
     assert not s.include_object_yaw and s.include_object_footprint and s.physics == "fast"
     assert lc.snapshot_every == 100 and lc.replay == "uniform"
     assert config.actor.episodes_per_weights == 1
+
+
+def test_the_sac_recipe_differs_from_the_recipe_in_its_agent_only():
+    recipe, sac = flat(load_config(method_config_path("recipe"))), flat(load_config(method_config_path("recipe_sac")))
+    differing = {key for key in recipe.keys() | sac.keys() if recipe.get(key) != sac.get(key)}
+    assert differing == {"learner_node.method", "learner_node.agent", "learner_node.agent_params"}
+    assert sac["learner_node.agent_params"] == {"hidden_sizes": [400, 300], "critic_layer_norm": True,
+                                              "init_alpha": 0.01}
 
 
 @pytest.mark.parametrize("method", list(METHODS))

@@ -293,6 +293,11 @@ def test_study_files_are_valid():
     assert (shipped.select_episodes, shipped.eval_episodes) == (first_half.select_episodes, first_half.eval_episodes)
     assert shipped.episodes == 2 * first_half.episodes and set(shipped.eval_splits) == set(first_half.eval_splits)
     assert set(shipped.seeds) <= set(first_half.seeds) and shipped.eval_episodes >= 200
+    sac, sac_long = (load_experiment(f"config/experiments/shipped_sac{s}.yaml") for s in ("", "_long"))
+    assert sac.methods == sac_long.methods == ["recipe_sac"]
+    assert sac.overrides == sac_long.overrides == shipped.overrides
+    assert (sac.seeds, sac.episodes, sac_long.episodes) == (sac_long.seeds, shipped.episodes, 1.5 * shipped.episodes)
+    assert sac.eval_splits == sac_long.eval_splits == shipped.eval_splits  # the same protocol as the TD3 candidate
     current = load_experiment("config/experiments/recipe.yaml")  # the recipe as config/recipe.yaml has it
     assert "sim_node.objects" not in current.overrides and current.eval_splits[:2] == ["default", "test"]
     demo = load_experiment("config/experiments/ger3d_demo.yaml", check_overrides=False)

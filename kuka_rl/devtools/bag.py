@@ -702,6 +702,9 @@ def read_messages(directory: str | Path, topics: Sequence[str] | None = None) ->
 # ------------------------------------------------------------------------------ playing
 
 
+ACK_WAIT_S = 10.0  # bag play: how long reliable subscribers get to acknowledge the last messages
+
+
 def play(directory: str | Path, topics: Sequence[str] | None = None, rate: float = 1.0, wait_s: float = 10.0,
          out: TextIO | None = None, stop: threading.Event | None = None) -> dict[str, int]:
     """``kuka_rl bag play``: republishes the recorded messages with their recorded spacing (divided by ``rate``)
@@ -750,8 +753,9 @@ def _play(directory: str | Path, topics: list[TopicRecord], rate: float, wait_s:
                 p.get_subscription_count() for p in pubs.values()):
             time.sleep(0.05)
         for name, pub in pubs.items():
-            if not pub.get_subscription_count():
-                print(f"[bag] no subscriber on {name} after {wait_s:g} s: playing anyway", file=out, flush=True)
+            count = pub.get_subscription_count()
+            print(f"[bag] {name}: {count} subscriber(s)" if count else
+                  f"[bag] no subscriber on {name} after {wait_s:g} s: playing anyway", file=out, flush=True)
         start_wall, start_log = time.monotonic(), None
         for topic, _, log_time, data in read_messages(directory, list(pubs)):
             if stop.is_set():
@@ -762,8 +766,10 @@ def _play(directory: str | Path, topics: list[TopicRecord], rate: float, wait_s:
                 break
             pubs[topic].publish(data)  # rclpy publishes serialized bytes as they are
             published[topic] += 1
+        print(f"[bag] published {sum(published.values())} messages; waiting up to {ACK_WAIT_S:g} s for their "
+              "acknowledgements", file=out, flush=True)
         for pub in pubs.values():
-            pub.wait_for_all_acked(Duration(seconds=10))
+            pub.wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)

@@ -14,6 +14,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -124,11 +125,18 @@ def test_launch_record_holds_each_received_episode_once_and_plays_back_to_a_lear
     with Graph() as g:
         learner = g.start("learner_node.learner_node", params_file=config2,
                           params={"config": str(config2), "out": str(offline / "run")})
-        play = subprocess.run(KUKA_RL + ["bag", "play", str(bag_dir), "--topics", "/episodes", "--rate", "4",
-                                         "--wait", "120"], env=g.env, cwd=REPO, capture_output=True, text=True,
-                              timeout=240)
-        assert play.returncode == 0, play.stdout + play.stderr
-        assert f"played {len(keys)} messages (/episodes {len(keys)})" in play.stdout
+        play_log = tmp_path / "play.log"  # a file, so that a play that overruns still shows how far it got
+        with play_log.open("w") as log:
+            try:
+                play = subprocess.run(KUKA_RL + ["bag", "play", str(bag_dir), "--topics", "/episodes", "--rate", "4",
+                                                 "--wait", "120"], env=g.env, cwd=REPO, stdout=log,
+                                      stderr=subprocess.STDOUT, text=True, timeout=240)
+            except subprocess.TimeoutExpired:
+                pytest.fail(f"bag play overran 240 s; its output:\n{play_log.read_text()[-3000:]}")
+        played = play_log.read_text()
+        assert play.returncode == 0, played
+        assert "[bag] /episodes: 1 subscriber(s)" in played  # the learner, matched before the first message
+        assert f"played {len(keys)} messages (/episodes {len(keys)})" in played
         assert learner.wait(timeout=60) == 0, learner.log()[-3000:]
     summary2 = json.loads((offline / "run" / "summary.json").read_text())
     assert received_keys(summary2) == set(keys) and summary2["episodes_rejected"] == 0

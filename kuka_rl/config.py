@@ -110,6 +110,10 @@ class SimConfig(Section):
         False, description="with include_object_footprint, add the shape inside the footprint: the area centroid "
         "of the silhouette's convex hull and its width at five stations along the long axis (kuka_rl.task."
         "silhouette_features); the rectangle cannot tell an object from its half turn, these can")
+    include_object_height: bool = Field(
+        False, description="with include_object_footprint, add the object's height: its highest point relative to "
+        "the end effector (object_top_dz), what a top-down depth camera sees; a real driver gives it as the z of "
+        "/object_footprint's points")
     physics: Literal["exact", "fast"] = Field(
         "exact", description="'exact': the stock env's physics, bit for bit; 'fast': a cheaper training profile "
         "(kuka_rl/envs/physics.py); evaluate under 'exact'")
@@ -303,6 +307,9 @@ class Config(BaseModel):
         if s.include_object_silhouette and not s.include_object_footprint:
             _inconsistent("sim_node.include_object_silhouette", "needs sim_node.include_object_footprint: true (the "
                           "silhouette features describe the footprint's inside)")
+        if s.include_object_height and not s.include_object_footprint:
+            _inconsistent("sim_node.include_object_height", "needs sim_node.include_object_footprint: true (the "
+                          "height travels as the footprint polygon's z)")
         if self.ger_enabled and lr.ger_dim != (2 if s.height_hack else 3):
             _inconsistent("learner_node.ger_dim", f"must be {2 if s.height_hack else 3} with sim_node.height_hack="
                           f"{s.height_hack} (report §4.5, §7)")
@@ -565,7 +572,7 @@ def agent_kwargs(config: Config) -> dict[str, Any]:
 def sim_feature_names(config: Config) -> tuple[str, ...]:
     """The observation features the config's sim (env or sim_node + actor) produces, in order."""
     return feature_names(config.sim.include_object_yaw, config.sim.include_object_footprint,
-                         config.sim.include_object_silhouette)
+                         config.sim.include_object_silhouette, config.sim.include_object_height)
 
 
 def agent_feature_names(config: Config) -> tuple[str, ...]:

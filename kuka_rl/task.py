@@ -29,6 +29,8 @@ silhouette_*       m      (optional, with the footprint) the shape inside the re
                           long axis from the rectangle's centre, and its width across the long axis at
                           five stations along it; the long axis points along the gripper's y axis, so an
                           object and its half turn differ here where the rectangle cannot tell them apart
+object_top_dz      m      (optional, with the footprint) the object's highest point minus the end-effector z:
+                          what a top-down depth camera sees of its height (flat objects are missed most)
 steps_left         -      (max_steps - steps taken) / max_steps, in [0, 1]; makes the horizon visible
 =================  =====  ==========================================================================
 """
@@ -90,6 +92,8 @@ FOOTPRINT_FEATURES = (
 SILHOUETTE_STATIONS = (-0.4, -0.2, 0.0, 0.2, 0.4)
 SILHOUETTE_FEATURES = ("silhouette_centroid_along", "silhouette_centroid_across") + tuple(
     f"silhouette_width_{k}" for k in range(len(SILHOUETTE_STATIONS)))
+#: The object's height as a top-down depth camera sees it: its highest point, relative to the end effector.
+HEIGHT_FEATURES = ("object_top_dz",)
 #: A footprint side longer than this (m) is not an object this gripper can grasp: refused as input.
 MAX_FOOTPRINT_SIDE = 1.0
 TIME_FEATURES = ("steps_left",)
@@ -109,6 +113,7 @@ FEATURE_RANGES: dict[str, tuple[float, float]] = {
     "silhouette_centroid_along": (-MAX_FOOTPRINT_SIDE / 2, MAX_FOOTPRINT_SIDE / 2),
     "silhouette_centroid_across": (-MAX_FOOTPRINT_SIDE / 2, MAX_FOOTPRINT_SIDE / 2),
     **{f"silhouette_width_{k}": (0.0, MAX_FOOTPRINT_SIDE) for k in range(len(SILHOUETTE_STATIONS))},
+    "object_top_dz": (-5.0, 5.0),
     "steps_left": (0.0, 1.0),
 }
 
@@ -137,6 +142,7 @@ FEATURE_NORMALIZATION: dict[str, tuple[float, float]] = {
     "silhouette_centroid_along": (0.0, 0.01),
     "silhouette_centroid_across": (0.0, 0.01),
     **{f"silhouette_width_{k}": (0.07, 0.03) for k in range(len(SILHOUETTE_STATIONS))},
+    "object_top_dz": (-0.25, 0.1),
     "steps_left": (0.5, 0.5),
 }
 
@@ -150,12 +156,15 @@ def feature_normalization(names: Sequence[str]) -> tuple[tuple[float, ...], tupl
 
 
 def feature_names(include_object_yaw: bool = False, include_object_footprint: bool = False,
-                  include_object_silhouette: bool = False) -> tuple[str, ...]:
+                  include_object_silhouette: bool = False, include_object_height: bool = False) -> tuple[str, ...]:
     if include_object_silhouette and not include_object_footprint:
         raise ValueError("the silhouette features describe the footprint's inside: they need the footprint")
+    if include_object_height and not include_object_footprint:
+        raise ValueError("the object's height comes with its footprint (the polygon's z): it needs the footprint")
     return (BASE_FEATURES + (YAW_FEATURES if include_object_yaw else ())
             + (FOOTPRINT_FEATURES if include_object_footprint else ())
-            + (SILHOUETTE_FEATURES if include_object_silhouette else ()) + TIME_FEATURES)
+            + (SILHOUETTE_FEATURES if include_object_silhouette else ())
+            + (HEIGHT_FEATURES if include_object_height else ()) + TIME_FEATURES)
 
 
 def feature_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -311,12 +320,14 @@ def compose_features(
     include_object_yaw: bool = False,
     footprint: np.ndarray | None = None,
     silhouette: np.ndarray | None = None,
+    object_top_z: float | None = None,
 ) -> np.ndarray:
-    """The feature vector of `feature_names(include_object_yaw, footprint is not None, silhouette is not None)`,
-    as float32.
+    """The feature vector of `feature_names(include_object_yaw, footprint is not None, silhouette is not None,
+    object_top_z is not None)`, as float32.
 
     ``footprint``: the object's footprint rectangle (4 x 2 world-xy corners, `footprint_rectangle`);
-    ``silhouette``: its silhouette's convex hull (M x 2 world xy, `convex_hull`), only with a footprint.
+    ``silhouette``: its silhouette's convex hull (M x 2 world xy, `convex_hull`), only with a footprint;
+    ``object_top_z``: the world z of the object's highest point (the footprint polygon's z), only with a footprint.
 
     Written once: ``KukaGraspEnv`` calls it with PyBullet's poses, ``actor_node`` with the poses of
     the arm's messages, so in-process and ROS training see identical observations.
@@ -337,5 +348,9 @@ def compose_features(
         if footprint is None:
             raise ValueError("the silhouette features need the footprint")
         values += silhouette_features(silhouette, footprint, gripper_yaw)
+    if object_top_z is not None:
+        if footprint is None:
+            raise ValueError("the object's height comes with its footprint")
+        values.append(float(object_top_z) - gripper_position[2])
     values.append((max_steps - steps_taken) / max_steps)
     return np.asarray(values, dtype=np.float32)

@@ -6,8 +6,8 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
   (geometry_msgs/PoseStamped, frame ``world``), ``episode_status`` (diagnostic_msgs/DiagnosticArray)
   and ``/clock`` (rosgraph_msgs/Clock, sim time), once per answered command or reset, every one
   stamped with the stamp of what it answers; with ``include_object_footprint`` also ``object_footprint``
-  (geometry_msgs/PolygonStamped: the env's ``observed_footprint`` corners) and with ``include_object_silhouette``
-  ``object_silhouette`` (the env's ``observed_silhouette`` hull);
+  (geometry_msgs/PolygonStamped: the env's ``observed_footprint`` corners at z = its ``observed_top_z``) and
+  with ``include_object_silhouette`` ``object_silhouette`` (the env's ``observed_silhouette`` hull);
 - subscribes ``ee_cmd`` (geometry_msgs/TwistStamped): one env step per accepted command; a command
   whose stamp is not newer than the last accepted one or the episode's reset stamp (stale or
   duplicate), or that arrives while no episode runs, is refused; one stamped more than
@@ -22,10 +22,10 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
 The env always runs with continuous actions (a discrete actor sends the equivalent continuous
 vector, ``kuka_rl.task.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
 run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``,
-``include_object_footprint``, ``include_object_silhouette``, ``physics``, ``future_tolerance_s``; ``action_type``
-is accepted for the shared file but the env is continuous), plus ``seed`` (episode seeds, as the in-process trainer
-derives them), ``joint_names`` (names published in ``joint_states``) and ``publish_clock`` (``/clock`` is global:
-with several sims in one graph, let one publish it).
+``include_object_footprint``, ``include_object_silhouette``, ``include_object_height``, ``physics``,
+``future_tolerance_s``; ``action_type`` is accepted for the shared file but the env is continuous), plus
+``seed`` (episode seeds, as the in-process trainer derives them), ``joint_names`` (names published in
+``joint_states``) and ``publish_clock`` (``/clock`` is global: with several sims in one graph, let one publish it).
 """
 
 from __future__ import annotations
@@ -76,7 +76,8 @@ class SimNode(Node):
         self.env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
                                 num_objects=s.num_objects, include_object_yaw=s.include_object_yaw, physics=s.physics,
                                 include_object_footprint=s.include_object_footprint,
-                                include_object_silhouette=s.include_object_silhouette)
+                                include_object_silhouette=s.include_object_silhouette,
+                                include_object_height=s.include_object_height)
         default_names = list(self.env.arm.joint_names)
         names = own.joint_names or default_names
         if len(names) != len(default_names):
@@ -110,7 +111,8 @@ class SimNode(Node):
         self.get_logger().info(
             f"ready: objects={s.objects} num_objects={s.num_objects} height_hack={s.height_hack} "
             f"include_object_yaw={s.include_object_yaw} include_object_footprint={s.include_object_footprint} "
-            f"include_object_silhouette={s.include_object_silhouette} seed={self.seed}")
+            f"include_object_silhouette={s.include_object_silhouette} include_object_height={s.include_object_height} "
+            f"seed={self.seed}")
 
     # ---------------------------------------------------------------------------------- handlers
 
@@ -184,7 +186,7 @@ class SimNode(Node):
         self.pub_gripper.publish(pose_msg(ee_position, gripper_orientation, stamp))
         self.pub_object.publish(pose_msg(object_position, object_orientation, stamp))
         if self.pub_footprint is not None:
-            self.pub_footprint.publish(footprint_to_msg(self.env.observed_footprint, stamp))
+            self.pub_footprint.publish(footprint_to_msg(self.env.observed_footprint, stamp, self.env.observed_top_z))
         if self.pub_silhouette is not None:
             self.pub_silhouette.publish(silhouette_to_msg(self.env.observed_silhouette, stamp))
         values = {"episode": self.episode, **self.last, **self.counters}

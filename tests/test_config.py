@@ -65,6 +65,8 @@ def test_round_trip_through_dict():
         ({"sim_node.objects": "everything"}, "sim_node.objects"),
         ({"sim_node.num_objects": 2.5}, "sim_node.num_objects"),
         ({"sim_node.include_object_silhouette": True}, "sim_node.include_object_silhouette"),  # no footprint
+        ({"sim_node.include_object_height": True}, "sim_node.include_object_height"),  # no footprint
+        ({"sim_node.include_object_height": "tall"}, "sim_node.include_object_height"),
         ({"robot_node.x": 1}, "robot_node"),
         ({"learner_node.burn_in_file": "/nonexistent/buffer.safetensors"}, "learner_node.burn_in_file"),
     ],
@@ -148,7 +150,7 @@ def test_layered_method_file_gives_the_former_full_file(method):
                 "sim_node.future_tolerance_s": 2.0, "actor_node.future_tolerance_s": 2.0,
                 "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0,
                 "actor_node.episodes_per_weights": 0, "sim_node.include_object_footprint": False,
-                "sim_node.include_object_silhouette": False,
+                "sim_node.include_object_silhouette": False, "sim_node.include_object_height": False,
                 "learner_node.normalize_features": False}
     assert values == {**former_values(method), **new_keys}
     assert config.per_alpha == 0.4  # the former files' explicit 0.4 is the report scheme's own

@@ -298,6 +298,10 @@ def test_study_files_are_valid():
     assert sac.overrides == sac_long.overrides == shipped.overrides
     assert (sac.seeds, sac.episodes, sac_long.episodes) == (sac_long.seeds, shipped.episodes, 1.5 * shipped.episodes)
     assert sac.eval_splits == sac_long.eval_splits == shipped.eval_splits  # the same protocol as the TD3 candidate
+    height = load_experiment("config/experiments/shipped_height.yaml")  # the shipped config + the object's height
+    assert height.overrides == {**shipped.overrides, "sim_node.include_object_height": True}
+    assert (height.methods, height.seeds, height.episodes, height.eval_splits, height.select_episodes) == (
+        shipped.methods, shipped.seeds, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
     current = load_experiment("config/experiments/recipe.yaml")  # the recipe as config/recipe.yaml has it
     assert "sim_node.objects" not in current.overrides and current.eval_splits[:2] == ["default", "test"]
     demo = load_experiment("config/experiments/ger3d_demo.yaml", check_overrides=False)

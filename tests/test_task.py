@@ -154,6 +154,23 @@ def test_silhouette_features_of_a_degenerate_outline_are_finite():
         assert features[2:] == [0.0] * len(task.SILHOUETTE_STATIONS)
 
 
+def test_the_object_height_is_its_top_above_the_end_effector_and_needs_the_footprint():
+    names = task.feature_names(include_object_footprint=True, include_object_height=True)
+    assert names[-2:] == task.HEIGHT_FEATURES + task.TIME_FEATURES
+    with pytest.raises(ValueError, match="needs the footprint"):
+        task.feature_names(include_object_height=True)
+    points = _triangle([0.6, 0.1], 0.3)
+    gripper, down = (0.5, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0)
+    obs = task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False,
+                                task.footprint_rectangle(points), object_top_z=0.05)
+    assert len(obs) == len(names) and obs[-2] == np.float32(0.05 - 0.3) and obs[-1] == np.float32(6 / 8)
+    without = task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False,
+                                    task.footprint_rectangle(points))
+    assert np.array_equal(np.delete(obs, -2), without)
+    with pytest.raises(ValueError, match="comes with its footprint"):
+        task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False, object_top_z=0.05)
+
+
 def test_the_silhouette_needs_the_footprint():
     names = task.feature_names(include_object_footprint=True, include_object_silhouette=True)
     assert names[-1 - len(task.SILHOUETTE_FEATURES):-1] == task.SILHOUETTE_FEATURES

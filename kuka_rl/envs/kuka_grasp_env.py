@@ -102,6 +102,8 @@ class KukaGraspEnv(gym.Env):
             silhouette, fitted to its mesh in its settled pose) relative to the gripper.
         include_object_silhouette: with the footprint, add the shape inside it (`kuka_rl.task.silhouette_features`
             of the convex hull of the mesh seen from above).
+        include_object_height: with the footprint, add the height of the object's highest point relative to
+            the end effector (`object_top_dz`: what a top-down depth camera sees).
         skip_futile_grasp: skip grasp steps that cannot change the outcome (see module doc).
         physics: "exact" (the stock env's physics, bit for bit) or "fast" (a cheaper training
             profile, statistically equal; `kuka_rl.envs.physics.PROFILES`). A `PhysicsProfile`
@@ -121,6 +123,7 @@ class KukaGraspEnv(gym.Env):
         include_object_yaw: bool = False,
         include_object_footprint: bool = False,
         include_object_silhouette: bool = False,
+        include_object_height: bool = False,
         skip_futile_grasp: bool = True,
         physics: str | PhysicsProfile = "exact",
         render_mode: str | None = None,
@@ -143,10 +146,11 @@ class KukaGraspEnv(gym.Env):
         self.include_object_yaw = bool(include_object_yaw)
         self.include_object_footprint = bool(include_object_footprint)
         self.include_object_silhouette = bool(include_object_silhouette)
+        self.include_object_height = bool(include_object_height)
         self.skip_futile_grasp = bool(skip_futile_grasp)
         self.render_mode = render_mode
         self.feature_names = feature_names(self.include_object_yaw, self.include_object_footprint,
-                                           self.include_object_silhouette)
+                                           self.include_object_silhouette, self.include_object_height)
         self._relative_columns = relative_columns(self.feature_names)
 
         if action_type == "discrete":
@@ -174,6 +178,9 @@ class KukaGraspEnv(gym.Env):
         self.observed_footprint: np.ndarray | None = None
         #: The silhouette's convex hull (M x 2, world xy) of the last observation, with include_object_silhouette
         self.observed_silhouette: np.ndarray | None = None
+        #: The world z (float32, as a Point32 carries it) of the object's highest point in the last observation,
+        #: with include_object_footprint; sim_node publishes it as the footprint polygon's z
+        self.observed_top_z: float | None = None
         self._mesh_vertices: dict[int, np.ndarray] = {}
         self._view_matrix = p.computeViewMatrixFromYawPitchRoll([0.23, 0.2, 0.54], 1.0, 245, -56, 0, 2)
         self._projection_matrix = p.computeProjectionMatrixFOV(20.0, 1.0, 0.01, 10.0)
@@ -432,26 +439,28 @@ class KukaGraspEnv(gym.Env):
         # what the features were composed from: sim_node publishes exactly these poses
         self.observed_poses = (end_effector_position, gripper_orientation, object_position, object_orientation)
         if self.include_object_footprint:
-            silhouette_xy = self._silhouette_points(object_position, object_orientation)
-            self.observed_footprint = footprint_rectangle(silhouette_xy)
+            points = self._mesh_points(object_position, object_orientation)
+            self.observed_footprint = footprint_rectangle(points[:, :2])
+            self.observed_top_z = float(np.float32(points[:, 2].max()))
             if self.include_object_silhouette:
-                self.observed_silhouette = convex_hull(silhouette_xy)
+                self.observed_silhouette = convex_hull(points[:, :2])
         return compose_features(
             end_effector_position, gripper_orientation, object_position, object_orientation,
             self._env_step, MAX_STEPS, self.include_object_yaw, self.observed_footprint, self.observed_silhouette,
+            self.observed_top_z if self.include_object_height else None,
         )
 
-    def _silhouette_points(self, position, orientation) -> np.ndarray:
-        """The first object's mesh in its current pose, seen from above (N x 2, world xy)."""
+    def _mesh_points(self, position, orientation) -> np.ndarray:
+        """The first object's mesh vertices in its current pose (N x 3, world); xy is its top-down silhouette."""
         object_id = self._episode_object_ids[0]
         if object_id not in self._mesh_vertices:
             vertices = object_mesh_vertices(object_id, self._data_path)
             self._mesh_vertices[object_id] = vertices[np.isfinite(vertices).all(axis=1)]
         vertices = self._mesh_vertices[object_id]
         if len(vertices) == 0:  # random_urdfs/168: every vertex is NaN, the body has no shape (it falls away)
-            return np.asarray(position, dtype=np.float64)[None, :2]
+            return np.asarray(position, dtype=np.float64)[None, :]
         rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
-        return (vertices @ rotation.T + np.asarray(position))[:, :2]
+        return vertices @ rotation.T + np.asarray(position)
 
     def _observation(self, features: np.ndarray):
         if self.observation_type == "image":

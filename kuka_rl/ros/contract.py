@@ -30,6 +30,8 @@ discrete table is rows of -1/0/+1 in units of DV and DA, so this is exact.
 Footprint (``object_footprint``, geometry_msgs/PolygonStamped, only with ``sim_node.include_object_footprint``):
 the rectangle a top-down perception fits around the object's silhouette (``kuka_rl.task.footprint_rectangle``),
 4 corners in frame ``world``, long side first; one more answer per command/reset, stamped like the others.
+Their z is the world z of the object's highest point (what a top-down depth camera sees; the highest corner's z
+counts), read only with ``sim_node.include_object_height``.
 Point32 is float32, as the env's corners are: the actor composes the env's features bit for bit.
 
 Silhouette (``object_silhouette``, geometry_msgs/PolygonStamped, only with ``sim_node.include_object_silhouette``,
@@ -45,6 +47,7 @@ from kuka_rl.task import ACTION_PERIOD_S, DA, DV, MAX_STEPS
 
 WORLD_FRAME = "world"
 MAX_EPISODE_STEPS = MAX_STEPS
+MAX_TOP_Z_M = 5.0  # a footprint's height further than this from the world origin is refused
 MAX_SILHOUETTE_POINTS = 256  # a mesh's hull here has at most 33; a camera's outline may be finer
 LINEAR_SPEED_PER_UNIT = DV / ACTION_PERIOD_S  # m/s of a unit action (0.18 m/s)
 YAW_RATE_PER_UNIT = DA / ACTION_PERIOD_S  # rad/s of a unit action (0.75 rad/s)
@@ -140,8 +143,8 @@ CONTRACT: tuple[Endpoint, ...] = (
              "one per command/reset", "frame world, m: target object base pose (task level: perception)"),
     Endpoint(OBJECT_FOOTPRINT, "geometry_msgs/msg/PolygonStamped", "topic", ("sim_node",), ("actor_node",), "state",
              "one per command/reset (with sim_node.include_object_footprint)", "frame world, m: the 4 corners of "
-             "the object's footprint rectangle in order (long side first), stamp = the answered command's "
-             "(task level: perception)"),
+             "the object's footprint rectangle in order (long side first), z = the object's highest point "
+             "(read with sim_node.include_object_height), stamp = the answered command's (task level: perception)"),
     Endpoint(OBJECT_SILHOUETTE, "geometry_msgs/msg/PolygonStamped", "topic", ("sim_node",), ("actor_node",),
              "state", "one per command/reset (with sim_node.include_object_silhouette)", "frame world, m: the "
              f"convex hull of the object's top-down silhouette, 1-{MAX_SILHOUETTE_POINTS} points, stamp = the "

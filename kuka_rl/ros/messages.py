@@ -254,24 +254,25 @@ FOOTPRINT_RELATIVE_TOLERANCE = 1e-3
 FOOTPRINT_ABSOLUTE_TOLERANCE_M = 1e-6
 
 
-def footprint_to_msg(corners: np.ndarray, stamp: Time) -> PolygonStamped:
-    """The footprint rectangle (4 x 2 world-xy corners, ``kuka_rl.task.footprint_rectangle``) as a polygon
-    at z = 0; float32 corners are carried exactly (Point32 is float32)."""
-    return _polygon_msg(np.asarray(corners, dtype=np.float32).reshape(FOOTPRINT_CORNERS, 2), stamp)
+def footprint_to_msg(corners: np.ndarray, stamp: Time, top_z: float = 0.0) -> PolygonStamped:
+    """The footprint rectangle (4 x 2 world-xy corners, ``kuka_rl.task.footprint_rectangle``) as a polygon at
+    z = ``top_z``, the world z of the object's highest point (``footprint_top_z_from_msg``); float32 corners and
+    height are carried exactly (Point32 is float32)."""
+    return _polygon_msg(np.asarray(corners, dtype=np.float32).reshape(FOOTPRINT_CORNERS, 2), stamp, top_z)
 
 
-def _polygon_msg(xy: np.ndarray, stamp: Time) -> PolygonStamped:
-    """Points (N x 2 float32, world xy) as a polygon at z = 0 in frame ``world``."""
+def _polygon_msg(xy: np.ndarray, stamp: Time, z: float = 0.0) -> PolygonStamped:
+    """Points (N x 2 float32, world xy) as a polygon at height ``z`` in frame ``world``."""
     msg = PolygonStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = contract.WORLD_FRAME
-    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in xy]
+    msg.polygon.points = [Point32(x=float(x), y=float(y), z=float(z)) for x, y in xy]
     return msg
 
 
 def footprint_from_msg(msg: PolygonStamped) -> np.ndarray:
     """The footprint's corners (4 x 2 float32, world xy): frame ``world``, 4 finite points forming a rectangle
-    whose sides are at most ``MAX_FOOTPRINT_SIDE``; z is not used (a camera may report the table's height)."""
+    whose sides are at most ``MAX_FOOTPRINT_SIDE``; their z is the object's height (``footprint_top_z_from_msg``)."""
     if msg.header.frame_id != contract.WORLD_FRAME:
         raise MessageRejected("frame", f"frame_id {clip(msg.header.frame_id)!r}, expected {contract.WORLD_FRAME!r}")
     points = msg.polygon.points
@@ -291,6 +292,16 @@ def footprint_from_msg(msg: PolygonStamped) -> np.ndarray:
     if lengths.max() > MAX_FOOTPRINT_SIDE:
         raise MessageRejected("range", f"a footprint side of {lengths.max():.3g} m, at most {MAX_FOOTPRINT_SIDE} m")
     return corners
+
+
+def footprint_top_z_from_msg(msg: PolygonStamped) -> float:
+    """The world z of the object's highest point: the highest z of a footprint's points (``footprint_from_msg``
+    validates the message first), within ``contract.MAX_TOP_Z_M`` of the world origin."""
+    top_z = max(p.z for p in msg.polygon.points)
+    if abs(top_z) > contract.MAX_TOP_Z_M:
+        raise MessageRejected("range", f"footprint height z = {top_z:.3g} m, at most {contract.MAX_TOP_Z_M} m from "
+                              "the world origin")
+    return top_z
 
 
 def silhouette_to_msg(hull: np.ndarray, stamp: Time) -> PolygonStamped:

@@ -54,6 +54,7 @@ from kuka_rl.ros.messages import (
     clip,
     episode_status_from_msg,
     footprint_from_msg,
+    footprint_top_z_from_msg,
     joint_state_from_msg,
     ns_to_stamp,
     pose_from_msg,
@@ -85,24 +86,26 @@ class ArmStopped(RuntimeError):
 
 
 def features_from_messages(gripper: PoseStamped, obj: PoseStamped, step: int, include_object_yaw: bool,
-                           footprint: np.ndarray | None = None, silhouette: np.ndarray | None = None) -> np.ndarray:
+                           footprint: np.ndarray | None = None, silhouette: np.ndarray | None = None,
+                           object_top_z: float | None = None) -> np.ndarray:
     """The observation of the in-process env, composed from the arm's messages (same function).
 
     ``footprint``: the corners of ``object_footprint`` (``footprint_from_msg``), None without the footprint;
-    ``silhouette``: the hull of ``object_silhouette`` (``silhouette_from_msg``), None without it.
+    ``silhouette``: the hull of ``object_silhouette`` (``silhouette_from_msg``), None without it;
+    ``object_top_z``: the footprint's height (``footprint_top_z_from_msg``), None without the height feature.
     """
     gp, go = pose_from_msg(gripper)
     op, oo = pose_from_msg(obj)
     return compose_features(gp, go, op, oo, step, contract.MAX_EPISODE_STEPS, include_object_yaw, footprint,
-                            silhouette)
+                            silhouette, object_top_z)
 
 
 def _parse_answer(kind: str, msg: Any) -> Any:
-    """What the inbox keeps of a validated answer: the status, the footprint's corners, the pose message."""
+    """What the inbox keeps of a validated answer: the status, the footprint's (corners, height), the pose message."""
     if kind == "status":
         return episode_status_from_msg(msg)
     if kind == FOOTPRINT_KIND:
-        return footprint_from_msg(msg)
+        return footprint_from_msg(msg), footprint_top_z_from_msg(msg)
     if kind == SILHOUETTE_KIND:
         return silhouette_from_msg(msg)
     pose_from_msg(msg)
@@ -120,18 +123,20 @@ class RemoteArm:
                    include_object_yaw=sim.include_object_yaw, timeout_s=config.actor.sim_timeout_s, on_reject=on_reject,
                    future_tolerance_s=config.actor.future_tolerance_s, object_ids=resolve_object_ids(sim.objects),
                    include_object_footprint=sim.include_object_footprint,
-                   include_object_silhouette=sim.include_object_silhouette)
+                   include_object_silhouette=sim.include_object_silhouette,
+                   include_object_height=sim.include_object_height)
 
     def __init__(self, node: Node, *, height_hack: bool, discrete: bool, include_object_yaw: bool, timeout_s: float,
                  on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0,
                  object_ids: Collection[int] | None = None, include_object_footprint: bool = False,
-                 include_object_silhouette: bool = False) -> None:
+                 include_object_silhouette: bool = False, include_object_height: bool = False) -> None:
         self.node = node
         self.height_hack, self.discrete, self.include_object_yaw = height_hack, discrete, include_object_yaw
         self.include_object_footprint = bool(include_object_footprint)
         self.include_object_silhouette = bool(include_object_silhouette)
+        self.include_object_height = bool(include_object_height)
         self.feature_names = feature_names(include_object_yaw, self.include_object_footprint,
-                                           self.include_object_silhouette)
+                                           self.include_object_silhouette, self.include_object_height)
         #: the answers awaited per stamp: kind -> topic
         self.answer_kinds = dict(ANSWER_KINDS)
         if self.include_object_footprint:
@@ -257,9 +262,10 @@ class RemoteArm:
                 del self._inbox[old]
         self.rules.check_answer(answer)
         status = answer["status"]
+        corners, top_z = answer.get(FOOTPRINT_KIND, (None, None))
         return status, features_from_messages(answer["gripper"], answer["object"], status.step,
-                                              self.include_object_yaw, answer.get(FOOTPRINT_KIND),
-                                              answer.get(SILHOUETTE_KIND))
+                                              self.include_object_yaw, corners, answer.get(SILHOUETTE_KIND),
+                                              top_z if self.include_object_height else None)
 
     def _on_answer(self, kind: str, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)

@@ -95,7 +95,8 @@ def test_a_plain_actor_refuses_the_weights_of_a_normalized_learner():
 
 
 def test_every_feature_has_a_normalization():
-    names = feature_names(include_object_yaw=True, include_object_footprint=True, include_object_silhouette=True)
+    names = feature_names(include_object_yaw=True, include_object_footprint=True, include_object_silhouette=True,
+                          include_object_height=True)
     assert set(names) == set(FEATURE_NORMALIZATION)
     with pytest.raises(ValueError, match="no normalization"):
         feature_normalization(("gripper_x", "nonsense"))

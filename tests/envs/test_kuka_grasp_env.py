@@ -329,6 +329,40 @@ def test_silhouette_is_the_hull_of_the_mesh_seen_from_above():
         KukaGraspEnv(include_object_silhouette=True)
 
 
+def test_object_height_is_the_mesh_top_above_the_end_effector_and_changes_nothing_else():
+    from kuka_rl.envs.objects import object_mesh_vertices
+
+    with_height = KukaGraspEnv(objects="test", include_object_footprint=True, include_object_height=True)
+    without = KukaGraspEnv(objects="test", include_object_footprint=True)
+    heights = []
+    try:
+        for seed in (1, 2, 3, 4):
+            obs, info = with_height.reset(seed=seed)
+            plain, _ = without.reset(seed=seed)
+            for _ in range(8):
+                uid = with_height._object_uids[0]
+                position, orientation = p.getBasePositionAndOrientation(uid, physicsClientId=with_height._client)
+                rotation = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+                vertices = object_mesh_vertices(info["object_id"])
+                top = (vertices[np.isfinite(vertices).all(axis=1)] @ rotation.T + position)[:, 2].max()
+                f = dict(zip(with_height.feature_names, obs, strict=True))
+                assert with_height.observed_top_z == pytest.approx(top, abs=1e-6)
+                assert f["object_top_dz"] == pytest.approx(top - with_height.arm.end_effector_position()[2], abs=1e-6)
+                assert np.array_equal(np.delete(obs, with_height.feature_names.index("object_top_dz")), plain)
+                heights.append(top)
+                action = np.float32([0.3, -0.2, 0.5])
+                (obs, reward, done, _, info), (plain, reward_plain, *_) = with_height.step(action), without.step(action)
+                assert reward == reward_plain
+                if done:
+                    break
+    finally:
+        with_height.close()
+        without.close()
+    assert max(heights) - min(heights) > 0.01  # objects of different heights: the feature is not a constant
+    with pytest.raises(ValueError, match="needs the footprint"):
+        KukaGraspEnv(include_object_height=True)
+
+
 def test_footprint_controller_ends_centred_and_square_to_the_long_side():
     env = KukaGraspEnv(include_object_yaw=True, include_object_footprint=True, physics="fast")
     names = env.feature_names

@@ -158,11 +158,11 @@ def test_actor_rejects_bad_input_times_out_on_a_silent_sim_and_resumes(tmp_path)
 HOSTILE_NS = 1_000_000_000  # stamp of the malformed polygons the test sends: no answer carries it
 
 
-def _hostile_polygon(points, frame=contract.WORLD_FRAME) -> PolygonStamped:
+def _hostile_polygon(points, frame=contract.WORLD_FRAME, z: float = 0.0) -> PolygonStamped:
     """A polygon stamped ``HOSTILE_NS`` with ``points`` as they are (the builders would refuse or fix some)."""
     msg = PolygonStamped()
     msg.header.stamp, msg.header.frame_id = ns_to_stamp(HOSTILE_NS), frame
-    msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in points]
+    msg.polygon.points = [Point32(x=float(x), y=float(y), z=z) for x, y in points]
     return msg
 
 
@@ -172,7 +172,8 @@ def _malformed_footprints() -> dict[str, PolygonStamped]:
     return {"frame": _hostile_polygon(square, "camera"), "size": _hostile_polygon(square[:3]),
             "non_finite": _hostile_polygon(np.where(np.eye(4, 2, dtype=bool), np.nan, square)),
             "shape": _hostile_polygon(square[[0, 2, 1, 3]]), "range": _hostile_polygon(square * 20.0),
-            "oversize": _hostile_polygon(np.tile(square, (100, 1)))}
+            "oversize": _hostile_polygon(np.tile(square, (100, 1))),
+            "range_z": _hostile_polygon(square, z=10 * contract.MAX_TOP_Z_M)}  # counted as "range" too
 
 
 def _malformed_silhouettes() -> dict[str, PolygonStamped]:
@@ -184,14 +185,16 @@ def _malformed_silhouettes() -> dict[str, PolygonStamped]:
 
 
 def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_counted(tmp_path):
-    """With sim_node.include_object_footprint (and include_object_silhouette) the sim answers every reset and
-    command with a footprint and a silhouette stamped like the other answers, and the episodes the actor composes
-    from the messages are the in-process env's, bit for bit (replayed here with the same seeds and actions);
-    malformed footprints and silhouettes are rejected by reason and the actor goes on."""
+    """With sim_node.include_object_footprint (and include_object_silhouette, include_object_height) the sim answers
+    every reset and command with a footprint (at the object's height) and a silhouette stamped like the other
+    answers, and the episodes the actor composes from the messages are the in-process env's, bit for bit (replayed
+    here with the same seeds and actions); malformed footprints and silhouettes are rejected by reason and the actor
+    goes on."""
     episodes, ns, seed = 3, "/arm3", 5
     config = write_config(tmp_path, episodes=100, hidden=(16, 16), sim_timeout_s=30.0,
-                          sim={"include_object_footprint": True, "include_object_silhouette": True})
-    names = feature_names(False, True, True)
+                          sim={"include_object_footprint": True, "include_object_silhouette": True,
+                               "include_object_height": True})
+    names = feature_names(False, True, True, True)
     with Graph() as g, g.client() as c:
         status = c.collect(DiagnosticArray, f"{ns}/actor_status", qos.STATUS)
         # deep histories (reliable, volatile, keep_last 1000): a test process descheduled on a loaded machine
@@ -222,7 +225,8 @@ def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_coun
             return _values(status)[-1] if status else {}
 
         assert c.spin_until(lambda: last().get("state") == "finished", 120), (last(), actor.log()[-2000:])
-        want = {f"{contract.OBJECT_FOOTPRINT}:{reason}": 1 for reason in _malformed_footprints()}
+        want = {f"{contract.OBJECT_FOOTPRINT}:{reason}": 1 for reason in _malformed_footprints() if reason != "range_z"}
+        want[f"{contract.OBJECT_FOOTPRINT}:range"] = 2  # the rectangle too large, the height out of range
         want |= {f"{contract.OBJECT_SILHOUETTE}:{reason}": 1 for reason in _malformed_silhouettes()}
         assert c.spin_until(lambda: json.loads(last()["messages_rejected"]) == want, 10), last()
         assert last()["sim_timeouts"] == "0" and last()["episodes_dropped"] == "0"  # seq k = the sim's reset k
@@ -246,7 +250,7 @@ def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_coun
     assert sorted(received) == list(range(episodes))
     env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
                        num_objects=s.num_objects, include_object_footprint=True, include_object_silhouette=True,
-                       physics=s.physics)
+                       include_object_height=True, physics=s.physics)
     try:
         for seq, episode in sorted(received.items()):
             obs, info = env.reset(seed=episode_seed(seed, seq))

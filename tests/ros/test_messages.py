@@ -23,6 +23,7 @@ from kuka_rl.ros.messages import (
     episode_status_from_msg,
     footprint_from_msg,
     footprint_to_msg,
+    footprint_top_z_from_msg,
     pose_msg,
     silhouette_from_msg,
     silhouette_to_msg,
@@ -49,24 +50,29 @@ def _over_the_wire(msg):
 
 def _composed(env: KukaGraspEnv, step: int) -> np.ndarray:
     ee, gripper_orn, obj, obj_orn = env.observed_poses
-    footprint = silhouette = None
+    footprint = silhouette = top_z = None
     if env.include_object_footprint:
-        footprint = footprint_from_msg(_over_the_wire(footprint_to_msg(env.observed_footprint, STAMP)))
+        msg = _over_the_wire(footprint_to_msg(env.observed_footprint, STAMP, env.observed_top_z))
+        footprint = footprint_from_msg(msg)
+        if env.include_object_height:
+            top_z = footprint_top_z_from_msg(msg)
     if env.include_object_silhouette:
         silhouette = silhouette_from_msg(_over_the_wire(silhouette_to_msg(env.observed_silhouette, STAMP)))
     return features_from_messages(pose_msg(ee, gripper_orn, STAMP), pose_msg(obj, obj_orn, STAMP), step,
-                                  env.include_object_yaw, footprint, silhouette)
+                                  env.include_object_yaw, footprint, silhouette, top_z)
 
 
-@pytest.mark.parametrize(("include_object_footprint", "include_object_silhouette"),
-                         [(False, False), (True, False), (True, True)])
+@pytest.mark.parametrize(("include_object_footprint", "include_object_silhouette", "include_object_height"),
+                         [(False, False, False), (True, False, False), (True, True, False), (True, True, True),
+                          (True, False, True)])
 @pytest.mark.parametrize("include_object_yaw", [False, True])
 def test_actor_composes_the_in_process_observation(include_object_yaw, include_object_footprint,
-                                                   include_object_silhouette):
+                                                   include_object_silhouette, include_object_height):
     env = KukaGraspEnv(include_object_yaw=include_object_yaw, include_object_footprint=include_object_footprint,
-                       include_object_silhouette=include_object_silhouette)
+                       include_object_silhouette=include_object_silhouette, include_object_height=include_object_height)
     rng = np.random.default_rng(0)
-    assert env.feature_names == feature_names(include_object_yaw, include_object_footprint, include_object_silhouette)
+    assert env.feature_names == feature_names(include_object_yaw, include_object_footprint, include_object_silhouette,
+                                              include_object_height)
     try:
         for episode in range(2):
             obs, info = env.reset(seed=episode)
@@ -104,6 +110,20 @@ def test_footprint_round_trip_is_exact():
     assert np.array_equal(footprint_from_msg(footprint_to_msg(square, STAMP)), square)
     short_first = np.roll(_rectangle(), 1, axis=0)
     assert np.array_equal(footprint_from_msg(footprint_to_msg(short_first, STAMP)), short_first)
+
+
+def test_the_footprint_carries_the_object_height_exactly_and_refuses_one_out_of_range():
+    corners = _rectangle()
+    for top_z in (float(np.float32(-0.1234567)), 0.0, float(np.float32(0.31))):
+        msg = _over_the_wire(footprint_to_msg(corners, STAMP, top_z))
+        assert footprint_top_z_from_msg(msg) == top_z and np.array_equal(footprint_from_msg(msg), corners)
+    msg = footprint_to_msg(corners, STAMP, -0.1)
+    msg.polygon.points[2].z = -0.05  # a camera's corners at different heights: the highest counts
+    assert footprint_top_z_from_msg(msg) == pytest.approx(-0.05)
+    msg.polygon.points[1].z = contract.MAX_TOP_Z_M * 1.01
+    with pytest.raises(MessageRejected) as error:
+        footprint_top_z_from_msg(msg)
+    assert error.value.reason == "range"
 
 
 def _footprint_msg(corners) -> PolygonStamped:

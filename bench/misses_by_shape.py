@@ -1,0 +1,88 @@
+"""Which objects does a policy miss? Evaluation records pooled per object and grouped by the object's shape.
+
+    python bench/misses_by_shape.py docs/results/curves/shipped/recipe/seed0/eval_test*.json ...
+
+Reads the ``per_object`` counts (object id -> [successes, episodes]) of `kuka_rl evaluate` records (each run
+folder's eval_<split>*.json), pools them over the files, and prints the objects missed most, then the miss rate by
+quartile of each side of the object's mesh box (its three extents sorted: smallest, middle, largest). A mesh lies
+on its largest face after the drop, so the smallest extent is about its height: the quartiles say whether flat or
+small objects are the ones missed, which the top-down footprint and silhouette features cannot see.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from kuka_rl.envs.objects import object_mesh_vertices  # noqa: E402
+
+SIDES = ("smallest", "middle", "largest")
+
+
+def pooled_counts(paths: list[str]) -> tuple[Counter, Counter]:
+    """(episodes, misses) per object id over the evaluation records ``paths``."""
+    episodes, misses = Counter(), Counter()
+    for path in paths:
+        record = json.loads(Path(path).read_text())
+        if not isinstance(record.get("per_object"), dict):
+            raise SystemExit(f"{path}: not an evaluation record (no per_object counts)")
+        for object_id, (successes, n) in record["per_object"].items():
+            episodes[int(object_id)] += int(n)
+            misses[int(object_id)] += int(n) - int(successes)
+    return episodes, misses
+
+
+def sorted_extents(object_id: int) -> np.ndarray | None:
+    """The mesh box's three sides (m), smallest first; None for a mesh without finite vertices."""
+    vertices = object_mesh_vertices(object_id)
+    vertices = vertices[np.isfinite(vertices).all(axis=1)]
+    if len(vertices) == 0:
+        return None
+    return np.sort(vertices.max(axis=0) - vertices.min(axis=0))
+
+
+def quartile_table(episodes: Counter, misses: Counter) -> list[str]:
+    """Miss rate per quartile of each sorted side, over the objects the records saw."""
+    ids = [i for i in episodes if sorted_extents(i) is not None]
+    extents = np.array([sorted_extents(i) for i in ids])
+    n = np.array([episodes[i] for i in ids])
+    m = np.array([misses[i] for i in ids])
+    lines = []
+    for column, side in enumerate(SIDES):
+        values = extents[:, column]
+        edges = np.quantile(values, [0.0, 0.25, 0.5, 0.75, 1.0])
+        cells = []
+        for k, (low, high) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+            inside = (values >= low) & ((values < high) if k < 3 else (values <= high))
+            cells.append(f"{100 * low:.1f}-{100 * high:.1f} cm: {m[inside].sum()}/{n[inside].sum()} "
+                         f"= {m[inside].sum() / max(1, n[inside].sum()):.3f}")
+        lines.append(f"{side} side: " + "; ".join(cells))
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("records", nargs="+", help="evaluation records (eval_<split>*.json)")
+    parser.add_argument("--top", type=int, default=10, help="objects missed most to list")
+    args = parser.parse_args(argv)
+    episodes, misses = pooled_counts(args.records)
+    total, missed = sum(episodes.values()), sum(misses.values())
+    print(f"{len(args.records)} records, {len(episodes)} objects, {missed}/{total} episodes missed")
+    for object_id, count in misses.most_common(args.top):
+        extents = sorted_extents(object_id)
+        size = "no finite vertices" if extents is None else " x ".join(f"{100 * v:.1f}" for v in extents) + " cm"
+        print(f"  object {object_id:4d}: missed {count}/{episodes[object_id]}  ({size})")
+    for line in quartile_table(episodes, misses):
+        print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

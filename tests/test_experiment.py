@@ -303,7 +303,7 @@ def test_study_files_are_valid():
     assert (height.methods, height.seeds, height.episodes, height.eval_splits, height.select_episodes) == (
         shipped.methods, shipped.seeds, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
     height_long = load_experiment("config/experiments/shipped_height_long.yaml")  # resumes shipped_height's runs
-    assert height_long.overrides == height.overrides and height_long.seeds == height.seeds
+    assert height_long.overrides == height.overrides and height_long.seeds[:2] == height.seeds
     assert height_long.episodes == 1.5 * height.episodes and height_long.eval_splits == height.eval_splits
     current = load_experiment("config/experiments/recipe.yaml")  # the recipe as config/recipe.yaml has it
     assert "sim_node.objects" not in current.overrides and current.eval_splits[:2] == ["default", "test"]

@@ -1,6 +1,7 @@
 # The height candidate (config/experiments/shipped_height.yaml: the shipped config + sim_node.include_object_height)
-# for 4,500 episodes instead of 3,000, seeds 0 and 1. Copy the runs of shipped_height into this experiment's folder
-# first and the runner resumes them from their checkpoints at episode 3,000 (the first 3,000 episodes are those runs):
+# for 4,500 episodes instead of 3,000, seeds 0, 1 and 2. Copy the runs of shipped_height (seeds 0 and 1) into this
+# experiment's folder first and the runner resumes them from their checkpoints at episode 3,000 (their first 3,000
+# episodes are those runs; seed 2 trains from the start):
 #   mkdir -p runs/experiments/shipped_height_long/recipe
 #   cp -r runs/experiments/shipped_height/recipe/seed0 runs/experiments/shipped_height/recipe/seed1 \
 #       runs/experiments/shipped_height_long/recipe/
@@ -9,7 +10,7 @@
 # evaluation episodes per object set, the seed with the higher success on the ten default objects is the pick.
 name: shipped_height_long
 methods: [recipe]
-seeds: [0, 1]
+seeds: [0, 1, 2]
 episodes: 4500
 overrides:
   learner_node.tensorboard: false

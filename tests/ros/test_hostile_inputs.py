@@ -196,9 +196,11 @@ def test_a_graph_under_every_attack_finishes_its_budget_and_keeps_training(tmp_p
             # policy from another session, the old label; the actor keeps following the real learner
             session = watch.learner()["session"]
             version_before = watch.actor()["weights_version"]
+            # the NaN forgery is stamped 1 s ahead (within the actor's 2 s future tolerance): weights the learner
+            # publishes meanwhile are older, so it is judged on its payload, not refused as stale
             forged = [
                 ("non_finite", weights_msg(encode_policy(policy_like(config, float("nan")), 1, "ddpg"),
-                                           999_999_999_999, session, now_ns(c))),
+                                           999_999_999_999, session, now_ns(c) + 10**9)),
                 ("other_session", weights_msg(encode_policy(policy_like(config, None), 1, "ddpg"),
                                               999_999_999_999, "beef", now_ns(c))),
                 ("layout", weights_msg(b"\0" * 64, 1)),

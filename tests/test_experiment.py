@@ -302,6 +302,10 @@ def test_study_files_are_valid():
     assert height.overrides == {**shipped.overrides, "sim_node.include_object_height": True}
     assert (height.methods, height.seeds, height.episodes, height.eval_splits, height.select_episodes) == (
         shipped.methods, shipped.seeds, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
+    third = load_experiment("config/experiments/shipped_third_seed.yaml")  # the shipped config, another seed
+    assert third.overrides == shipped.overrides and set(third.seeds).isdisjoint(shipped.seeds)
+    assert (third.methods, third.episodes, third.eval_splits, third.select_episodes) == (
+        shipped.methods, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
     height_long = load_experiment("config/experiments/shipped_height_long.yaml")  # resumes shipped_height's runs
     assert height_long.overrides == height.overrides and height_long.seeds[:2] == height.seeds
     assert height_long.episodes == 1.5 * height.episodes and height_long.eval_splits == height.eval_splits

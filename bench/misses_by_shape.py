@@ -30,33 +30,48 @@ def pooled_counts(paths: list[str]) -> tuple[Counter, Counter]:
     """(episodes, misses) per object id over the evaluation records ``paths``."""
     episodes, misses = Counter(), Counter()
     for path in paths:
-        record = json.loads(Path(path).read_text())
-        if not isinstance(record.get("per_object"), dict):
+        try:
+            record = json.loads(Path(path).read_text())
+        except (OSError, ValueError) as error:
+            raise SystemExit(f"{path}: cannot read an evaluation record ({error})") from None
+        per_object = record.get("per_object") if isinstance(record, dict) else None
+        if not isinstance(per_object, dict):
             raise SystemExit(f"{path}: not an evaluation record (no per_object counts)")
-        for object_id, (successes, n) in record["per_object"].items():
-            episodes[int(object_id)] += int(n)
-            misses[int(object_id)] += int(n) - int(successes)
+        for object_id, counts in per_object.items():
+            try:
+                successes, n = (int(v) for v in counts)
+                key = int(object_id)
+            except (TypeError, ValueError):
+                raise SystemExit(f"{path}: object {object_id!r} has counts {counts!r}, expected "
+                                 "[successes, episodes]") from None
+            if not 0 <= successes <= n:
+                raise SystemExit(f"{path}: object {object_id}: {successes} successes of {n} episodes")
+            episodes[key] += n
+            misses[key] += n - successes
     return episodes, misses
 
 
 def sorted_extents(object_id: int) -> np.ndarray | None:
     """The mesh box's three sides (m), smallest first; None for a mesh without finite vertices."""
-    vertices = object_mesh_vertices(object_id)
+    try:
+        vertices = object_mesh_vertices(object_id)
+    except OSError:
+        raise SystemExit(f"object {object_id}: no random_urdfs mesh of that id") from None
     vertices = vertices[np.isfinite(vertices).all(axis=1)]
     if len(vertices) == 0:
         return None
     return np.sort(vertices.max(axis=0) - vertices.min(axis=0))
 
 
-def quartile_table(episodes: Counter, misses: Counter) -> list[str]:
-    """Miss rate per quartile of each sorted side, over the objects the records saw."""
-    ids = [i for i in episodes if sorted_extents(i) is not None]
-    extents = np.array([sorted_extents(i) for i in ids])
+def quartile_table(episodes: Counter, misses: Counter, extents: dict[int, np.ndarray | None]) -> list[str]:
+    """Miss rate per quartile of each sorted side, over the objects the records saw (``extents``: theirs)."""
+    ids = [i for i in episodes if extents[i] is not None]
+    sides = np.array([extents[i] for i in ids])
     n = np.array([episodes[i] for i in ids])
     m = np.array([misses[i] for i in ids])
     lines = []
     for column, side in enumerate(SIDES):
-        values = extents[:, column]
+        values = sides[:, column]
         edges = np.quantile(values, [0.0, 0.25, 0.5, 0.75, 1.0])
         cells = []
         for k, (low, high) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
@@ -72,14 +87,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("records", nargs="+", help="evaluation records (eval_<split>*.json)")
     parser.add_argument("--top", type=int, default=10, help="objects missed most to list")
     args = parser.parse_args(argv)
+    if args.top < 0:
+        parser.error("--top must be >= 0")
     episodes, misses = pooled_counts(args.records)
+    if not episodes:
+        raise SystemExit("the records hold no episodes")
+    extents = {object_id: sorted_extents(object_id) for object_id in episodes}  # each mesh read once
     total, missed = sum(episodes.values()), sum(misses.values())
     print(f"{len(args.records)} records, {len(episodes)} objects, {missed}/{total} episodes missed")
     for object_id, count in misses.most_common(args.top):
-        extents = sorted_extents(object_id)
-        size = "no finite vertices" if extents is None else " x ".join(f"{100 * v:.1f}" for v in extents) + " cm"
+        size = extents[object_id]
+        size = "no finite vertices" if size is None else " x ".join(f"{100 * v:.1f}" for v in size) + " cm"
         print(f"  object {object_id:4d}: missed {count}/{episodes[object_id]}  ({size})")
-    for line in quartile_table(episodes, misses):
+    for line in quartile_table(episodes, misses, extents):
         print(line)
     return 0
 

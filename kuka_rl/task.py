@@ -30,7 +30,7 @@ silhouette_*       m      (optional, with the footprint) the shape inside the re
                           five stations along it; the long axis points along the gripper's y axis, so an
                           object and its half turn differ here where the rectangle cannot tell them apart
 object_top_dz      m      (optional, with the footprint) the object's highest point minus the end-effector z:
-                          what a top-down depth camera sees of its height (flat objects are missed most)
+                          what a top-down depth camera sees of its height
 steps_left         -      (max_steps - steps taken) / max_steps, in [0, 1]; makes the horizon visible
 =================  =====  ==========================================================================
 """

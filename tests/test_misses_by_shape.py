@@ -31,8 +31,26 @@ def test_misses_pool_over_records_and_flat_objects_land_in_the_lowest_quartile(t
     assert len(smallest.split(";")) == 4
 
 
-def test_a_file_without_per_object_counts_is_refused(tmp_path):
-    path = tmp_path / "results.json"
-    path.write_text(json.dumps({"methods": {}}))
-    with pytest.raises(SystemExit, match="not an evaluation record"):
+@pytest.mark.parametrize(("content", "message"), [
+    ('{"methods": {}}', "not an evaluation record"),
+    ("not json", "cannot read an evaluation record"),
+    ('{"per_object": {"350": [1]}}', "expected \\[successes, episodes\\]"),
+    ('{"per_object": {"x": [1, 2]}}', "expected \\[successes, episodes\\]"),
+    ('{"per_object": {"350": [3, 2]}}', "3 successes of 2 episodes"),
+])
+def test_a_malformed_record_is_refused_by_name(tmp_path, content, message):
+    path = tmp_path / "record.json"
+    path.write_text(content)
+    with pytest.raises(SystemExit, match=message):
         bench.pooled_counts([str(path)])
+
+
+def test_a_missing_file_an_unknown_object_and_a_bad_flag_are_refused(tmp_path):
+    with pytest.raises(SystemExit, match="cannot read an evaluation record"):
+        bench.pooled_counts([str(tmp_path / "absent.json")])
+    with pytest.raises(SystemExit, match="no random_urdfs mesh"):
+        bench.main([_record(tmp_path, "a.json", {"99999": [0, 1]})])
+    with pytest.raises(SystemExit, match="no episodes"):
+        bench.main([_record(tmp_path, "b.json", {})])
+    with pytest.raises(SystemExit):
+        bench.main([_record(tmp_path, "c.json", {"350": [0, 1]}), "--top", "-1"])

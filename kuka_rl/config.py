@@ -164,6 +164,11 @@ class LearnerConfig(Section):
                                      "from the task's geometry (kuka_rl.task.FEATURE_NORMALIZATION), inputs of "
                                      "order 1 instead of centimetres; fixed, so a real driver's features get the "
                                      "same transform (ours)")
+    mirror_transitions: bool = Field(False, description="also store each transition's mirror image in the world's "
+                                     "x-z plane (y -> -y: kuka_rl.task.mirror_features; dy and the wrist turn of "
+                                     "the action flip): twice the data, and mirrored objects, shapes the object set "
+                                     "lacks (ours)",
+                                     json_schema_extra={"constraints": "continuous actions, no HER, no GER"})
     updates_per_step: float = Field(1.0, ge=0, description="gradient steps per env step (update-to-data ratio; "
                                     "SB3 DDPG: 1)")
     replay: Literal["uniform", "per"] = Field("uniform", description="'uniform' or 'per' (prioritized, report §4.2)")
@@ -329,6 +334,9 @@ class Config(BaseModel):
             if len(lr.agent_params.get(key, ())) not in (0, obs_dim):
                 _inconsistent(f"learner_node.agent_params.{key}", f"needs one value per observation column "
                               f"({obs_dim}), got {len(lr.agent_params[key])}")
+        if lr.mirror_transitions and (self.discrete or lr.her or self.ger_enabled):
+            _inconsistent("learner_node.mirror_transitions", "needs continuous actions, no HER and no GER (a "
+                          "relabelled goal or a per-object GER fit has no mirror image here)")
         if lr.n_step > 1 and (lr.her or self.ger_enabled):
             _inconsistent("learner_node.n_step", "> 1 cannot be combined with HER or a GER (both rewrite one-step "
                           "transitions after they are stored)")

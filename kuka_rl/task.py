@@ -354,3 +354,47 @@ def compose_features(
         values.append(float(object_top_z) - gripper_position[2])
     values.append((max_steps - steps_taken) / max_steps)
     return np.asarray(values, dtype=np.float32)
+
+
+# ---- the mirror image of a transition (learner_node.mirror_transitions) ----
+#: Features whose sign flips when the scene is mirrored in the world's x-z plane (y -> -y): the arm's base, the
+#: table and the drop area are symmetric about it, so the mirrored transition is one the task could produce with the
+#: mirrored object. Yaws flip (a heading theta becomes -theta); the silhouette's long axis is signed towards the
+#: gripper's y axis, which the mirror reverses, so distances along it flip and its width stations run backwards.
+MIRROR_NEGATED = frozenset({
+    "gripper_y", "gripper_yaw", "object_dy", "object_yaw_sin", "footprint_dy", "footprint_axis_sin2",
+    "silhouette_centroid_along",
+})
+_WIDTH_PREFIX = "silhouette_width_"
+
+
+def mirror_feature_map(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(source column, sign) per feature column: mirrored = features[..., source] * sign."""
+    names = tuple(names)
+    unknown = [n for n in names if n not in FEATURE_RANGES]
+    if unknown:
+        raise ValueError(f"no mirror image is defined for features {unknown}")
+    stations = len(SILHOUETTE_STATIONS)
+    source = []
+    for name in names:
+        if name.startswith(_WIDTH_PREFIX):
+            name = f"{_WIDTH_PREFIX}{stations - 1 - int(name[len(_WIDTH_PREFIX):])}"
+        source.append(names.index(name))
+    sign = np.array([-1.0 if n in MIRROR_NEGATED else 1.0 for n in names], dtype=np.float32)
+    return np.asarray(source, dtype=np.int64), sign
+
+
+def mirror_features(features: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """The features (..., D) of the mirrored scene (see `MIRROR_NEGATED`), as float32."""
+    source, sign = mirror_feature_map(names)
+    return (np.asarray(features, dtype=np.float32)[..., source] * sign).astype(np.float32)
+
+
+def mirror_continuous_actions(actions: np.ndarray) -> np.ndarray:
+    """Continuous actions (..., 3 or 4: dx, dy, [dz,] da) of the mirrored scene: dy and the wrist turn flip."""
+    mirrored = np.array(actions, dtype=np.float32, copy=True)
+    if mirrored.shape[-1] not in (3, 4):
+        raise ValueError(f"continuous actions have 3 or 4 values, got shape {mirrored.shape}")
+    mirrored[..., 1] *= -1.0
+    mirrored[..., -1] *= -1.0
+    return mirrored

@@ -151,7 +151,7 @@ def test_layered_method_file_gives_the_former_full_file(method):
                 "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0,
                 "actor_node.episodes_per_weights": 0, "sim_node.include_object_footprint": False,
                 "sim_node.include_object_silhouette": False, "sim_node.include_object_height": False,
-                "learner_node.normalize_features": False}
+                "learner_node.normalize_features": False, "learner_node.mirror_transitions": False}
     assert values == {**former_values(method), **new_keys}
     assert config.per_alpha == 0.4  # the former files' explicit 0.4 is the report scheme's own
 
@@ -293,3 +293,11 @@ def test_descriptions_cite_sources_the_repository_ships():
         for name, field in model.model_fields.items():
             assert field.description, name
             assert "DESIGN" not in field.description, name
+
+
+@pytest.mark.parametrize("method", ["ddqn", "ddpg_her", "ddpg_per_ger"])
+def test_mirror_transitions_need_continuous_actions_without_her_or_ger(method):
+    with pytest.raises(ValueError, match="learner_node.mirror_transitions"):
+        load_config(method_config_path(method), {"learner_node.mirror_transitions": True})
+    recipe = load_config(method_config_path("recipe"), {"learner_node.mirror_transitions": True})
+    assert recipe.learner.mirror_transitions

@@ -306,6 +306,12 @@ def test_study_files_are_valid():
     assert third.overrides == shipped.overrides and set(third.seeds).isdisjoint(shipped.seeds)
     assert (third.methods, third.episodes, third.eval_splits, third.select_episodes) == (
         shipped.methods, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
+    for variant, key, value in (("shipped_wide", "learner_node.agent_params.hidden_sizes", [512, 512]),
+                                ("shipped_mirror", "learner_node.mirror_transitions", True)):
+        candidate = load_experiment(f"config/experiments/{variant}.yaml")  # the shipped protocol, one key changed
+        assert candidate.overrides == {**shipped.overrides, key: value} and candidate.seeds == shipped.seeds
+        assert (candidate.methods, candidate.episodes, candidate.eval_splits, candidate.select_episodes) == (
+            shipped.methods, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
     height_long = load_experiment("config/experiments/shipped_height_long.yaml")  # resumes shipped_height's runs
     assert height_long.overrides == height.overrides and height_long.seeds[:2] == height.seeds
     assert height_long.episodes == 1.5 * height.episodes and height_long.eval_splits == height.eval_splits

@@ -188,3 +188,60 @@ def test_the_silhouette_needs_the_footprint():
     with pytest.raises(ValueError, match="need the footprint"):
         task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False, None,
                               task.convex_hull(points))
+
+
+def _down_gripper(yaw):
+    """The gripper's orientation pointing down with its x axis at heading ``yaw``: a yaw turn after a half turn
+    about x (quaternions x, y, z, w)."""
+    c, s = np.cos(yaw / 2), np.sin(yaw / 2)
+    return (c, s, 0.0, 0.0)  # (0, 0, s, c) * (1, 0, 0, 0)
+
+
+def _yaw_only(yaw):
+    return (0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_mirror_features_are_the_features_of_the_mirrored_scene(seed):
+    rng = np.random.default_rng(seed)
+    names = task.feature_names(True, True, True, True)
+    gripper = (rng.uniform(0.4, 0.7), rng.uniform(-0.15, 0.15), rng.uniform(0.1, 0.5))
+    gripper_yaw, object_yaw = rng.uniform(-3.1, 3.1, size=2)
+    assert task.yaw_from_quaternion(_down_gripper(gripper_yaw)) == pytest.approx(gripper_yaw)
+    obj = (rng.uniform(0.4, 0.7), rng.uniform(-0.15, 0.15), 0.03)
+    outline = rng.normal(size=(12, 2)) * [0.05, 0.02] @ np.array([[1.0, 0.3], [0.0, 1.0]]) + obj[:2]  # lopsided
+    top_z = 0.07
+
+    def features(mirror):
+        flip = np.array([1.0, -1.0]) if mirror else np.ones(2)
+        points = outline * flip
+        return task.compose_features(
+            (gripper[0], flip[1] * gripper[1], gripper[2]), _down_gripper(flip[1] * gripper_yaw),
+            (obj[0], flip[1] * obj[1], obj[2]), _yaw_only(flip[1] * object_yaw), 3, 8, True,
+            task.footprint_rectangle(points), task.convex_hull(points), top_z)
+
+    original, mirrored = features(False), features(True)
+    assert np.any(np.abs(original - mirrored) > 1e-3)  # the scene is not its own mirror image
+    np.testing.assert_allclose(task.mirror_features(original, names), mirrored, atol=2e-5)
+    np.testing.assert_allclose(task.mirror_features(mirrored, names), original, atol=2e-5)
+
+
+def test_mirror_features_work_on_batches_of_any_feature_set_and_refuse_unknown_names():
+    names = task.feature_names(False, True)
+    batch = np.arange(2 * len(names), dtype=np.float32).reshape(2, len(names))
+    mirrored = task.mirror_features(batch, names)
+    assert mirrored.shape == batch.shape and mirrored.dtype == np.float32
+    for k, name in enumerate(names):
+        assert np.all(mirrored[:, k] == (-batch[:, k] if name in task.MIRROR_NEGATED else batch[:, k]))
+    with pytest.raises(ValueError, match="no mirror image"):
+        task.mirror_features(batch[:, :2], ("gripper_x", "camera_pixel"))
+
+
+def test_mirror_continuous_actions_flip_dy_and_the_wrist_turn():
+    actions = np.array([[0.1, 0.2, 0.3], [-0.4, -0.5, 0.6]], dtype=np.float32)
+    np.testing.assert_array_equal(task.mirror_continuous_actions(actions), actions * [1, -1, -1])
+    four = np.array([0.1, 0.2, 0.3, 0.4], dtype=np.float32)
+    np.testing.assert_array_equal(task.mirror_continuous_actions(four), four * [1, -1, 1, -1])
+    assert actions[0, 1] == np.float32(0.2)  # a copy
+    with pytest.raises(ValueError, match="3 or 4"):
+        task.mirror_continuous_actions(np.zeros(2))

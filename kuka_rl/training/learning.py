@@ -26,7 +26,7 @@ from kuka_rl.replay import (
 )
 from kuka_rl.replay.nstep import n_step_transitions
 from kuka_rl.rewards import GaussianExtrinsicReward
-from kuka_rl.task import continuous_action_dim, discrete_actions
+from kuka_rl.task import continuous_action_dim, discrete_actions, mirror_continuous_actions, mirror_features
 from kuka_rl.training.common import sim_feature_names
 
 
@@ -146,8 +146,26 @@ def store_episode(
         extrinsic_sum = float(arrays["extrinsic"].sum())
     if lc.n_step > 1:
         arrays = n_step_transitions(arrays, lc.n_step, gamma)
-    buffer.add_batch(arrays)  # PER "report": new transitions enter with priority 1.0
+    buffer.add_batch(with_mirror_images(config, arrays))  # PER "report": new transitions enter with priority 1.0
     return extrinsic_sum
+
+
+def mirror_transitions(arrays: dict[str, np.ndarray], feature_names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The transitions of the mirrored scene (kuka_rl.task.mirror_features): observations and actions
+    mirrored, rewards, discounts and object ids kept."""
+    mirrored = dict(arrays)
+    for key in ("obs", "next_obs"):
+        mirrored[key] = mirror_features(arrays[key], feature_names)
+    mirrored["action"] = mirror_continuous_actions(arrays["action"])
+    return mirrored
+
+
+def with_mirror_images(config: Config, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``arrays`` followed by their mirror images with ``learner_node.mirror_transitions``, else unchanged."""
+    if not config.learner.mirror_transitions:
+        return arrays
+    mirrored = mirror_transitions(arrays, sim_feature_names(config))
+    return {key: np.concatenate([value, mirrored[key]]) for key, value in arrays.items()}
 
 
 def relabel_buffer(buffer: ReplayBuffer, ger: GaussianExtrinsicReward | None, goal_cols: list[int],
@@ -264,6 +282,7 @@ def load_burn_in_buffer(
             arrays[key] = agent_obs(config, arrays[key], len(goal_cols))
     if lc.n_step > 1:
         arrays = n_step_transitions(arrays, lc.n_step, gamma)
+    arrays = with_mirror_images(config, arrays)
     if isinstance(buffer, PrioritizedReplayBuffer):
         # priority = the transition's training reward (report §4.2); potential shaping can be < 0
         priority = arrays["reward"] + (arrays["extrinsic"] if "extrinsic" in arrays else 0.0)

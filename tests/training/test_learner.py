@@ -247,3 +247,27 @@ def test_a_learner_alone_refuses_a_scripted_burn_in_it_cannot_collect(tmp_path):
     config = load_config(method_config_path("td3"), {"learner_node.burn_in_scripted": True})
     with pytest.raises(ValueError, match="kuka_rl burn-in --scripted"):
         Learner(config, tmp_path / "run")
+
+
+def test_a_mirroring_learner_stores_each_transition_and_then_its_mirror_image(tmp_path):
+    from kuka_rl.task import mirror_continuous_actions, mirror_features
+
+    config = load_config(method_config_path("td3"), {**SETTINGS, "learner_node.n_step": 3,
+                                                      "learner_node.mirror_transitions": True})
+    learner = Learner(config, tmp_path)
+    episode = _fake_episode(np.random.default_rng(3), success=True, t=4)
+    learner.add_episode(episode)
+    stored = learner.buffer.as_dict()
+    names = learner.layout.feature_names
+    assert len(learner.buffer) == 8
+    np.testing.assert_array_equal(stored["obs"][:4], episode.obs)  # the episode's own n-step transitions first
+    for key in ("obs", "next_obs"):
+        np.testing.assert_array_equal(stored[key][4:], mirror_features(stored[key][:4], names))
+    np.testing.assert_array_equal(stored["action"][4:], mirror_continuous_actions(stored["action"][:4]))
+    for key in ("reward", "done", "object_id"):
+        np.testing.assert_array_equal(stored[key][4:], stored[key][:4])
+    learner.close()
+    plain = Learner(load_config(method_config_path("td3"), {**SETTINGS, "learner_node.n_step": 3}), tmp_path / "plain")
+    plain.add_episode(episode)
+    assert len(plain.buffer) == 4
+    plain.close()

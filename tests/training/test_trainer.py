@@ -228,3 +228,20 @@ def test_torch_threads_come_from_the_config(tmp_path):
     finally:
         trainer.close()
         torch.set_num_threads(1)
+
+
+def test_a_mirroring_run_burns_in_each_transition_and_its_mirror_image(tmp_path):
+    from kuka_rl.task import mirror_features
+
+    path, data = _burn_in_file(tmp_path, tiny("td3"))
+    config = tiny("td3", **{"learner_node.burn_in_file": str(path), "learner_node.burn_in_transitions": 10,
+                            "learner_node.mirror_transitions": True})
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    try:
+        stored = trainer.learner.buffer.as_dict()
+        assert len(trainer.learner.buffer) == 20
+        np.testing.assert_array_equal(stored["obs"][10:], mirror_features(data["obs"][:10],
+                                                                          trainer.learner.layout.feature_names))
+        np.testing.assert_array_equal(stored["reward"][10:], data["reward"][:10])
+    finally:
+        trainer.close()

@@ -358,9 +358,10 @@ def compose_features(
 
 # ---- the mirror image of a transition (learner_node.mirror_transitions) ----
 #: Features whose sign flips when the scene is mirrored in the world's x-z plane (y -> -y): the arm's base, the
-#: table and the drop area are symmetric about it, so the mirrored transition is one the task could produce with the
-#: mirrored object. Yaws flip (a heading theta becomes -theta); the silhouette's long axis is signed towards the
-#: gripper's y axis, which the mirror reverses, so distances along it flip and its width stations run backwards.
+#: table and the drop area are symmetric about it (the tray and the arm's y limits only nearly), so the mirrored
+#: transition is nearly one the task could produce with the mirrored object. Yaws flip (a heading theta becomes
+#: -theta); the silhouette's long axis is signed towards the gripper's y axis, which the mirror reverses, so distances
+#: along it flip and its width stations run backwards.
 MIRROR_NEGATED = frozenset({
     "gripper_y", "gripper_yaw", "object_dy", "object_yaw_sin", "footprint_dy", "footprint_axis_sin2",
     "silhouette_centroid_along",

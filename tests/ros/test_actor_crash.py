@@ -85,7 +85,7 @@ def test_killing_an_actor_mid_episode_leaves_the_learner_and_the_other_actor_wor
             assert sent == list(range(killed_in.episode - 1)), (sent, killed_in)
             session = re.search(r"session ([0-9a-f]+)", victim.log()).group(1)
             stream = f"arm1/{session}"
-            assert c.spin_until(lambda: last_metrics()["actors"].get(stream, {}).get("received") == len(sent), 5)
+            assert c.spin_until(lambda: last_metrics()["actors"].get(stream, {}).get("received") == len(sent), 30)
             at_kill = last_metrics()
             arm0_at_kill = received("arm0")
 

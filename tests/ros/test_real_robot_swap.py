@@ -121,12 +121,13 @@ def test_driver_grasp_detector_lock_step_and_refusals(tmp_path):
             def answer(stamp_ns):
                 assert c.spin_until(lambda: status and status[-1].header.stamp == ns_to_stamp(stamp_ns)
                                     and poses["object"] and poses["object"][-1].header.stamp == ns_to_stamp(stamp_ns)
-                                    and poses["gripper"][-1].header.stamp == ns_to_stamp(stamp_ns), 5), driver.log()
+                                    and poses["gripper"][-1].header.stamp == ns_to_stamp(stamp_ns), 30), driver.log()
                 return episode_status_from_msg(status[-1])
 
             successes = 0
             for _ in range(3):
-                info = json.loads(c.call(reset, Trigger.Request(), timeout=5).message)
+                # generous: under a loaded suite the driver's reset has taken over 5 s to answer
+                info = json.loads(c.call(reset, Trigger.Request(), timeout=30).message)
                 stamp = info["stamp"]["sec"] * 1_000_000_000 + info["stamp"]["nanosec"]
                 assert answer(stamp).step == 0
                 done = False
@@ -145,8 +146,11 @@ def test_driver_grasp_detector_lock_step_and_refusals(tmp_path):
                 assert final.grasp_success == reachable and (final.reward == 1.0) == reachable
                 assert g_pos.z <= 0.1 or final.step == contract.MAX_EPISODE_STEPS
                 successes += reachable
-            c.spin_for(0.3)
+            def refused() -> int:
+                return int(status_from_msg(status[-1], contract.EPISODE_STATUS_NAME)["commands_refused"])
+
+            c.spin_until(lambda: refused() >= 3, 30)  # at least one duplicate per episode (the last one)
+            assert refused() >= 3
             values = status_from_msg(status[-1], contract.EPISODE_STATUS_NAME)
-            assert int(values["commands_refused"]) >= 3  # at least one duplicate per episode (the last one)
             assert values["commands_malformed"] == "0"
             assert 0 < successes < 3, "seed 6: objects 1 and 3 lie inside the workspace, object 2 (x = 0.696) does not"

@@ -213,12 +213,15 @@ class RosClient:
         self.node.create_subscription(msg_type, topic, got.append, qos)
         return got
 
-    def call(self, client: Any, request: Any, timeout: float) -> Any:
-        future = client.call_async(request)
-        if not self.spin_until(future.done, timeout):
+    def call(self, client: Any, request: Any, timeout: float, attempts: int = 1) -> Any:
+        """The service's answer; with ``attempts`` > 1 an unanswered request is sent again (for idempotent
+        services: a response can be lost while the server's response writer is still matching the client)."""
+        for _ in range(attempts):
+            future = client.call_async(request)
+            if self.spin_until(future.done, timeout):
+                return future.result()
             client.remove_pending_request(future)
-            raise AssertionError(f"service {client.srv_name} did not answer within {timeout} s")
-        return future.result()
+        raise AssertionError(f"service {client.srv_name} did not answer within {timeout} s, {attempts} request(s)")
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)

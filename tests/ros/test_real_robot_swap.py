@@ -124,10 +124,12 @@ def test_driver_grasp_detector_lock_step_and_refusals(tmp_path):
                                     and poses["gripper"][-1].header.stamp == ns_to_stamp(stamp_ns), 30), driver.log()
                 return episode_status_from_msg(status[-1])
 
-            successes = 0
+            successes, episodes = 0, []
             for _ in range(3):
-                # generous: under a loaded suite the driver's reset has taken over 5 s to answer
-                info = json.loads(c.call(reset, Trigger.Request(), timeout=30).message)
+                # generous, and sent again if unanswered: in a loaded suite one reset went unanswered for 5 s (Fast
+                # DDS drops a response when the client's reply reader has not matched yet: then that reset did run)
+                info = json.loads(c.call(reset, Trigger.Request(), timeout=10, attempts=3).message)
+                episodes.append(info["episode"])
                 stamp = info["stamp"]["sec"] * 1_000_000_000 + info["stamp"]["nanosec"]
                 assert answer(stamp).step == 0
                 done = False
@@ -153,4 +155,5 @@ def test_driver_grasp_detector_lock_step_and_refusals(tmp_path):
             assert refused() >= 3
             values = status_from_msg(status[-1], contract.EPISODE_STATUS_NAME)
             assert values["commands_malformed"] == "0"
-            assert 0 < successes < 3, "seed 6: objects 1 and 3 lie inside the workspace, object 2 (x = 0.696) does not"
+            if episodes == [1, 2, 3]:  # no reset was sent twice: the seed's scenes
+                assert 0 < successes < 3, "seed 6: objects 1 and 3 lie in the workspace, object 2 (x = 0.696) does not"

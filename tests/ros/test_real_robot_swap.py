@@ -148,6 +148,7 @@ def test_driver_grasp_detector_lock_step_and_refusals(tmp_path):
                 assert final.grasp_success == reachable and (final.reward == 1.0) == reachable
                 assert g_pos.z <= 0.1 or final.step == contract.MAX_EPISODE_STEPS
                 successes += reachable
+
             def refused() -> int:
                 return int(status_from_msg(status[-1], contract.EPISODE_STATUS_NAME)["commands_refused"])
 

@@ -388,7 +388,7 @@ def mirror_feature_map(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
 def mirror_features(features: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """The features (..., D) of the mirrored scene (see `MIRROR_NEGATED`), as float32."""
     source, sign = mirror_feature_map(names)
-    return (np.asarray(features, dtype=np.float32)[..., source] * sign).astype(np.float32)
+    return np.asarray(features, dtype=np.float32)[..., source] * sign  # float32 times float32 signs
 
 
 def mirror_continuous_actions(actions: np.ndarray) -> np.ndarray:

@@ -77,6 +77,10 @@ def test_every_episode_sent_is_received_once_and_weights_change_the_actions(tmp_
         assert learner.wait(timeout=5) == 0
         for actor in actors.values():  # the learner's done acks ended them
             assert actor.wait(timeout=30) == 0, actor.log()[-2000:]
+        # weights can reach an actor after its "finished" status (it loads them then): its last status, sent
+        # as it exits, shows them; the client reads what is queued for it
+        c.spin_until(lambda: all(any(int(v["weights_version"]) >= 1 for v in _values(status[arm]))
+                                 for arm in arms), 30)
 
         summary = json.loads((out / "summary.json").read_text())
         assert summary["episodes_received"] == episodes and summary["episodes_rejected"] == 0

@@ -114,6 +114,11 @@ class SimConfig(Section):
         False, description="with include_object_footprint, add the object's height: its highest point relative to "
         "the end effector (object_top_dz), what a top-down depth camera sees; a real driver gives it as the z of "
         "/object_footprint's points")
+    include_object_heightmap: bool = Field(
+        False, description="with include_object_footprint, add the object's top surface on a 5 x 5 grid over the "
+        "footprint rectangle: each cell's highest point relative to the object's highest (kuka_rl.task."
+        "heightmap_features), what a top-down depth camera with segmentation sees, hollows and steps the convex "
+        "silhouette hides; a real driver publishes the points on /object_cloud")
     physics: Literal["exact", "fast"] = Field(
         "exact", description="'exact': the stock env's physics, bit for bit; 'fast': a cheaper training profile "
         "(kuka_rl/envs/physics.py); evaluate under 'exact'")
@@ -315,6 +320,9 @@ class Config(BaseModel):
         if s.include_object_height and not s.include_object_footprint:
             _inconsistent("sim_node.include_object_height", "needs sim_node.include_object_footprint: true (the "
                           "height travels as the footprint polygon's z)")
+        if s.include_object_heightmap and not s.include_object_footprint:
+            _inconsistent("sim_node.include_object_heightmap", "needs sim_node.include_object_footprint: true (the "
+                          "height map's grid lies on the footprint rectangle)")
         if self.ger_enabled and lr.ger_dim != (2 if s.height_hack else 3):
             _inconsistent("learner_node.ger_dim", f"must be {2 if s.height_hack else 3} with sim_node.height_hack="
                           f"{s.height_hack} (report §4.5, §7)")
@@ -334,9 +342,10 @@ class Config(BaseModel):
             if len(lr.agent_params.get(key, ())) not in (0, obs_dim):
                 _inconsistent(f"learner_node.agent_params.{key}", f"needs one value per observation column "
                               f"({obs_dim}), got {len(lr.agent_params[key])}")
-        if lr.mirror_transitions and (self.discrete or lr.her or self.ger_enabled):
-            _inconsistent("learner_node.mirror_transitions", "needs continuous actions, no HER and no GER (a "
-                          "relabelled goal or a per-object GER fit has no mirror image here)")
+        if lr.mirror_transitions and (self.discrete or lr.her or self.ger_enabled or s.include_object_heightmap):
+            _inconsistent("learner_node.mirror_transitions", "needs continuous actions, no HER, no GER and no "
+                          "sim_node.include_object_heightmap (a relabelled goal, a per-object GER fit or a height "
+                          "map's cells have no mirror image here)")
         if lr.n_step > 1 and (lr.her or self.ger_enabled):
             _inconsistent("learner_node.n_step", "> 1 cannot be combined with HER or a GER (both rewrite one-step "
                           "transitions after they are stored)")
@@ -580,7 +589,8 @@ def agent_kwargs(config: Config) -> dict[str, Any]:
 def sim_feature_names(config: Config) -> tuple[str, ...]:
     """The observation features the config's sim (env or sim_node + actor) produces, in order."""
     return feature_names(config.sim.include_object_yaw, config.sim.include_object_footprint,
-                         config.sim.include_object_silhouette, config.sim.include_object_height)
+                         config.sim.include_object_silhouette, config.sim.include_object_height,
+                         config.sim.include_object_heightmap)
 
 
 def agent_feature_names(config: Config) -> tuple[str, ...]:

@@ -94,6 +94,14 @@ SILHOUETTE_FEATURES = ("silhouette_centroid_along", "silhouette_centroid_across"
     f"silhouette_width_{k}" for k in range(len(SILHOUETTE_STATIONS)))
 #: The object's height as a top-down depth camera sees it: its highest point, relative to the end effector.
 HEIGHT_FEATURES = ("object_top_dz",)
+#: The object's top surface as a depth camera sees it, on a grid over its footprint rectangle: cells along the long
+#: axis (signed like the silhouette's) x cells across it. Each cell: the highest point in it relative to the object's
+#: highest point (<= 0), or `HEIGHTMAP_EMPTY` where no point falls: hollows, notches and steps the convex
+#: silhouette hides.
+HEIGHTMAP_ALONG = 5
+HEIGHTMAP_ACROSS = 5
+HEIGHTMAP_FEATURES = tuple(f"heightmap_{i}_{j}" for i in range(HEIGHTMAP_ALONG) for j in range(HEIGHTMAP_ACROSS))
+HEIGHTMAP_EMPTY = -0.1  # m: deeper than any object of the set is tall
 #: A footprint side longer than this (m) is not an object this gripper can grasp: refused as input.
 MAX_FOOTPRINT_SIDE = 1.0
 TIME_FEATURES = ("steps_left",)
@@ -114,6 +122,7 @@ FEATURE_RANGES: dict[str, tuple[float, float]] = {
     "silhouette_centroid_across": (-MAX_FOOTPRINT_SIDE / 2, MAX_FOOTPRINT_SIDE / 2),
     **{f"silhouette_width_{k}": (0.0, MAX_FOOTPRINT_SIDE) for k in range(len(SILHOUETTE_STATIONS))},
     "object_top_dz": (-5.0, 5.0),
+    **{name: (-MAX_FOOTPRINT_SIDE, 0.0) for name in HEIGHTMAP_FEATURES},
     "steps_left": (0.0, 1.0),
 }
 
@@ -143,6 +152,7 @@ FEATURE_NORMALIZATION: dict[str, tuple[float, float]] = {
     "silhouette_centroid_across": (0.0, 0.01),
     **{f"silhouette_width_{k}": (0.07, 0.03) for k in range(len(SILHOUETTE_STATIONS))},
     "object_top_dz": (-0.25, 0.1),
+    **{name: (-0.05, 0.05) for name in HEIGHTMAP_FEATURES},
     "steps_left": (0.5, 0.5),
 }
 
@@ -156,15 +166,19 @@ def feature_normalization(names: Sequence[str]) -> tuple[tuple[float, ...], tupl
 
 
 def feature_names(include_object_yaw: bool = False, include_object_footprint: bool = False,
-                  include_object_silhouette: bool = False, include_object_height: bool = False) -> tuple[str, ...]:
+                  include_object_silhouette: bool = False, include_object_height: bool = False,
+                  include_object_heightmap: bool = False) -> tuple[str, ...]:
     if include_object_silhouette and not include_object_footprint:
         raise ValueError("the silhouette features describe the footprint's inside: they need the footprint")
     if include_object_height and not include_object_footprint:
         raise ValueError("the object's height comes with its footprint (the polygon's z): it needs the footprint")
+    if include_object_heightmap and not include_object_footprint:
+        raise ValueError("the height map's grid lies on the footprint rectangle: it needs the footprint")
     return (BASE_FEATURES + (YAW_FEATURES if include_object_yaw else ())
             + (FOOTPRINT_FEATURES if include_object_footprint else ())
             + (SILHOUETTE_FEATURES if include_object_silhouette else ())
-            + (HEIGHT_FEATURES if include_object_height else ()) + TIME_FEATURES)
+            + (HEIGHT_FEATURES if include_object_height else ())
+            + (HEIGHTMAP_FEATURES if include_object_heightmap else ()) + TIME_FEATURES)
 
 
 def feature_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -266,16 +280,46 @@ def silhouette_features(hull: np.ndarray, corners: np.ndarray, gripper_yaw: floa
     the gripper's y axis (its fingers close along x, so at a grasp the long axis lies along y, far from where
     the sign flips).
     """
-    cx, cy, yaw, length, _ = rectangle_geometry(corners)
+    along, across, length, _ = _footprint_frame(hull, corners, gripper_yaw)
+    centroid = _polygon_centroid(along, across)
+    widths = [_width_at(along, across, f * length) for f in SILHOUETTE_STATIONS]
+    return [centroid[0], centroid[1], *widths]
+
+
+def _footprint_frame(points_xy: np.ndarray, corners: np.ndarray,
+                     gripper_yaw: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(along, across, length, width): world-xy points in the footprint's frame, its long axis signed towards the
+    gripper's y axis (`silhouette_features`)."""
+    cx, cy, yaw, length, width = rectangle_geometry(corners)
     axis = np.array([math.cos(yaw), math.sin(yaw)])
     if axis @ np.array([-math.sin(gripper_yaw), math.cos(gripper_yaw)]) < 0:
         axis = -axis
     normal = np.array([-axis[1], axis[0]])
-    relative = np.asarray(hull, dtype=np.float64).reshape(-1, 2) - (cx, cy)
-    along, across = relative @ axis, relative @ normal
-    centroid = _polygon_centroid(along, across)
-    widths = [_width_at(along, across, f * length) for f in SILHOUETTE_STATIONS]
-    return [centroid[0], centroid[1], *widths]
+    relative = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2) - (cx, cy)
+    return relative @ axis, relative @ normal, length, width
+
+
+def heightmap_features(cloud: np.ndarray, corners: np.ndarray, gripper_yaw: float) -> list[float]:
+    """The `HEIGHTMAP_FEATURES` of the object's top-surface points (N x 3, world) on its footprint rectangle.
+
+    A point falls in the cell its footprint-frame position lies in (points just outside the rectangle count in
+    the border cells); a cell holds the highest point in it, relative to the highest point of all.
+    """
+    points = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
+    cells = np.full((HEIGHTMAP_ALONG, HEIGHTMAP_ACROSS), HEIGHTMAP_EMPTY)
+    if len(points):
+        along, across, length, width = _footprint_frame(points[:, :2], corners, gripper_yaw)
+        heights = points[:, 2] - points[:, 2].max()
+        rows, columns = _grid_index(along, length, HEIGHTMAP_ALONG), _grid_index(across, width, HEIGHTMAP_ACROSS)
+        np.maximum.at(cells, (rows, columns), heights)
+    return [float(v) for v in cells.reshape(-1)]
+
+
+def _grid_index(offset: np.ndarray, size: float, cells: int) -> np.ndarray:
+    """The cell (0 .. cells - 1) of each offset from the centre of a side ``size`` long split into ``cells``."""
+    if size <= 0.0:
+        return np.full(len(offset), cells // 2)
+    return np.clip(np.floor((offset / size + 0.5) * cells), 0, cells - 1).astype(np.int64)
 
 
 def _polygon_centroid(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
@@ -321,13 +365,15 @@ def compose_features(
     footprint: np.ndarray | None = None,
     silhouette: np.ndarray | None = None,
     object_top_z: float | None = None,
+    cloud: np.ndarray | None = None,
 ) -> np.ndarray:
     """The feature vector of `feature_names(include_object_yaw, footprint is not None, silhouette is not None,
-    object_top_z is not None)`, as float32.
+    object_top_z is not None, cloud is not None)`, as float32.
 
     ``footprint``: the object's footprint rectangle (4 x 2 world-xy corners, `footprint_rectangle`);
     ``silhouette``: its silhouette's convex hull (M x 2 world xy, `convex_hull`), only with a footprint;
-    ``object_top_z``: the world z of the object's highest point (the footprint polygon's z), only with a footprint.
+    ``object_top_z``: the world z of the object's highest point (the footprint polygon's z), only with a footprint;
+    ``cloud``: the object's top-surface points (N x 3 world, N >= 0) for `heightmap_features`, only with a footprint.
 
     Written once: ``KukaGraspEnv`` calls it with PyBullet's poses, ``actor_node`` with the poses of
     the arm's messages, so in-process and ROS training see identical observations.
@@ -352,6 +398,10 @@ def compose_features(
         if footprint is None:
             raise ValueError("the object's height comes with its footprint")
         values.append(float(object_top_z) - gripper_position[2])
+    if cloud is not None:
+        if footprint is None:
+            raise ValueError("the height map lies on the footprint")
+        values += heightmap_features(cloud, footprint, gripper_yaw)
     values.append((max_steps - steps_taken) / max_steps)
     return np.asarray(values, dtype=np.float32)
 
@@ -372,7 +422,7 @@ _WIDTH_PREFIX = "silhouette_width_"
 def mirror_feature_map(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     """(source column, sign) per feature column: mirrored = features[..., source] * sign."""
     names = tuple(names)
-    unknown = [n for n in names if n not in FEATURE_RANGES]
+    unknown = [n for n in names if n not in FEATURE_RANGES or n in HEIGHTMAP_FEATURES]
     if unknown:
         raise ValueError(f"no mirror image is defined for features {unknown}")
     stations = len(SILHOUETTE_STATIONS)

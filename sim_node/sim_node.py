@@ -7,7 +7,8 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
   and ``/clock`` (rosgraph_msgs/Clock, sim time), once per answered command or reset, every one
   stamped with the stamp of what it answers; with ``include_object_footprint`` also ``object_footprint``
   (geometry_msgs/PolygonStamped: the env's ``observed_footprint`` corners at z = its ``observed_top_z``) and
-  with ``include_object_silhouette`` ``object_silhouette`` (the env's ``observed_silhouette`` hull);
+  with ``include_object_silhouette`` ``object_silhouette`` (the env's ``observed_silhouette`` hull), with
+  ``include_object_heightmap`` ``object_cloud`` (sensor_msgs/PointCloud2: the env's ``observed_cloud`` points);
 - subscribes ``ee_cmd`` (geometry_msgs/TwistStamped): one env step per accepted command; a command
   whose stamp is not newer than the last accepted one or the episode's reset stamp (stale or
   duplicate), or that arrives while no episode runs, is refused; one stamped more than
@@ -22,7 +23,8 @@ Contract (kuka_rl/ros/contract.py, docs/interfaces.md), all names relative to th
 The env always runs with continuous actions (a discrete actor sends the equivalent continuous
 vector, ``kuka_rl.task.discrete_to_continuous``). Parameters: the ``sim_node`` section of the
 run config (``height_hack``, ``objects``, ``num_objects``, ``include_object_yaw``,
-``include_object_footprint``, ``include_object_silhouette``, ``include_object_height``, ``physics``,
+``include_object_footprint``, ``include_object_silhouette``, ``include_object_height``,
+``include_object_heightmap``, ``physics``,
 ``future_tolerance_s``; ``action_type`` is accepted for the shared file but the env is continuous), plus
 ``seed`` (episode seeds, as the in-process trainer derives them), ``joint_names`` (names published in
 ``joint_states``) and ``publish_clock`` (``/clock`` is global: with several sims in one graph, let one publish it).
@@ -37,7 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2
 from std_srvs.srv import Trigger
 
 from kuka_rl.envs import KukaGraspEnv
@@ -47,6 +49,7 @@ from kuka_rl.ros.messages import (
     MessageRejected,
     bounded_subscription,
     check_stamp,
+    cloud_to_msg,
     footprint_to_msg,
     joint_state_msg,
     ns_to_stamp,
@@ -77,7 +80,8 @@ class SimNode(Node):
                                 num_objects=s.num_objects, include_object_yaw=s.include_object_yaw, physics=s.physics,
                                 include_object_footprint=s.include_object_footprint,
                                 include_object_silhouette=s.include_object_silhouette,
-                                include_object_height=s.include_object_height)
+                                include_object_height=s.include_object_height,
+                                include_object_heightmap=s.include_object_heightmap)
         default_names = list(self.env.arm.joint_names)
         names = own.joint_names or default_names
         if len(names) != len(default_names):
@@ -96,6 +100,8 @@ class SimNode(Node):
                               if s.include_object_footprint else None)
         self.pub_silhouette = (self.create_publisher(PolygonStamped, contract.OBJECT_SILHOUETTE, qos.STATE)
                                if s.include_object_silhouette else None)
+        self.pub_cloud = (self.create_publisher(PointCloud2, contract.OBJECT_CLOUD, qos.STATE)
+                          if s.include_object_heightmap else None)
         self.pub_clock = self.create_publisher(Clock, contract.CLOCK, qos.CLOCK)
         bounded_subscription(self, TwistStamped, contract.EE_CMD, self._on_command, qos.COMMAND,
                              contract.MAX_BYTES[contract.EE_CMD], self._malformed)
@@ -112,7 +118,7 @@ class SimNode(Node):
             f"ready: objects={s.objects} num_objects={s.num_objects} height_hack={s.height_hack} "
             f"include_object_yaw={s.include_object_yaw} include_object_footprint={s.include_object_footprint} "
             f"include_object_silhouette={s.include_object_silhouette} include_object_height={s.include_object_height} "
-            f"seed={self.seed}")
+            f"include_object_heightmap={s.include_object_heightmap} seed={self.seed}")
 
     # ---------------------------------------------------------------------------------- handlers
 
@@ -189,6 +195,8 @@ class SimNode(Node):
             self.pub_footprint.publish(footprint_to_msg(self.env.observed_footprint, stamp, self.env.observed_top_z))
         if self.pub_silhouette is not None:
             self.pub_silhouette.publish(silhouette_to_msg(self.env.observed_silhouette, stamp))
+        if self.pub_cloud is not None:
+            self.pub_cloud.publish(cloud_to_msg(self.env.observed_cloud, stamp))
         values = {"episode": self.episode, **self.last, **self.counters}
         self.pub_status.publish(status_msg(contract.EPISODE_STATUS_NAME, values, stamp,
                                            hardware_id=self.get_namespace()))

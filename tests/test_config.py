@@ -67,6 +67,8 @@ def test_round_trip_through_dict():
         ({"sim_node.include_object_silhouette": True}, "sim_node.include_object_silhouette"),  # no footprint
         ({"sim_node.include_object_height": True}, "sim_node.include_object_height"),  # no footprint
         ({"sim_node.include_object_height": "tall"}, "sim_node.include_object_height"),
+        ({"sim_node.include_object_heightmap": True}, "sim_node.include_object_heightmap"),  # no footprint
+        ({"sim_node.include_object_heightmap": "yes please"}, "sim_node.include_object_heightmap"),
         ({"robot_node.x": 1}, "robot_node"),
         ({"learner_node.burn_in_file": "/nonexistent/buffer.safetensors"}, "learner_node.burn_in_file"),
     ],
@@ -151,7 +153,8 @@ def test_layered_method_file_gives_the_former_full_file(method):
                 "actor_node.stall_timeout_s": 60.0, "actor_node.weights_session_timeout_s": 30.0,
                 "actor_node.episodes_per_weights": 0, "sim_node.include_object_footprint": False,
                 "sim_node.include_object_silhouette": False, "sim_node.include_object_height": False,
-                "learner_node.normalize_features": False, "learner_node.mirror_transitions": False}
+                "sim_node.include_object_heightmap": False, "learner_node.normalize_features": False,
+                "learner_node.mirror_transitions": False}
     assert values == {**former_values(method), **new_keys}
     assert config.per_alpha == 0.4  # the former files' explicit 0.4 is the report scheme's own
 
@@ -301,3 +304,6 @@ def test_mirror_transitions_need_continuous_actions_without_her_or_ger(method):
         load_config(method_config_path(method), {"learner_node.mirror_transitions": True})
     recipe = load_config(method_config_path("recipe"), {"learner_node.mirror_transitions": True})
     assert recipe.learner.mirror_transitions
+    with pytest.raises(ValueError, match="include_object_heightmap"):  # a height map's cells have no mirror image
+        load_config(method_config_path("recipe"), {"learner_node.mirror_transitions": True,
+                                                   "sim_node.include_object_heightmap": True})

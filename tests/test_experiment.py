@@ -308,7 +308,8 @@ def test_study_files_are_valid():
         shipped.methods, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
     for variant, key, value in (("shipped_wide", "learner_node.agent_params.hidden_sizes", [512, 512]),
                                 ("shipped_mirror", "learner_node.mirror_transitions", True),
-                                ("shipped_exact", "sim_node.physics", "exact")):
+                                ("shipped_exact", "sim_node.physics", "exact"),
+                                ("shipped_heightmap", "sim_node.include_object_heightmap", True)):
         candidate = load_experiment(f"config/experiments/{variant}.yaml")  # the shipped protocol, one key changed
         assert candidate.overrides == {**shipped.overrides, key: value} and candidate.seeds == shipped.seeds
         assert (candidate.methods, candidate.episodes, candidate.eval_splits, candidate.select_episodes) == (

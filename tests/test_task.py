@@ -245,3 +245,64 @@ def test_mirror_continuous_actions_flip_dy_and_the_wrist_turn():
     assert actions[0, 1] == np.float32(0.2)  # a copy
     with pytest.raises(ValueError, match="3 or 4"):
         task.mirror_continuous_actions(np.zeros(2))
+
+
+def _grid_cloud(centre, half_length, half_width, yaw, height=lambda u, v: 0.03, keep=lambda u, v: True):
+    """Top-surface points on a 2 mm grid of a rectangle (local u along, v across), turned by ``yaw``."""
+    points = []
+    for u in np.arange(-half_length + 0.001, half_length, 0.002):
+        for v in np.arange(-half_width + 0.001, half_width, 0.002):
+            if keep(u, v):
+                x = centre[0] + u * np.cos(yaw) - v * np.sin(yaw)
+                y = centre[1] + u * np.sin(yaw) + v * np.cos(yaw)
+                points.append((x, y, height(u, v)))
+    return np.asarray(points)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.0])
+def test_the_height_map_shows_a_notch_and_a_step_the_convex_silhouette_hides(yaw):
+    rows, columns = task.HEIGHTMAP_ALONG, task.HEIGHTMAP_ACROSS
+    gripper_yaw = yaw - np.pi / 2  # the gripper's y axis along the object's local +u: rows run from -u to +u
+    box = task.footprint_rectangle(_grid_cloud((0.55, 0.05), 0.05, 0.03, yaw)[:, :2])
+    flat = task.heightmap_features(_grid_cloud((0.55, 0.05), 0.05, 0.03, yaw), box, gripper_yaw)
+    assert flat == pytest.approx([0.0] * rows * columns, abs=1e-9)  # a flat slab: every cell at the top
+    # a notch (the +u, +v corner cut away) and a 2 cm step down over the -u half
+    cloud = _grid_cloud((0.55, 0.05), 0.05, 0.03, yaw, height=lambda u, v: 0.01 if u < 0 else 0.03,
+                        keep=lambda u, v: not (u > 0.03 and v > 0.012))
+    cells = np.asarray(task.heightmap_features(cloud, box, gripper_yaw)).reshape(rows, columns)
+    assert np.all(cells[rows - 1, columns - 1] == task.HEIGHTMAP_EMPTY)  # the notch: no point there
+    assert cells[:2] == pytest.approx(np.full((2, columns), -0.02), abs=1e-9)  # the lower half, 2 cm down
+    assert cells[3:, :3] == pytest.approx(np.zeros((2, 3)), abs=1e-9)
+    # the gripper a half turn round sees the map turned (the axis follows its y axis)
+    turned = np.asarray(task.heightmap_features(cloud, box, gripper_yaw + np.pi)).reshape(rows, columns)
+    np.testing.assert_allclose(turned, cells[::-1, ::-1], atol=1e-9)
+
+
+def test_the_height_map_of_no_points_or_a_degenerate_footprint_is_finite():
+    empty = task.heightmap_features(np.zeros((0, 3)), task.footprint_rectangle(np.array([[0.5, 0.0]])), 0.0)
+    assert empty == [task.HEIGHTMAP_EMPTY] * len(task.HEIGHTMAP_FEATURES)
+    point = np.array([[0.5, 0.0, 0.02]])
+    cells = task.heightmap_features(point, task.footprint_rectangle(point[:, :2]), 0.0)
+    assert cells.count(0.0) == 1 and cells[len(cells) // 2] == 0.0  # the one point, in the middle cell
+
+
+def test_the_height_map_comes_after_the_height_needs_the_footprint_and_has_no_mirror_image():
+    names = task.feature_names(include_object_footprint=True, include_object_height=True,
+                               include_object_heightmap=True)
+    assert names[-2 - len(task.HEIGHTMAP_FEATURES):] == (
+        task.HEIGHT_FEATURES + task.HEIGHTMAP_FEATURES + task.TIME_FEATURES)
+    with pytest.raises(ValueError, match="needs the footprint"):
+        task.feature_names(include_object_heightmap=True)
+    cloud = _grid_cloud((0.6, 0.1), 0.04, 0.02, 0.3)
+    box = task.footprint_rectangle(cloud[:, :2])
+    gripper, down = (0.5, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0)
+    obs = task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False, box, cloud=cloud)
+    plain = task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False, box)
+    block = slice(len(plain) - 1, len(plain) - 1 + len(task.HEIGHTMAP_FEATURES))
+    assert np.array_equal(np.delete(obs, np.arange(len(obs))[block]), plain)
+    np.testing.assert_array_equal(obs[block], np.float32(task.heightmap_features(
+        cloud, box, task.yaw_from_quaternion(down))))
+    with pytest.raises(ValueError, match="lies on the footprint"):
+        task.compose_features(gripper, down, (0.6, 0.1, 0.02), (0, 0, 0, 1), 2, 8, False, cloud=cloud)
+    with pytest.raises(ValueError, match="no mirror image"):
+        task.mirror_feature_map(task.feature_names(include_object_footprint=True, include_object_heightmap=True))

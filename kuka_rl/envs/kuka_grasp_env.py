@@ -76,6 +76,13 @@ GRASP_LIFT_STEPS = 500
 FINGER_OPEN = 0.3
 #: Extra clearance around the gripper when deciding that a grasp cannot touch any object.
 REACH_MARGIN = 0.03
+#: The height map's rays (include_object_heightmap): their spacing (m), how far above the object's highest mesh point
+#: they start and how far below it they end (m), and about how many there are at most (a 22 cm square box at 5 mm;
+#: a bigger box gets a coarser grid).
+HEIGHTMAP_RAY_SPACING = 0.005
+RAY_START_ABOVE = 0.01
+RAY_DEPTH = 0.3
+MAX_RAYS = 2048
 #: Objects further than this from the closed gripper cannot be carried by the lift.
 HOLD_DISTANCE = 0.005
 LIFT_CHECK_EVERY = 10
@@ -104,6 +111,9 @@ class KukaGraspEnv(gym.Env):
             of the convex hull of the mesh seen from above).
         include_object_height: with the footprint, add the height of the object's highest point relative to
             the end effector (`object_top_dz`: what a top-down depth camera sees).
+        include_object_heightmap: with the footprint, add the object's top surface on a grid over the footprint
+            (`kuka_rl.task.heightmap_features` of the points where vertical rays first hit the object's collision
+            shape, `HEIGHTMAP_RAY_SPACING` apart: what a top-down depth camera with segmentation sees).
         skip_futile_grasp: skip grasp steps that cannot change the outcome (see module doc).
         physics: "exact" (the stock env's physics, bit for bit) or "fast" (a cheaper training
             profile, statistically equal; `kuka_rl.envs.physics.PROFILES`). A `PhysicsProfile`
@@ -124,6 +134,7 @@ class KukaGraspEnv(gym.Env):
         include_object_footprint: bool = False,
         include_object_silhouette: bool = False,
         include_object_height: bool = False,
+        include_object_heightmap: bool = False,
         skip_futile_grasp: bool = True,
         physics: str | PhysicsProfile = "exact",
         render_mode: str | None = None,
@@ -147,10 +158,12 @@ class KukaGraspEnv(gym.Env):
         self.include_object_footprint = bool(include_object_footprint)
         self.include_object_silhouette = bool(include_object_silhouette)
         self.include_object_height = bool(include_object_height)
+        self.include_object_heightmap = bool(include_object_heightmap)
         self.skip_futile_grasp = bool(skip_futile_grasp)
         self.render_mode = render_mode
         self.feature_names = feature_names(self.include_object_yaw, self.include_object_footprint,
-                                           self.include_object_silhouette, self.include_object_height)
+                                           self.include_object_silhouette, self.include_object_height,
+                                           self.include_object_heightmap)
         self._relative_columns = relative_columns(self.feature_names)
 
         if action_type == "discrete":
@@ -181,6 +194,9 @@ class KukaGraspEnv(gym.Env):
         #: The world z (float32, as a Point32 carries it) of the object's highest point in the last observation,
         #: with include_object_footprint; sim_node publishes it as the footprint polygon's z
         self.observed_top_z: float | None = None
+        #: The object's top-surface points (N x 3 float32, world) of the last observation, with
+        #: include_object_heightmap; sim_node publishes them as ``object_cloud``
+        self.observed_cloud: np.ndarray | None = None
         self._mesh_vertices: dict[int, np.ndarray] = {}
         self._view_matrix = p.computeViewMatrixFromYawPitchRoll([0.23, 0.2, 0.54], 1.0, 245, -56, 0, 2)
         self._projection_matrix = p.computeProjectionMatrixFOV(20.0, 1.0, 0.01, 10.0)
@@ -444,11 +460,28 @@ class KukaGraspEnv(gym.Env):
             self.observed_top_z = float(np.float32(points[:, 2].max()))
             if self.include_object_silhouette:
                 self.observed_silhouette = convex_hull(points[:, :2])
+            if self.include_object_heightmap:
+                self.observed_cloud = self._top_surface(self.observed_footprint, self.observed_top_z)
         return compose_features(
             end_effector_position, gripper_orientation, object_position, object_orientation,
             self._env_step, MAX_STEPS, self.include_object_yaw, self.observed_footprint, self.observed_silhouette,
-            self.observed_top_z if self.include_object_height else None,
+            self.observed_top_z if self.include_object_height else None, self.observed_cloud,
         )
+
+    def _top_surface(self, footprint: np.ndarray, top_z: float) -> np.ndarray:
+        """Where vertical rays on a grid over the footprint's box first hit the first object (N x 3 float32,
+        world): its top surface as a depth camera sees it. Rays start just above its highest mesh point, so
+        the arm above it hides nothing; a finger over it would (as in a camera)."""
+        low, high = footprint.min(axis=0) - HEIGHTMAP_RAY_SPACING, footprint.max(axis=0) + HEIGHTMAP_RAY_SPACING
+        spacing = max(HEIGHTMAP_RAY_SPACING, math.sqrt(float(np.prod(high - low)) / MAX_RAYS))  # a coarser grid
+        xs, ys = np.arange(low[0], high[0], spacing), np.arange(low[1], high[1], spacing)  # for a huge box
+        grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+        start = np.column_stack([grid, np.full(len(grid), top_z + RAY_START_ABOVE)])
+        end = np.column_stack([grid, np.full(len(grid), top_z - RAY_DEPTH)])
+        hits = p.rayTestBatch(start.tolist(), end.tolist(), physicsClientId=self._client)
+        uid = self._object_uids[0]
+        points = [hit[3] for hit in hits if hit[0] == uid]
+        return np.asarray(points, dtype=np.float32).reshape(-1, 3)
 
     def _mesh_points(self, position, orientation) -> np.ndarray:
         """The first object's mesh vertices in its current pose (N x 3, world); xy is its top-down silhouette."""

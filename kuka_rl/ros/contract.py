@@ -37,6 +37,11 @@ Point32 is float32, as the env's corners are: the actor composes the env's featu
 Silhouette (``object_silhouette``, geometry_msgs/PolygonStamped, only with ``sim_node.include_object_silhouette``,
 which needs the footprint): the convex hull of the object's top-down silhouette (``kuka_rl.task.convex_hull``),
 up to ``MAX_SILHOUETTE_POINTS`` points in frame ``world``; one more answer, stamped like the others.
+
+Cloud (``object_cloud``, sensor_msgs/PointCloud2, only with ``sim_node.include_object_heightmap``, which needs the
+footprint): the object's top surface as a depth camera with segmentation sees it, 0 to ``MAX_CLOUD_POINTS`` points
+x, y, z (FLOAT32 at offsets 0, 4, 8, little-endian) in frame ``world``; the actor bins them on the footprint
+(``kuka_rl.task.heightmap_features``). One more answer, stamped like the others.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ WORLD_FRAME = "world"
 MAX_EPISODE_STEPS = MAX_STEPS
 MAX_TOP_Z_M = 5.0  # a footprint's height further than this from the world origin is refused
 MAX_SILHOUETTE_POINTS = 256  # a mesh's hull here has at most 33; a camera's outline may be finer
+MAX_CLOUD_POINTS = 4096  # the simulator's rays give at most about 2,000; a camera may sample finer
 LINEAR_SPEED_PER_UNIT = DV / ACTION_PERIOD_S  # m/s of a unit action (0.18 m/s)
 YAW_RATE_PER_UNIT = DA / ACTION_PERIOD_S  # rad/s of a unit action (0.75 rad/s)
 
@@ -58,6 +64,7 @@ GRIPPER_POSE = "gripper_pose"
 OBJECT_POSE = "object_pose"
 OBJECT_FOOTPRINT = "object_footprint"  # only with sim_node.include_object_footprint
 OBJECT_SILHOUETTE = "object_silhouette"  # only with sim_node.include_object_silhouette
+OBJECT_CLOUD = "object_cloud"  # only with sim_node.include_object_heightmap
 EPISODE_STATUS = "episode_status"
 EE_CMD = "ee_cmd"
 RESET_EPISODE = "reset_episode"
@@ -82,6 +89,7 @@ MAX_BYTES = {
     OBJECT_POSE: 4096,
     OBJECT_FOOTPRINT: 4096,
     OBJECT_SILHOUETTE: 4096,
+    OBJECT_CLOUD: 65_536,
     EPISODE_STATUS: 16_384,
     EE_CMD: 4096,
 }
@@ -149,6 +157,10 @@ CONTRACT: tuple[Endpoint, ...] = (
              "state", "one per command/reset (with sim_node.include_object_silhouette)", "frame world, m: the "
              f"convex hull of the object's top-down silhouette, 1-{MAX_SILHOUETTE_POINTS} points, stamp = the "
              "answered command's (task level: perception)"),
+    Endpoint(OBJECT_CLOUD, "sensor_msgs/msg/PointCloud2", "topic", ("sim_node",), ("actor_node",), "state",
+             "one per command/reset (with sim_node.include_object_heightmap)", "frame world, m: the object's "
+             f"top-surface points, x y z FLOAT32 little-endian, 0-{MAX_CLOUD_POINTS} points, stamp = the answered "
+             "command's (task level: perception)"),
     Endpoint(EPISODE_STATUS, "diagnostic_msgs/msg/DiagnosticArray", "topic", ("sim_node",), ("actor_node",),
              "state", "one per command/reset", "one DiagnosticStatus 'episode' with key/values "
              + ", ".join(EPISODE_STATUS_KEYS) + " (task level: success detector)"),

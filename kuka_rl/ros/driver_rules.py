@@ -124,7 +124,8 @@ RULES: tuple[Rule, ...] = (
          "with the command's `header.stamp` exactly, once the action is done, within `actor_node.sim_timeout_s` "
          "(5 s by default). These three are all the actor waits for; with `sim_node.include_object_footprint` "
          "also `object_footprint` (geometry_msgs/msg/PolygonStamped), with `sim_node.include_object_silhouette` "
-         "`object_silhouette` (the same type), stamped alike.",
+         "`object_silhouette` (the same type), with `sim_node.include_object_heightmap` `object_cloud` "
+         "(sensor_msgs/msg/PointCloud2: x, y, z FLOAT32 little-endian, the object's top surface), stamped alike.",
          "waits for the three; `ArmTimeout` 'wait_step': the episode is dropped, the reset retried"),
     Rule("R13", MUST, "answers only",
          "The answer topics carry answers only (one per reset or accepted command), no periodic re-publishing.",

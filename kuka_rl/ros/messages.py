@@ -48,7 +48,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped, TwistStamped
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt8MultiArray
 
 from kuka_rl.ros import auth, contract
@@ -327,6 +327,54 @@ def silhouette_from_msg(msg: PolygonStamped) -> np.ndarray:
     if diameter > MAX_FOOTPRINT_SIDE:
         raise MessageRejected("range", f"silhouette points {diameter:.3g} m apart, at most {MAX_FOOTPRINT_SIDE} m")
     return convex_hull(outline)
+
+
+#: The one point layout ``object_cloud`` carries: x, y, z float32 at offsets 0, 4, 8, little-endian, 12 bytes a point
+CLOUD_FIELDS = (("x", 0), ("y", 4), ("z", 8))
+CLOUD_POINT_STEP = 12
+
+
+def cloud_to_msg(points: np.ndarray, stamp: Time) -> PointCloud2:
+    """The object's top-surface points (N x 3 float32, world) as an unorganized PointCloud2 (height 1); the
+    float32 coordinates are carried exactly."""
+    xyz = np.ascontiguousarray(np.asarray(points, dtype="<f4").reshape(-1, 3))
+    msg = PointCloud2()
+    msg.header.stamp = stamp
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.height, msg.width = 1, len(xyz)
+    msg.fields = [PointField(name=name, offset=offset, datatype=PointField.FLOAT32, count=1)
+                  for name, offset in CLOUD_FIELDS]
+    msg.is_bigendian, msg.point_step, msg.row_step = False, CLOUD_POINT_STEP, CLOUD_POINT_STEP * len(xyz)
+    msg.data = xyz.tobytes()
+    msg.is_dense = True
+    return msg
+
+
+def cloud_from_msg(msg: PointCloud2) -> np.ndarray:
+    """The object's top-surface points (N x 3 float32, world): frame ``world``, fields x, y, z FLOAT32 (offsets
+    0, 4, 8; more fields after them are skipped), little-endian, ``data`` the size its header says, 0 to
+    ``contract.MAX_CLOUD_POINTS`` finite points, none further than ``MAX_FOOTPRINT_SIDE`` from another."""
+    if msg.header.frame_id != contract.WORLD_FRAME:
+        raise MessageRejected("frame", f"frame_id {clip(msg.header.frame_id)!r}, expected {contract.WORLD_FRAME!r}")
+    fields = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields[: len(CLOUD_FIELDS)]]
+    if fields != [(name, offset, PointField.FLOAT32, 1) for name, offset in CLOUD_FIELDS] or msg.is_bigendian:
+        raise MessageRejected("layout", f"fields {clip(fields)}{' big-endian' if msg.is_bigendian else ''}; "
+                              "expected x, y, z FLOAT32 at offsets 0, 4, 8, little-endian")
+    count = msg.height * msg.width
+    if count > contract.MAX_CLOUD_POINTS:
+        raise MessageRejected("size", f"{count} points, at most {contract.MAX_CLOUD_POINTS}")
+    if msg.point_step < CLOUD_POINT_STEP or msg.row_step != msg.point_step * msg.width or (
+            len(msg.data) != msg.row_step * msg.height):
+        raise MessageRejected("size", f"{len(msg.data)} data bytes for {msg.height} x {msg.width} points of "
+                              f"{msg.point_step} bytes (row_step {msg.row_step})")
+    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(count, msg.point_step)
+    points = raw[:, :CLOUD_POINT_STEP].copy().view("<f4").reshape(count, 3).astype(np.float32)
+    if not np.isfinite(points).all():
+        raise MessageRejected("non_finite", "cloud contains NaN/inf")
+    span = float(np.ptp(points.astype(np.float64), axis=0).max()) if count else 0.0
+    if span > MAX_FOOTPRINT_SIDE:
+        raise MessageRejected("range", f"cloud spans {span:.3g} m along an axis, at most {MAX_FOOTPRINT_SIDE} m")
+    return points
 
 
 # --------------------------------------------------------------------------------------- commands

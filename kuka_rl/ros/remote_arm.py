@@ -9,7 +9,7 @@ The lock-step protocol of kuka_rl/ros/contract.py lives here and nowhere else:
   answers carrying that stamp.
 
 With ``include_object_footprint`` ``object_footprint`` is a fourth answer, awaited and checked like the others;
-with ``include_object_silhouette`` also ``object_silhouette``.
+with ``include_object_silhouette`` also ``object_silhouette``, with ``include_object_heightmap`` ``object_cloud``.
 
 Observations are composed by ``kuka_rl.task.compose_features``, the in-process env's function. Every
 wait ends after ``timeout_s`` with ``ArmTimeout``; a failed or malformed reset raises ``ArmResetFailed``;
@@ -39,7 +39,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, PoseStamped, TwistStamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2
 from std_srvs.srv import Trigger
 
 from kuka_rl.config import Config
@@ -52,6 +52,7 @@ from kuka_rl.ros.messages import (
     bounded_subscription,
     check_stamp,
     clip,
+    cloud_from_msg,
     episode_status_from_msg,
     footprint_from_msg,
     footprint_top_z_from_msg,
@@ -68,9 +69,10 @@ POLL_S = 0.01
 MAX_RESET_RESPONSE_CHARS = 4096  # reset_episode's JSON is under 100 characters
 ANSWER_KINDS = {"gripper": contract.GRIPPER_POSE, "object": contract.OBJECT_POSE, "status": contract.EPISODE_STATUS}
 FOOTPRINT_KIND = "footprint"  # the fourth answer, with include_object_footprint
-SILHOUETTE_KIND = "silhouette"  # the fifth, with include_object_silhouette
+SILHOUETTE_KIND = "silhouette"  # with include_object_silhouette
+CLOUD_KIND = "cloud"  # with include_object_heightmap
 ANSWER_TYPES = {"gripper": PoseStamped, "object": PoseStamped, "status": DiagnosticArray,
-                FOOTPRINT_KIND: PolygonStamped, SILHOUETTE_KIND: PolygonStamped}
+                FOOTPRINT_KIND: PolygonStamped, SILHOUETTE_KIND: PolygonStamped, CLOUD_KIND: PointCloud2}
 
 
 class ArmTimeout(TimeoutError):
@@ -87,17 +89,18 @@ class ArmStopped(RuntimeError):
 
 def features_from_messages(gripper: PoseStamped, obj: PoseStamped, step: int, include_object_yaw: bool,
                            footprint: np.ndarray | None = None, silhouette: np.ndarray | None = None,
-                           object_top_z: float | None = None) -> np.ndarray:
+                           object_top_z: float | None = None, cloud: np.ndarray | None = None) -> np.ndarray:
     """The observation of the in-process env, composed from the arm's messages (same function).
 
     ``footprint``: the corners of ``object_footprint`` (``footprint_from_msg``), None without the footprint;
     ``silhouette``: the hull of ``object_silhouette`` (``silhouette_from_msg``), None without it;
-    ``object_top_z``: the footprint's height (``footprint_top_z_from_msg``), None without the height feature.
+    ``object_top_z``: the footprint's height (``footprint_top_z_from_msg``), None without the height feature;
+    ``cloud``: the points of ``object_cloud`` (``cloud_from_msg``), None without the height map.
     """
     gp, go = pose_from_msg(gripper)
     op, oo = pose_from_msg(obj)
     return compose_features(gp, go, op, oo, step, contract.MAX_EPISODE_STEPS, include_object_yaw, footprint,
-                            silhouette, object_top_z)
+                            silhouette, object_top_z, cloud)
 
 
 def _parse_answer(kind: str, msg: Any) -> Any:
@@ -108,6 +111,8 @@ def _parse_answer(kind: str, msg: Any) -> Any:
         return footprint_from_msg(msg), footprint_top_z_from_msg(msg)
     if kind == SILHOUETTE_KIND:
         return silhouette_from_msg(msg)
+    if kind == CLOUD_KIND:
+        return cloud_from_msg(msg)
     pose_from_msg(msg)
     return msg
 
@@ -124,25 +129,31 @@ class RemoteArm:
                    future_tolerance_s=config.actor.future_tolerance_s, object_ids=resolve_object_ids(sim.objects),
                    include_object_footprint=sim.include_object_footprint,
                    include_object_silhouette=sim.include_object_silhouette,
-                   include_object_height=sim.include_object_height)
+                   include_object_height=sim.include_object_height,
+                   include_object_heightmap=sim.include_object_heightmap)
 
     def __init__(self, node: Node, *, height_hack: bool, discrete: bool, include_object_yaw: bool, timeout_s: float,
                  on_reject: Callable[[str, str, str], None], future_tolerance_s: float = 2.0,
                  object_ids: Collection[int] | None = None, include_object_footprint: bool = False,
-                 include_object_silhouette: bool = False, include_object_height: bool = False) -> None:
+                 include_object_silhouette: bool = False, include_object_height: bool = False,
+                 include_object_heightmap: bool = False) -> None:
         self.node = node
         self.height_hack, self.discrete, self.include_object_yaw = height_hack, discrete, include_object_yaw
         self.include_object_footprint = bool(include_object_footprint)
         self.include_object_silhouette = bool(include_object_silhouette)
         self.include_object_height = bool(include_object_height)
+        self.include_object_heightmap = bool(include_object_heightmap)
         self.feature_names = feature_names(include_object_yaw, self.include_object_footprint,
-                                           self.include_object_silhouette, self.include_object_height)
+                                           self.include_object_silhouette, self.include_object_height,
+                                           self.include_object_heightmap)
         #: the answers awaited per stamp: kind -> topic
         self.answer_kinds = dict(ANSWER_KINDS)
         if self.include_object_footprint:
             self.answer_kinds[FOOTPRINT_KIND] = contract.OBJECT_FOOTPRINT
         if self.include_object_silhouette:
             self.answer_kinds[SILHOUETTE_KIND] = contract.OBJECT_SILHOUETTE
+        if self.include_object_heightmap:
+            self.answer_kinds[CLOUD_KIND] = contract.OBJECT_CLOUD
         self.timeout_s = float(timeout_s)
         self.future_tolerance_s = float(future_tolerance_s)
         self.on_reject = on_reject
@@ -265,7 +276,8 @@ class RemoteArm:
         corners, top_z = answer.get(FOOTPRINT_KIND, (None, None))
         return status, features_from_messages(answer["gripper"], answer["object"], status.step,
                                               self.include_object_yaw, corners, answer.get(SILHOUETTE_KIND),
-                                              top_z if self.include_object_height else None)
+                                              top_z if self.include_object_height else None,
+                                              answer.get(CLOUD_KIND))
 
     def _on_answer(self, kind: str, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)

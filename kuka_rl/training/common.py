@@ -35,6 +35,7 @@ def make_env(config: Config, objects: str | None = None, physics: str | None = N
         include_object_footprint=s.include_object_footprint,
         include_object_silhouette=s.include_object_silhouette,
         include_object_height=s.include_object_height,
+        include_object_heightmap=s.include_object_heightmap,
         physics=s.physics if physics is None else physics,
     )
 

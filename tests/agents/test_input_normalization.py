@@ -96,7 +96,7 @@ def test_a_plain_actor_refuses_the_weights_of_a_normalized_learner():
 
 def test_every_feature_has_a_normalization():
     names = feature_names(include_object_yaw=True, include_object_footprint=True, include_object_silhouette=True,
-                          include_object_height=True)
+                          include_object_height=True, include_object_heightmap=True)
     assert set(names) == set(FEATURE_NORMALIZATION)
     with pytest.raises(ValueError, match="no normalization"):
         feature_normalization(("gripper_x", "nonsense"))

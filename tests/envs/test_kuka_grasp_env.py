@@ -33,9 +33,11 @@ def run_episode(env, policy, seed):
         {"include_object_yaw": True},
         {"include_object_yaw": True, "include_object_footprint": True},
         {"include_object_footprint": True, "include_object_silhouette": True},
+        {"include_object_footprint": True, "include_object_heightmap": True},
         {"observation": "image"},
     ],
-    ids=["cont-hack", "disc-hack", "cont-nohack", "disc-nohack", "yaw", "footprint", "silhouette", "image"],
+    ids=["cont-hack", "disc-hack", "cont-nohack", "disc-nohack", "yaw", "footprint", "silhouette", "heightmap",
+         "image"],
 )
 def test_gymnasium_check_env(kwargs):
     env = KukaGraspEnv(**kwargs)
@@ -390,3 +392,38 @@ def test_footprint_of_an_object_without_geometry_is_a_finite_point():
         assert np.all(np.isfinite(obs)) and values["footprint_length"] == values["footprint_width"] == 0.0
     finally:
         env.close()
+
+
+def test_the_height_map_is_read_from_rays_on_the_object_and_changes_nothing_else():
+    from kuka_rl.task import HEIGHTMAP_EMPTY, HEIGHTMAP_FEATURES, heightmap_features, yaw_from_quaternion
+
+    with_map = KukaGraspEnv(objects="test", include_object_footprint=True, include_object_heightmap=True)
+    without = KukaGraspEnv(objects="test", include_object_footprint=True)
+    columns = [with_map.feature_names.index(n) for n in HEIGHTMAP_FEATURES]
+    try:
+        for seed in (1, 2, 3):
+            obs, _ = with_map.reset(seed=seed)
+            plain, _ = without.reset(seed=seed)
+            for _ in range(8):
+                cloud = with_map.observed_cloud
+                assert cloud.dtype == np.float32 and cloud.ndim == 2 and len(cloud) >= 20
+                low, high = (np.asarray(v) for v in p.getAABB(with_map._object_uids[0],
+                                                              physicsClientId=with_map._client))
+                assert np.all(cloud >= low - 1e-3) and np.all(cloud <= high + 1e-3)  # every point on the object
+                assert cloud[:, 2].max() <= with_map.observed_top_z + 0.01  # (its collision margin above the mesh)
+                _, gripper_orientation = with_map.arm.gripper_pose()
+                expected = np.float32(heightmap_features(cloud, with_map.observed_footprint,
+                                                         yaw_from_quaternion(gripper_orientation)))
+                np.testing.assert_array_equal(obs[columns], expected)
+                assert obs[columns].max() == 0.0 and obs[columns].min() >= HEIGHTMAP_EMPTY
+                assert np.array_equal(np.delete(obs, columns), plain)
+                action = np.float32([0.3, -0.2, 0.5])
+                (obs, reward, done, _, _), (plain, reward_plain, *_) = with_map.step(action), without.step(action)
+                assert reward == reward_plain
+                if done:
+                    break
+    finally:
+        with_map.close()
+        without.close()
+    with pytest.raises(ValueError, match="needs the footprint"):
+        KukaGraspEnv(include_object_heightmap=True)

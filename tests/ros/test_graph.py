@@ -14,8 +14,8 @@ import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonStamped, PoseStamped
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float32MultiArray, UInt8MultiArray
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Float32MultiArray, Header, UInt8MultiArray
 
 from kuka_rl.checkpoint import load_checkpoint
 from kuka_rl.config import load_config
@@ -24,6 +24,7 @@ from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.ros import contract, qos
 from kuka_rl.ros.messages import (
     EpisodeLayout,
+    cloud_to_msg,
     episode_from_msg,
     ns_to_stamp,
     pose_msg,
@@ -188,17 +189,32 @@ def _malformed_silhouettes() -> dict[str, PolygonStamped]:
             "range": _hostile_polygon(triangle * 20.0), "oversize": _hostile_polygon(np.tile(triangle, (200, 1)))}
 
 
+def _malformed_clouds() -> dict[str, PointCloud2]:
+    """One malformed ``object_cloud`` per reason actor_node must count it under."""
+    def cloud(points, **fields) -> PointCloud2:
+        msg = cloud_to_msg(np.asarray(points, dtype=np.float32), ns_to_stamp(HOSTILE_NS))
+        for name, value in fields.items():
+            setattr(msg, name, value)
+        return msg
+
+    points = [[0.5, 0.0, -0.15], [0.55, 0.02, -0.16]]
+    return {"frame": cloud(points, header=Header(stamp=ns_to_stamp(HOSTILE_NS), frame_id="camera")),
+            "layout": cloud(points, is_bigendian=True), "size": cloud(points, width=3),
+            "non_finite": cloud([[0.5, 0.0, np.nan]]), "range": cloud([[0.5, 0.0, 0.0], [0.5, 0.0, 5.0]]),
+            "oversize": cloud(np.zeros((6000, 3)))}
+
+
 def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_counted(tmp_path):
-    """With sim_node.include_object_footprint (and include_object_silhouette, include_object_height) the sim answers
-    every reset and command with a footprint (at the object's height) and a silhouette stamped like the other
-    answers, and the episodes the actor composes from the messages are the in-process env's, bit for bit (replayed
-    here with the same seeds and actions); malformed footprints and silhouettes are rejected by reason and the actor
-    goes on."""
+    """With sim_node.include_object_footprint (and include_object_silhouette, include_object_height,
+    include_object_heightmap) the sim answers every reset and command with a footprint (at the object's height), a
+    silhouette and a cloud stamped like the other answers, and the episodes the actor composes from the messages are
+    the in-process env's, bit for bit (replayed here with the same seeds and actions); malformed footprints,
+    silhouettes and clouds are rejected by reason and the actor goes on."""
     episodes, ns, seed = 3, "/arm3", 5
     config = write_config(tmp_path, episodes=100, hidden=(16, 16), sim_timeout_s=30.0,
                           sim={"include_object_footprint": True, "include_object_silhouette": True,
-                               "include_object_height": True})
-    names = feature_names(False, True, True, True)
+                               "include_object_height": True, "include_object_heightmap": True})
+    names = feature_names(False, True, True, True, True)
     with Graph() as g, g.client() as c:
         status = c.collect(DiagnosticArray, f"{ns}/actor_status", qos.STATUS)
         # deep histories (reliable, volatile, keep_last 1000): a test process descheduled on a loaded machine
@@ -206,24 +222,30 @@ def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_coun
         answers = c.collect(DiagnosticArray, f"{ns}/episode_status", qos.EPISODES)
         footprints = c.collect(PolygonStamped, f"{ns}/{contract.OBJECT_FOOTPRINT}", qos.EPISODES)
         silhouettes = c.collect(PolygonStamped, f"{ns}/{contract.OBJECT_SILHOUETTE}", qos.EPISODES)
+        clouds = c.collect(PointCloud2, f"{ns}/{contract.OBJECT_CLOUD}", qos.EPISODES)
         sent = c.collect(Float32MultiArray, contract.EPISODES, qos.EPISODES)
         sim = g.start("sim_node.sim_node", namespace=ns, params_file=config,
                       params={"config": str(config), "seed": seed})
         # hear the sim before the actor starts: every answer of the run reaches this client
         assert c.spin_until(lambda: c.node.count_publishers(f"{ns}/{contract.OBJECT_FOOTPRINT}") > 0
                             and c.node.count_publishers(f"{ns}/{contract.OBJECT_SILHOUETTE}") > 0
+                            and c.node.count_publishers(f"{ns}/{contract.OBJECT_CLOUD}") > 0
                             and c.node.count_publishers(f"{ns}/episode_status") > 0, 60), sim.log()
         hostile = c.node.create_publisher(PolygonStamped, f"{ns}/{contract.OBJECT_FOOTPRINT}", qos.STATE)
         hostile_silhouette = c.node.create_publisher(PolygonStamped, f"{ns}/{contract.OBJECT_SILHOUETTE}", qos.STATE)
+        hostile_cloud = c.node.create_publisher(PointCloud2, f"{ns}/{contract.OBJECT_CLOUD}", qos.STATE)
         actor = g.start("actor_node.actor_node", namespace=ns, params_file=config,
                         params={"config": str(config), "episodes": episodes, "status_period_s": 0.2})
         # matched by this client's collector and the actor's subscription
         assert c.spin_until(lambda: hostile.get_subscription_count() >= 2
-                            and hostile_silhouette.get_subscription_count() >= 2, 60), actor.log()
+                            and hostile_silhouette.get_subscription_count() >= 2
+                            and hostile_cloud.get_subscription_count() >= 2, 60), actor.log()
         for msg in _malformed_footprints().values():
             hostile.publish(msg)
         for msg in _malformed_silhouettes().values():
             hostile_silhouette.publish(msg)
+        for msg in _malformed_clouds().values():
+            hostile_cloud.publish(msg)
 
         def last() -> dict:
             return _values(status)[-1] if status else {}
@@ -232,14 +254,15 @@ def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_coun
         want = {f"{contract.OBJECT_FOOTPRINT}:{reason}": 1 for reason in _malformed_footprints() if reason != "range_z"}
         want[f"{contract.OBJECT_FOOTPRINT}:range"] = 2  # the rectangle too large, the height out of range
         want |= {f"{contract.OBJECT_SILHOUETTE}:{reason}": 1 for reason in _malformed_silhouettes()}
+        want |= {f"{contract.OBJECT_CLOUD}:{reason}": 1 for reason in _malformed_clouds()}
         assert c.spin_until(lambda: json.loads(last()["messages_rejected"]) == want, 10), last()
         assert last()["sim_timeouts"] == "0" and last()["episodes_dropped"] == "0"  # seq k = the sim's reset k
         assert c.spin_until(lambda: len({m.layout.dim[0].label for m in sent}) >= episodes, 10)
         assert sim.alive() and actor.alive()
 
-    # one footprint and one silhouette per answer, stamped like it
+    # one footprint, one silhouette and one cloud per answer, stamped like it
     values = status_from_msg(answers[-1], contract.EPISODE_STATUS_NAME)
-    for shapes in (footprints, silhouettes):
+    for shapes in (footprints, silhouettes, clouds):
         real = [stamp_to_ns(m.header.stamp) for m in shapes if stamp_to_ns(m.header.stamp) != HOSTILE_NS]
         assert sorted(real) == sorted(stamp_to_ns(m.header.stamp) for m in answers) and len(set(real)) == len(real)
         assert len(real) == int(values["resets"]) + int(values["commands_accepted"])
@@ -254,7 +277,7 @@ def test_the_footprint_crosses_the_graph_bit_for_bit_and_malformed_ones_are_coun
     assert sorted(received) == list(range(episodes))
     env = KukaGraspEnv(height_hack=s.height_hack, action_type="continuous", objects=s.objects,
                        num_objects=s.num_objects, include_object_footprint=True, include_object_silhouette=True,
-                       include_object_height=True, physics=s.physics)
+                       include_object_height=True, include_object_heightmap=True, physics=s.physics)
     try:
         for seq, episode in sorted(received.items()):
             obs, info = env.reset(seed=episode_seed(seed, seq))

@@ -8,6 +8,7 @@ import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point32, PolygonStamped
 from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import PointCloud2, PointField
 
 from kuka_rl.envs import KukaGraspEnv
 from kuka_rl.ros import contract
@@ -16,6 +17,8 @@ from kuka_rl.ros.messages import (
     EpisodeLayout,
     MessageRejected,
     action_to_twist,
+    cloud_from_msg,
+    cloud_to_msg,
     decode_policy,
     encode_policy,
     episode_from_msg,
@@ -50,7 +53,7 @@ def _over_the_wire(msg):
 
 def _composed(env: KukaGraspEnv, step: int) -> np.ndarray:
     ee, gripper_orn, obj, obj_orn = env.observed_poses
-    footprint = silhouette = top_z = None
+    footprint = silhouette = top_z = cloud = None
     if env.include_object_footprint:
         msg = _over_the_wire(footprint_to_msg(env.observed_footprint, STAMP, env.observed_top_z))
         footprint = footprint_from_msg(msg)
@@ -58,21 +61,26 @@ def _composed(env: KukaGraspEnv, step: int) -> np.ndarray:
             top_z = footprint_top_z_from_msg(msg)
     if env.include_object_silhouette:
         silhouette = silhouette_from_msg(_over_the_wire(silhouette_to_msg(env.observed_silhouette, STAMP)))
+    if env.include_object_heightmap:
+        cloud = cloud_from_msg(_over_the_wire(cloud_to_msg(env.observed_cloud, STAMP)))
     return features_from_messages(pose_msg(ee, gripper_orn, STAMP), pose_msg(obj, obj_orn, STAMP), step,
-                                  env.include_object_yaw, footprint, silhouette, top_z)
+                                  env.include_object_yaw, footprint, silhouette, top_z, cloud)
 
 
-@pytest.mark.parametrize(("include_object_footprint", "include_object_silhouette", "include_object_height"),
-                         [(False, False, False), (True, False, False), (True, True, False), (True, True, True),
-                          (True, False, True)])
+@pytest.mark.parametrize(("include_object_footprint", "include_object_silhouette", "include_object_height",
+                          "include_object_heightmap"),
+                         [(False, False, False, False), (True, False, False, False), (True, True, False, False),
+                          (True, True, True, False), (True, False, True, False), (True, True, False, True)])
 @pytest.mark.parametrize("include_object_yaw", [False, True])
 def test_actor_composes_the_in_process_observation(include_object_yaw, include_object_footprint,
-                                                   include_object_silhouette, include_object_height):
+                                                   include_object_silhouette, include_object_height,
+                                                   include_object_heightmap):
     env = KukaGraspEnv(include_object_yaw=include_object_yaw, include_object_footprint=include_object_footprint,
-                       include_object_silhouette=include_object_silhouette, include_object_height=include_object_height)
+                       include_object_silhouette=include_object_silhouette, include_object_height=include_object_height,
+                       include_object_heightmap=include_object_heightmap)
     rng = np.random.default_rng(0)
     assert env.feature_names == feature_names(include_object_yaw, include_object_footprint, include_object_silhouette,
-                                              include_object_height)
+                                              include_object_height, include_object_heightmap)
     try:
         for episode in range(2):
             obs, info = env.reset(seed=episode)
@@ -178,6 +186,56 @@ def _silhouette_msg(points, frame=contract.WORLD_FRAME) -> PolygonStamped:
 def test_malformed_silhouettes_are_rejected_with_their_reason(reason, msg):
     with pytest.raises(MessageRejected) as error:
         silhouette_from_msg(_over_the_wire(msg))
+    assert error.value.reason == reason
+
+
+def test_cloud_round_trip_is_exact_and_extra_fields_are_skipped():
+    rng = np.random.default_rng(2)
+    points = rng.uniform(-0.06, 0.06, (300, 3)).astype(np.float32) + np.float32([0.55, 0.0, -0.15])
+    back = cloud_from_msg(_over_the_wire(cloud_to_msg(points, STAMP)))
+    assert back.dtype == np.float32 and np.array_equal(back, points)
+    assert cloud_from_msg(cloud_to_msg(np.zeros((0, 3)), STAMP)).shape == (0, 3)  # nothing seen: no points
+    wide = _cloud_msg(points, point_step=16)  # a camera's x, y, z, rgb
+    wide.fields.append(PointField(name="rgb", offset=12, datatype=PointField.FLOAT32, count=1))
+    assert np.array_equal(cloud_from_msg(_over_the_wire(wide)), points)
+
+
+def _cloud_msg(points, point_step=12, frame=contract.WORLD_FRAME) -> PointCloud2:
+    """A cloud of ``points`` with ``point_step`` bytes a point (x, y, z first), in ``frame``."""
+    msg = cloud_to_msg(np.zeros((0, 3)), STAMP)
+    xyz = np.ascontiguousarray(np.asarray(points, dtype="<f4").reshape(-1, 3))
+    raw = np.zeros((len(xyz), point_step), dtype=np.uint8)
+    raw[:, :12] = xyz.view(np.uint8).reshape(len(xyz), 12)
+    msg.header.frame_id, msg.width, msg.point_step = frame, len(xyz), point_step
+    msg.row_step, msg.data = point_step * len(xyz), raw.tobytes()
+    return msg
+
+
+def _with(msg, **fields):
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
+
+
+_POINTS = [[0.5, 0.0, -0.15], [0.55, 0.02, -0.16]]
+
+
+@pytest.mark.parametrize(("reason", "msg"), [
+    ("frame", _cloud_msg(_POINTS, frame="camera_depth_optical_frame")),
+    ("layout", _with(_cloud_msg(_POINTS), is_bigendian=True)),
+    ("layout", _with(_cloud_msg(_POINTS), fields=[PointField(name=n, offset=o, datatype=PointField.FLOAT64, count=1)
+                                                  for n, o in (("x", 0), ("y", 8), ("z", 16))])),
+    ("layout", _with(_cloud_msg(_POINTS), fields=[])),
+    ("size", _cloud_msg(np.zeros((contract.MAX_CLOUD_POINTS + 1, 3)))),
+    ("size", _with(_cloud_msg(_POINTS), width=3)),  # the header says more points than the data holds
+    ("size", _with(_cloud_msg(_POINTS), point_step=8, row_step=16)),
+    ("size", _with(_cloud_msg(_POINTS), height=2)),
+    ("non_finite", _cloud_msg([[0.5, 0.0, np.nan], [0.55, 0.02, -0.16]])),
+    ("range", _cloud_msg([[0.5, 0.0, -0.15], [0.5, 0.0, -0.15 + 2 * MAX_FOOTPRINT_SIDE]])),
+])
+def test_malformed_clouds_are_rejected_with_their_reason(reason, msg):
+    with pytest.raises(MessageRejected) as error:
+        cloud_from_msg(_over_the_wire(msg))
     assert error.value.reason == reason
 
 

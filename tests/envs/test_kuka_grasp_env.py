@@ -331,6 +331,14 @@ def test_silhouette_is_the_hull_of_the_mesh_seen_from_above():
         KukaGraspEnv(include_object_silhouette=True)
 
 
+def _step_side_by_side(env, plain_env) -> tuple[np.ndarray, np.ndarray, bool]:
+    """One step of both envs with the same action: (obs, plain obs, done); the extra features change no reward."""
+    action = np.float32([0.3, -0.2, 0.5])
+    (obs, reward, done, _, _), (plain, reward_plain, *_) = env.step(action), plain_env.step(action)
+    assert reward == reward_plain
+    return obs, plain, done
+
+
 def test_object_height_is_the_mesh_top_above_the_end_effector_and_changes_nothing_else():
     from kuka_rl.envs.objects import object_mesh_vertices
 
@@ -352,9 +360,7 @@ def test_object_height_is_the_mesh_top_above_the_end_effector_and_changes_nothin
                 assert f["object_top_dz"] == pytest.approx(top - with_height.arm.end_effector_position()[2], abs=1e-6)
                 assert np.array_equal(np.delete(obs, with_height.feature_names.index("object_top_dz")), plain)
                 heights.append(top)
-                action = np.float32([0.3, -0.2, 0.5])
-                (obs, reward, done, _, info), (plain, reward_plain, *_) = with_height.step(action), without.step(action)
-                assert reward == reward_plain
+                obs, plain, done = _step_side_by_side(with_height, without)
                 if done:
                     break
     finally:
@@ -417,9 +423,7 @@ def test_the_height_map_is_read_from_rays_on_the_object_and_changes_nothing_else
                 np.testing.assert_array_equal(obs[columns], expected)
                 assert obs[columns].max() == 0.0 and obs[columns].min() >= HEIGHTMAP_EMPTY
                 assert np.array_equal(np.delete(obs, columns), plain)
-                action = np.float32([0.3, -0.2, 0.5])
-                (obs, reward, done, _, _), (plain, reward_plain, *_) = with_map.step(action), without.step(action)
-                assert reward == reward_plain
+                obs, plain, done = _step_side_by_side(with_map, without)
                 if done:
                     break
     finally:

@@ -4,7 +4,8 @@
 # training in the physics that evaluation uses removes that mismatch, at about 2.5x the cost of an episode's
 # simulation. The same protocol: each run's best snapshot on 100 validation episodes of its own (here in the exact
 # physics), 200 exact-physics evaluation episodes per object set.
-# Run (about 40-45 minutes per run, two at a time on 2 cores):  kuka_rl experiment config/experiments/shipped_exact.yaml
+# Run (2026-12-24, a 2-core VM, two at once: about 2,280 s of training and 1,245 s of selection per run):
+#   kuka_rl experiment config/experiments/shipped_exact.yaml
 name: shipped_exact
 methods: [recipe]
 seeds: [0, 1]

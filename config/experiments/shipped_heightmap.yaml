@@ -5,7 +5,8 @@
 # the objects' collision shapes are unions of convex parts, and the held-out objects the shipped policy misses are
 # mostly flat shapes it has not seen: the map shows their hollows, notches and steps. The same protocol: each run's
 # best snapshot on 100 validation episodes of its own, 200 exact-physics evaluation episodes per object set.
-# Run (about 30 minutes per run, two at a time on 2 cores):  kuka_rl experiment config/experiments/shipped_heightmap.yaml
+# Run (2026-12-24, a 2-core VM, two at once: about 2,000 s of training and 650 s of selection per run):
+#   kuka_rl experiment config/experiments/shipped_heightmap.yaml
 name: shipped_heightmap
 methods: [recipe]
 seeds: [0, 1]

@@ -25,22 +25,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kuka_rl.checkpoint import CheckpointError, is_policy_file  # noqa: E402
 from kuka_rl.envs.objects import OBJECT_SETS  # noqa: E402
-from kuka_rl.training.evaluate import EvalResult, evaluate_policy, load_acting_policy  # noqa: E402
+from kuka_rl.training.evaluate import EvalResult, evaluate, evaluate_policy, load_acting_policy  # noqa: E402
 from kuka_rl.training.workers import ordered_map  # noqa: E402
 
 BLOCK = 25  # episodes per worker task
 
 
 def refined_policy(agent, samples: int, sigma: float, seed: int) -> Callable[[np.ndarray], np.ndarray]:
-    """The actor's action, or the perturbation of it that the twin critic scores highest; ``samples`` 0: the actor."""
+    """The actor's action or the perturbation of it that the twin critic scores highest."""
     generator = torch.Generator().manual_seed(seed)
 
     @torch.no_grad()
     def act(obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(1, -1)
         greedy = agent.actor(x)
-        if samples == 0:
-            return greedy.numpy()[0]
         noise = sigma * torch.randn((samples, greedy.shape[1]), generator=generator)
         candidates = torch.cat([greedy, (greedy + noise).clamp(-1.0, 1.0)])
         q1, q2 = agent.critic(x.expand(len(candidates), -1), candidates)
@@ -68,6 +66,7 @@ def _block(checkpoint: str, split: str, seed: int, first: int, count: int, sampl
 
 def score(checkpoint: str, split: str, episodes: int, seed: int, samples: int, sigma: float,
           workers: int = 1) -> EvalResult:
+    """The refined policy on `kuka_rl evaluate`'s scenes, in blocks of ``BLOCK`` episodes over ``workers``."""
     tasks = [(checkpoint, split, seed, first, min(BLOCK, episodes - first), samples, sigma)
              for first in range(0, episodes, BLOCK)]
     return EvalResult.combine(list(ordered_map(_block, tasks, workers, "critic refinement")))
@@ -92,9 +91,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     print(f"{args.checkpoint}: {args.episodes} exact-physics evaluation episodes on the {args.split!r} objects, "
           f"seed {args.seed}")
-    for name, samples in (("actor", 0), (f"critic's pick of {args.samples} + 1 (sigma {args.sigma:g})", args.samples)):
+    plays = (("actor", lambda: evaluate(args.checkpoint, args.split, args.episodes, args.seed, workers=args.workers)),
+             (f"critic's pick of {args.samples} + 1 (sigma {args.sigma:g})",
+              lambda: score(args.checkpoint, args.split, args.episodes, args.seed, args.samples, args.sigma,
+                            args.workers)))
+    for name, play in plays:
         start = time.monotonic()
-        result = score(args.checkpoint, args.split, args.episodes, args.seed, samples, args.sigma, args.workers)
+        result = play()
         low, high = result.interval
         print(f"{name}: {result.successes}/{result.episodes} = {result.success_rate:.3f} [{low:.3f}, {high:.3f}] "
               f"({time.monotonic() - start:.0f} s)", flush=True)

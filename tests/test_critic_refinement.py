@@ -32,7 +32,6 @@ def test_the_critic_picks_an_action_it_scores_at_least_as_high_and_both_play_the
     config, agent, _ = load_acting_policy(run)
     obs = np.random.default_rng(0).uniform(-0.2, 0.2, size=agent.obs_dim).astype(np.float32)
     greedy = np.asarray(greedy_policy(config, agent)(obs))
-    np.testing.assert_allclose(refinement.refined_policy(agent, 0, 0.1, seed=0)(obs), greedy)
     with torch.no_grad():
         picked = refinement.refined_policy(agent, 64, 0.3, seed=0)(obs)
         assert np.all(np.abs(picked) <= 1.0)  # clipped to the action box

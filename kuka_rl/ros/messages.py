@@ -368,7 +368,8 @@ def cloud_from_msg(msg: PointCloud2) -> np.ndarray:
         raise MessageRejected("size", f"{len(msg.data)} data bytes for {msg.height} x {msg.width} points of "
                               f"{msg.point_step} bytes (row_step {msg.row_step})")
     raw = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(count, msg.point_step)
-    points = raw[:, :CLOUD_POINT_STEP].copy().view("<f4").reshape(count, 3).astype(np.float32)
+    xyz = np.ascontiguousarray(raw[:, :CLOUD_POINT_STEP]).view("<f4").reshape(count, 3)
+    points = xyz.astype(np.float32, copy=False)  # native float32: no copy on a little-endian host
     if not np.isfinite(points).all():
         raise MessageRejected("non_finite", "cloud contains NaN/inf")
     span = float(np.ptp(points.astype(np.float64), axis=0).max()) if count else 0.0

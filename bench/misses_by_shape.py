@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from kuka_rl.envs.objects import object_mesh_vertices  # noqa: E402
+from kuka_rl.envs.objects import object_extents  # noqa: E402
 
 SIDES = ("smallest", "middle", "largest")
 
@@ -54,13 +54,10 @@ def pooled_counts(paths: list[str]) -> tuple[Counter, Counter]:
 def sorted_extents(object_id: int) -> np.ndarray | None:
     """The mesh box's three sides (m), smallest first; None for a mesh without finite vertices."""
     try:
-        vertices = object_mesh_vertices(object_id)
+        extents = object_extents(object_id)
     except OSError:
         raise SystemExit(f"object {object_id}: no random_urdfs mesh of that id") from None
-    vertices = vertices[np.isfinite(vertices).all(axis=1)]
-    if len(vertices) == 0:
-        return None
-    return np.sort(vertices.max(axis=0) - vertices.min(axis=0))
+    return None if extents is None else np.array(extents)
 
 
 def quartile_table(episodes: Counter, misses: Counter, extents: dict[int, np.ndarray | None]) -> list[str]:

@@ -93,11 +93,11 @@ class SimConfig(Section):
     action_type: Literal["continuous", "discrete"] = Field(
         "continuous", description="'discrete' (the stock env's action table) for DDQN (report §2); sim_node itself "
         "always steps continuous actions, a discrete actor sends the equivalent vector")
-    objects: Literal["default", "train100", "train", "mix", "test"] = Field(
+    objects: Literal["default", "train100", "train", "mix", "mix_flat", "test"] = Field(
         "default", description="'default' (10 fixed training objects: the report trains on a small set), 'train100' "
         "(the first 100 training-split objects, the default ten among them), 'train' or 'test' (the stock env's "
         "split: object folders ending in 0 are held out), 'mix' (the train split with half the episodes on the "
-        "default ten)")
+        "default ten), 'mix_flat' (the mix, each other flat object drawn three times as often)")
     num_objects: int = Field(1, ge=1, description="objects in the tray per episode (the stock env drops 5; "
                              "the report's Fig. 2 is per object)")
     include_object_yaw: bool = Field(False, description="add the object's yaw relative to the gripper to the "

@@ -101,7 +101,8 @@ class KukaGraspEnv(gym.Env):
         observation: "features" (see `feature_names`) or "image" (48x48 RGB as the stock env).
         objects: "default" (10 fixed training objects), "train100" (the first 100 of the train split),
             "train" (the 900-object train split), "mix" (the train split, half the episodes on the
-            default ten), "test" (the 100 held-out objects) or a list of training-split object ids.
+            default ten), "mix_flat" (the mix, each other flat object drawn three times as often),
+            "test" (the 100 held-out objects) or a list of training-split object ids.
         num_objects: objects dropped into the tray per episode (the stock default is 5; the
             report's per-object statistics use 1). Features describe the first one.
         include_object_yaw: add sin/cos of the object yaw relative to the gripper.

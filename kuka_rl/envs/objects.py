@@ -7,6 +7,7 @@ stable across runs and machines, so per-object statistics (report Fig. 2) can be
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Sequence
 
@@ -15,13 +16,18 @@ import numpy as np
 NUM_RANDOM_URDFS = 1000
 #: The report trains on a small fixed set; these are the first ten training-split ids.
 DEFAULT_OBJECT_IDS: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11)
-OBJECT_SETS = ("default", "train100", "train", "mix", "test")
+OBJECT_SETS = ("default", "train100", "train", "mix", "mix_flat", "test")
 #: "train100": the first 100 training-split ids (1..111 without the tens), the ten default ones among them: more
 #: shapes to learn from than the report's ten, each still seen often within a short budget
 TRAIN100_SIZE = 100
 #: "mix": the 900 training-split objects, drawn so that the ten default ones make up this share of the episodes:
 #: the split's shapes for objects never seen, the ten as often as in half a run on the report's set
 MIX_DEFAULT_SHARE = 0.5
+#: "mix_flat": the mix with each other object whose mesh box's smallest side is at most FLAT_SIDE_M listed
+#: FLAT_DRAW_WEIGHT times: flat objects (lying on their largest face, about 3 cm tall) are the ones a policy
+#: trained on the mix misses most on the training split's other objects (bench/misses_by_shape.py)
+FLAT_SIDE_M = 0.032
+FLAT_DRAW_WEIGHT = 3
 #: the sets a policy selection may validate on: never the held-out one ("test")
 VALIDATION_SPLITS = tuple(s for s in OBJECT_SETS if s != "test")
 
@@ -70,7 +76,7 @@ def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
     if isinstance(objects, str):
         if objects == "default":
             return DEFAULT_OBJECT_IDS
-        if objects in ("train", "mix"):
+        if objects in ("train", "mix", "mix_flat"):
             return train_split_ids()
         if objects == "train100":
             return train_split_ids()[:TRAIN100_SIZE]
@@ -95,16 +101,37 @@ def resolve_object_ids(objects: str | Sequence[int]) -> tuple[int, ...]:
     return tuple(int(i) for i in ids)
 
 
-def object_draws(objects: str | Sequence[int]) -> tuple[int, ...]:
-    """The ids an episode's object is drawn from, uniformly: the set's ids, each once, except in "mix".
+@functools.cache
+def object_extents(object_id: int, data_path: str | None = None) -> tuple[float, float, float] | None:
+    """The object's mesh box sides (m), smallest first; None for a mesh without finite vertices (object 168)."""
+    vertices = object_mesh_vertices(object_id, data_path)
+    vertices = vertices[np.isfinite(vertices).all(axis=1)]
+    if len(vertices) == 0:
+        return None
+    smallest, middle, largest = np.sort(vertices.max(axis=0) - vertices.min(axis=0))
+    return float(smallest), float(middle), float(largest)
 
-    "mix" lists the ten default ids often enough that they are ``MIX_DEFAULT_SHARE`` of the draws; the set's
-    members (`resolve_object_ids`) stay the 900 of the training split.
+
+def is_flat_object(object_id: int) -> bool:
+    extents = object_extents(object_id)
+    return extents is not None and extents[0] <= FLAT_SIDE_M
+
+
+def object_draws(objects: str | Sequence[int]) -> tuple[int, ...]:
+    """The ids an episode's object is drawn from, uniformly: the set's ids, each once, except in the mixes.
+
+    "mix" lists the ten default ids often enough that they are ``MIX_DEFAULT_SHARE`` of the draws; "mix_flat"
+    also lists each other flat object ``FLAT_DRAW_WEIGHT`` times. The set's members (`resolve_object_ids`) stay
+    the 900 of the training split.
     """
     ids = resolve_object_ids(objects)
-    if objects != "mix":
+    if objects not in ("mix", "mix_flat"):
         return ids
-    others = len(ids) - len(DEFAULT_OBJECT_IDS)
+    extra_flat = ()
+    if objects == "mix_flat":
+        flat = tuple(i for i in ids if i not in DEFAULT_OBJECT_IDS and is_flat_object(i))
+        extra_flat = flat * (FLAT_DRAW_WEIGHT - 1)
+    others = len(ids) - len(DEFAULT_OBJECT_IDS) + len(extra_flat)
     default_draws = round(MIX_DEFAULT_SHARE * others / (1.0 - MIX_DEFAULT_SHARE))
     repeats = default_draws // len(DEFAULT_OBJECT_IDS) - 1  # each default id is in the split once already
-    return ids + DEFAULT_OBJECT_IDS * repeats
+    return ids + DEFAULT_OBJECT_IDS * repeats + extra_flat

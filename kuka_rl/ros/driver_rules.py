@@ -77,7 +77,8 @@ RULES: tuple[Rule, ...] = (
     Rule("R3", MUST, "object id",
          "`object_id` (in the response and in every `episode_status` of the episode) is one id of the run's "
          "object set, `sim_node.objects` (`kuka_rl.envs.objects.resolve_object_ids`: `default` = 1-9 and 11, "
-         "`train100` = 1-111 not ending in 0, `train` and `mix` = 0-999 not ending in 0, `test` = those ending in 0).",
+         "`train100` = 1-111 not ending in 0, `train`, `mix` and `mix_flat` = 0-999 not ending in 0, `test` = those "
+         "ending in 0).",
          "reset or answer rejected (`reset_episode:R3`, `episode_status:R3`); the learner rejects such "
          "episodes too (`unknown_object`)"),
     Rule("R4", MUST, "reset answers",

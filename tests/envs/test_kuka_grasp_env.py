@@ -1,5 +1,7 @@
 """KukaGraspEnv: API conformance, spaces, determinism, feature semantics, splits, validation."""
 
+from collections import Counter
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -184,6 +186,30 @@ def test_mix_draws_the_default_ten_half_the_time_from_the_training_split():
         env.close()
     share = np.mean([d in DEFAULT_OBJECT_IDS for d in drawn])
     assert abs(share - 0.5) < 0.05 and len(set(drawn) - set(DEFAULT_OBJECT_IDS)) > 500
+
+
+def test_mix_flat_draws_the_flat_objects_three_times_as_often_as_the_mix():
+    from kuka_rl.envs.objects import (
+        FLAT_DRAW_WEIGHT,
+        MIX_DEFAULT_SHARE,
+        is_flat_object,
+        object_draws,
+        object_extents,
+        resolve_object_ids,
+    )
+
+    assert object_extents(578)[0] < 0.01 and is_flat_object(578) and not is_flat_object(4)  # a stick; a block
+    assert object_extents(168) is None and not is_flat_object(168)  # its mesh has no finite vertex
+    assert resolve_object_ids("mix_flat") == train_split_ids()
+    mix, flat_mix = Counter(object_draws("mix")), Counter(object_draws("mix_flat"))
+    assert set(flat_mix) == set(train_split_ids())
+    others = [i for i in train_split_ids() if i not in DEFAULT_OBJECT_IDS]
+    flat = [i for i in others if is_flat_object(i)]
+    assert 150 < len(flat) < 400
+    assert all(flat_mix[i] == FLAT_DRAW_WEIGHT * mix[i] == FLAT_DRAW_WEIGHT for i in flat)
+    assert all(flat_mix[i] == 1 for i in others if i not in flat)
+    share = sum(flat_mix[i] for i in DEFAULT_OBJECT_IDS) / sum(flat_mix.values())
+    assert abs(share - MIX_DEFAULT_SHARE) < 0.005
 
 
 def test_training_env_never_draws_test_objects(train_env):

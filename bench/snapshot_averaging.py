@@ -3,9 +3,12 @@ than its last snapshot? Scored as `kuka_rl select` scores candidates: greedily, 
 on validation scenes (never training, burn-in or evaluation scenes), here of the 900 training-split objects
 by default, so the held-out objects play no part.
 
-    python bench/snapshot_averaging.py runs/experiments/recipe/recipe/seed0 --last 1 3 5 8 --episodes 300
+    python bench/snapshot_averaging.py runs/experiments/recipe/recipe/seed0 --last 1 3 5 8 --episodes 300 \
+        [--end 2700] [--save DIR]
 
-``--last 1`` is the last snapshot alone (the baseline); every K scores the same scenes.
+``--last 1`` is the last snapshot alone (the baseline); every K scores the same scenes. ``--end`` ends the
+averaged snapshots at that episode's instead of the run's last; ``--save`` writes each average as a policy file
+(``DIR/average_<first>_<last>.json``) that `kuka_rl evaluate --checkpoint` plays.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from kuka_rl.checkpoint import load_policy  # noqa: E402
+from kuka_rl.checkpoint import load_policy, write_policy  # noqa: E402
 from kuka_rl.envs.physics import wilson_interval  # noqa: E402
 from kuka_rl.training.evaluate import acting_config, evaluate_policy, greedy_policy  # noqa: E402
 from kuka_rl.training.learner import SNAPSHOTS  # noqa: E402
@@ -36,6 +39,10 @@ def averaged_agent(snapshots: list[Path]):
     return meta, agent
 
 
+def snapshot_episode(path: Path) -> int:
+    return int(path.stem.split("-")[1])  # policy-0002700 -> 2700
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path, help="run directory with snapshots/")
@@ -43,9 +50,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=300, help="validation episodes per average")
     parser.add_argument("--split", default="train", choices=VALIDATION_SPLITS)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--end", type=int, default=None, help="the last snapshot's episode (default: the run's last)")
+    parser.add_argument("--save", type=Path, default=None, help="write each average as a policy file here")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     snapshots = sorted((args.run / SNAPSHOTS).glob("policy-*.json"))
+    if args.end is not None:
+        ends = [p for p in snapshots if snapshot_episode(p) == args.end]
+        if not ends:
+            parser.error(f"{args.run} has no snapshot of episode {args.end}")
+        snapshots = snapshots[: snapshots.index(ends[0]) + 1]
     if not snapshots or any(k < 1 or k > len(snapshots) for k in args.last) or args.episodes < 1:
         parser.error(f"{args.run} has {len(snapshots)} snapshots; --last takes 1..{len(snapshots)}, --episodes >= 1")
     print(f"{args.run}: {args.episodes} validation episodes on the {args.split!r} objects, seed {args.seed}")
@@ -58,6 +72,12 @@ def main(argv: list[str] | None = None) -> int:
         names = f"{snapshots[-k].stem}..{snapshots[-1].stem}" if k > 1 else snapshots[-1].stem
         print(f"last {k:2d} ({names}): {result.successes}/{result.episodes} = "
               f"{result.successes / result.episodes:.3f} [{low:.3f}, {high:.3f}]")
+        if args.save is not None:
+            args.save.mkdir(parents=True, exist_ok=True)
+            out = args.save / f"average_{snapshot_episode(snapshots[-k])}_{snapshot_episode(snapshots[-1])}"
+            write_policy(out, agent, config=meta["config"], counters=meta.get("counters") or {},
+                         agent_hparams=meta["agent_hparams"], ger=meta.get("ger"), source=str(snapshots[-1]),
+                         extra={"averaged_snapshots": [p.name for p in snapshots[-k:]]})
     return 0
 
 

@@ -29,3 +29,12 @@ def test_the_average_of_two_snapshots_is_their_mean_and_it_is_scored(tmp_path, c
     assert "last  1 (policy-0000003): " in out and "last  2 (policy-0000002..policy-0000003): " in out
     with pytest.raises(SystemExit):
         averaging.main([str(run), "--last", "4"])  # more snapshots than the run has
+    assert averaging.main([str(run), "--last", "2", "--episodes", "2", "--end", "2", "--save", str(tmp_path)]) == 0
+    assert "last  2 (policy-0000001..policy-0000002): " in capsys.readouterr().out
+    _, saved = load_policy(tmp_path / "average_1_2.json")  # the average of snapshots 1 and 2, playable
+    first, second = (load_policy(p)[1].policy_state_dict() for p in snapshots[:2])
+    for key, value in saved.policy_state_dict().items():
+        torch.testing.assert_close(value, (first[key] + second[key]) / 2)
+    assert main(["evaluate", "--checkpoint", str(tmp_path / "average_1_2.json"), "--episodes", "1"]) == 0
+    with pytest.raises(SystemExit):
+        averaging.main([str(run), "--end", "7"])  # no snapshot of that episode

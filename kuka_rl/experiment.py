@@ -18,6 +18,8 @@ Experiment file (``config/experiments/<name>.yaml``)::
                                   # many validation episodes (needs learner_node.snapshot_every), not its last
     select_split: train           # optional: validate on these objects (`kuka_rl select --split`; default the
                                   # run's training objects; never the held-out ones)
+    select_last: 30               # optional: only the run's last N candidates (`kuka_rl select --last`): a long
+                                  # run chooses among as many snapshots as a short one
     reference: {ddpg: "65-70 %"}  # optional: the report's figure per method, a column of the table
     archive: docs/results/curves/x  # optional: each finished run's curves and evaluations (kuka_rl.curves) go to
                                   # <archive>/<method>/seed<S>/ as soon as it is done: small enough to commit
@@ -66,7 +68,7 @@ from kuka_rl.training.selection import SELECTED_POLICY, SELECTION_FILE, VALIDATI
 WINDOW = 100  # episodes: the running-success window and the "final success" span
 THRESHOLDS = (0.5, 0.9)
 KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference",
-        "select_episodes", "select_split", "method_overrides", "order", "archive")
+        "select_episodes", "select_split", "select_last", "method_overrides", "order", "archive")
 ORDERS = ("method", "seed")
 DEFAULT_EVAL_SPLITS = ("default", "test")
 WALLCLOCK = "wallclock.json"
@@ -88,6 +90,7 @@ class Experiment:
     order: str = "method"
     archive: str | None = None
     select_split: str | None = None  # None: each run's training objects
+    select_last: int | None = None  # None: every snapshot is a candidate
 
     def workers(self) -> int:
         return self.parallel or os.cpu_count() or 1
@@ -159,6 +162,11 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
                          f"{select_split!r} (the held-out objects play no part in selection)")
     if select_split is not None and not select_episodes:
         raise ValueError(f"{source}: 'select_split' needs 'select_episodes'")
+    select_last = data.get("select_last")
+    if select_last is not None and (not _is_int(select_last) or select_last < 1):
+        raise ValueError(f"{source}: 'select_last' must be an integer >= 1, got {select_last!r}")
+    if select_last is not None and not select_episodes:
+        raise ValueError(f"{source}: 'select_last' needs 'select_episodes'")
     method_overrides = _parse_method_overrides(data.get("method_overrides") or {}, methods, source)
     order = data.get("order", "method")
     if order not in ORDERS:
@@ -168,7 +176,7 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
         raise ValueError(f"{source}: 'archive' must be a folder path, got {archive!r}")
     experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel,
                             eval_episodes, list(splits), {k: str(v) for k, v in reference.items()}, select_episodes,
-                            method_overrides, order, archive, select_split)
+                            method_overrides, order, archive, select_split, select_last)
     if check_overrides:  # fail now, not in every child process
         for method in experiment.methods:
             try:
@@ -305,7 +313,8 @@ def plan(experiment: Experiment, out: Path) -> list[Run]:
             run.action, run.done = "resume", done
         if experiment.select_episodes:  # a new checkpoint, another validation size or split: select again
             run.select = run.action != "skip" or selected_episode(run.dir, done, experiment.select_episodes,
-                                                                   experiment.select_split) is None
+                                                                   experiment.select_split,
+                                                                   experiment.select_last) is None
         if experiment.eval_episodes:  # training changes the checkpoint: evaluate again; else only what is stale
             trained = None if run.select else evaluated_episodes(experiment, run.dir, done)
             run.evals = [s for s in experiment.eval_splits if run.action != "skip" or run.select
@@ -329,17 +338,19 @@ def read_eval(run_dir: Path, split: str, trained: int | None, episodes: int) -> 
     return record
 
 
-def selected_episode(run_dir: Path, trained: int | None, episodes: int, split: str | None = None) -> int | None:
+def selected_episode(run_dir: Path, trained: int | None, episodes: int, split: str | None = None,
+                     last: int | None = None) -> int | None:
     """The selected policy's training episode, if ``kuka_rl select`` chose it among a checkpoint of ``trained``
-    episodes with ``episodes`` validation episodes each (on ``split``'s objects, if given); else None (select
-    again)."""
+    episodes with ``episodes`` validation episodes each (on ``split``'s objects, if given; among the ``last``
+    candidates, if given); else None (select again)."""
     record = _read_selection(run_dir)
     try:
         newest = max(int(c["episode"]) for c in record["candidates"])
         chosen = int(record["selected_episode"])
     except (ValueError, KeyError, TypeError):
         return None
-    same = record.get("episodes") == episodes and (split is None or record.get("split") == split)
+    same = (record.get("episodes") == episodes and (split is None or record.get("split") == split)
+            and record.get("last") == last)
     fresh = newest == trained and same and (run_dir / f"{SELECTED_POLICY}.json").is_file()
     return chosen if fresh else None
 
@@ -356,7 +367,8 @@ def _read_selection(run_dir: Path) -> dict[str, Any]:
 def evaluated_episodes(experiment: Experiment, run_dir: Path, trained: int | None) -> int | None:
     """Training episodes of the policy the evaluations are of: the checkpoint's, or the selected snapshot's."""
     if experiment.select_episodes:
-        return selected_episode(run_dir, trained, experiment.select_episodes, experiment.select_split)
+        return selected_episode(run_dir, trained, experiment.select_episodes, experiment.select_split,
+                                experiment.select_last)
     return trained
 
 
@@ -368,8 +380,9 @@ def eval_command(experiment: Experiment, run: Run, split: str) -> list[str]:
 
 def select_command(experiment: Experiment, run: Run) -> list[str]:
     split = ["--split", experiment.select_split] if experiment.select_split else []
+    last = ["--last", str(experiment.select_last)] if experiment.select_last else []
     return [sys.executable, "-m", "kuka_rl.cli", "select", str(run.dir), "--episodes",
-            str(experiment.select_episodes), *split]
+            str(experiment.select_episodes), *split, *last]
 
 
 def command(experiment: Experiment, run: Run) -> list[str]:

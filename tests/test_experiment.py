@@ -315,6 +315,9 @@ def test_study_files_are_valid():
         assert candidate.overrides == {**shipped.overrides, key: value} and candidate.seeds == shipped.seeds
         assert (candidate.methods, candidate.episodes, candidate.eval_splits, candidate.select_episodes) == (
             shipped.methods, shipped.episodes, shipped.eval_splits, shipped.select_episodes)
+    long_10k = load_experiment("config/experiments/shipped_10k.yaml")  # the shipped config, 10,000 episodes
+    assert long_10k.overrides == shipped.overrides and long_10k.seeds == shipped.seeds and long_10k.episodes == 10_000
+    assert long_10k.select_last == shipped.episodes // 100 and long_10k.eval_splits == shipped.eval_splits
     height_long = load_experiment("config/experiments/shipped_height_long.yaml")  # resumes shipped_height's runs
     assert height_long.overrides == height.overrides and height_long.seeds[:2] == height.seeds
     assert height_long.episodes == 1.5 * height.episodes and height_long.eval_splits == height.eval_splits
@@ -405,6 +408,17 @@ def test_with_select_episodes_the_selected_snapshot_is_evaluated_and_reselected_
     assert json.loads((run / "selection.json").read_text())["split"] == "train"
     assert main(["experiment", str(spec), "--out", str(out)]) == 0  # and only once
     assert "select in" not in capsys.readouterr().out
+    spec.write_text(spec.read_text().replace("select_split: train", "select_split: train\nselect_last: 2"))
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0  # fewer candidates: select again, among the last
+    assert "select in" in capsys.readouterr().out
+    selection = json.loads((run / "selection.json").read_text())
+    assert [c["episode"] for c in selection["candidates"]] == [2, 3] and selection["last"] == 2
+    assert main(["experiment", str(spec), "--out", str(out)]) == 0
+    assert "select in" not in capsys.readouterr().out
+    with pytest.raises(ValueError, match="'select_last' must be an integer >= 1"):
+        parse_experiment({**VALID, "eval_episodes": 2, "select_episodes": 5, "select_last": 0})
+    with pytest.raises(ValueError, match="'select_last' needs 'select_episodes'"):
+        parse_experiment({**VALID, "select_last": 3})
     with pytest.raises(ValueError, match="'select_episodes' needs 'eval_episodes'"):
         parse_experiment({**VALID, "select_episodes": 5})
     with pytest.raises(ValueError, match="'select_split' must be one of default, train.*held-out"):

@@ -217,7 +217,7 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
         candidate.final_successes, candidate.final_episodes = score[:2]
     best = max(finals or pool, key=lambda c: (c.successes + c.final_successes, c.episode))  # tie: longer-trained
     record = {"split": validation_split, "episodes": episodes, "seed": seed, "seed_offset": VALIDATION_SEED_OFFSET,
-              "physics": physics, "finalists": finalists, "final_episodes": final_episodes,
+              "physics": physics, "last": last, "finalists": finalists, "final_episodes": final_episodes,
               "selected": str(best.path), "selected_episode": best.episode,
               "candidates": [{"path": str(c.path), "episode": c.episode, "successes": c.successes,
                               "episodes": c.episodes, "final_successes": c.final_successes,

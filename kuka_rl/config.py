@@ -577,12 +577,19 @@ def _check_agent_value(name: str, key: str, value: Any, hint: Any) -> None:
             _inconsistent(name, f"must be >= 0, got {value!r}")
 
 
+#: the footprint controller's inputs (kuka_rl.envs.scripted), in the order networks.ResidualActor reads them
+RESIDUAL_FOOTPRINT_FEATURES = ("footprint_dx", "footprint_dy", "footprint_axis_sin2", "footprint_axis_cos2")
+
+
 def agent_kwargs(config: Config) -> dict[str, Any]:
     """``agent_params`` with lists turned into tuples, ready for ``make_agent``; with ``normalize_features``, the
     input normalization of the agent's observation (the features, then HER's goal)."""
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in config.learner.agent_params.items()}
     if config.learner.normalize_features:
         params["input_shift"], params["input_scale"] = feature_normalization(agent_feature_names(config))
+    names = sim_feature_names(config)
+    if params.get("residual") and "footprint_dx" in names:  # the residual corrects the burn-in's controller
+        params["residual_footprint_columns"] = tuple(names.index(n) for n in RESIDUAL_FOOTPRINT_FEATURES)
     return params
 
 

@@ -310,7 +310,8 @@ def test_study_files_are_valid():
                                 ("shipped_mirror", "learner_node.mirror_transitions", True),
                                 ("shipped_exact", "sim_node.physics", "exact"),
                                 ("shipped_heightmap", "sim_node.include_object_heightmap", True),
-                                ("shipped_flat", "sim_node.objects", "mix_flat")):
+                                ("shipped_flat", "sim_node.objects", "mix_flat"),
+                                ("shipped_residual", "learner_node.agent_params.residual", True)):
         candidate = load_experiment(f"config/experiments/{variant}.yaml")  # the shipped protocol, one key changed
         assert candidate.overrides == {**shipped.overrides, key: value} and candidate.seeds == shipped.seeds
         assert (candidate.methods, candidate.episodes, candidate.eval_splits, candidate.select_episodes) == (

@@ -98,29 +98,39 @@ class DeterministicActor(nn.Module):
 
 class ResidualActor(nn.Module):
     """a(s) = clip(scripted(s) + mu(s)): the actor learns a correction to the scripted controller
-    (kuka_rl/envs/scripted.py: move over the object, no rotation), residual RL as in Johannink et al. 2019
-    and Silver et al. 2018. It starts near the controller's precise centring and learns the rotation and
-    the offsets on top. The base reads the feature observation's object_dx/dy columns (first in every
-    layout, kuka_rl.task); 3 action dims (dx, dy, da) with the height hack, 4 (dx, dy, dz, da) without,
-    where the base descends at full speed. The clip passes gradients straight through, so a correction
-    that pushes past the bound is still pulled back."""
+    (kuka_rl/envs/scripted.py), residual RL as in Johannink et al. 2019 and Silver et al. 2018. It starts
+    near the controller's precise centring and learns what the controller lacks on top. The plain base reads
+    the feature observation's object_dx/dy columns (first in every layout, kuka_rl.task) and does not turn;
+    with ``footprint_columns`` (the observation's footprint_dx, footprint_dy, footprint_axis_sin2,
+    footprint_axis_cos2) it is the footprint controller the burn-in plays: centre on the footprint, turn the
+    short way square to its long side. 3 action dims (dx, dy, da) with the height hack, 4 (dx, dy, dz, da)
+    without, where the base descends at full speed. The clip passes gradients straight through, so a
+    correction that pushes past the bound is still pulled back."""
 
-    def __init__(self, actor: nn.Module, action_dim: int) -> None:
+    def __init__(self, actor: nn.Module, action_dim: int, footprint_columns: Sequence[int] = ()) -> None:
         super().__init__()
         if action_dim not in (3, 4):
             raise ValueError(f"a residual actor needs the continuous grasp actions (3 or 4 dims), got {action_dim}")
-        from kuka_rl.task import BASE_FEATURES, DV  # the task spec: no simulator
+        if footprint_columns and (len(footprint_columns) != 4 or min(footprint_columns) < 0):
+            raise ValueError("footprint_columns takes the 4 column indices of footprint_dx, footprint_dy, "
+                             f"footprint_axis_sin2, footprint_axis_cos2, got {tuple(footprint_columns)}")
+        from kuka_rl.task import BASE_FEATURES, DA, DV  # the task spec: no simulator
 
         self.actor = actor
         self.dx, self.dy = BASE_FEATURES.index("object_dx"), BASE_FEATURES.index("object_dy")
-        self.inv_dv, self.descend = 1.0 / DV, action_dim == 4
+        self.footprint = tuple(int(c) for c in footprint_columns)
+        if self.footprint:
+            self.dx, self.dy = self.footprint[:2]
+        self.inv_dv, self.inv_da, self.descend = 1.0 / DV, 1.0 / DA, action_dim == 4
 
     def base(self, obs: torch.Tensor) -> torch.Tensor:
         xy = (obs[:, [self.dx, self.dy]] * self.inv_dv).clamp(-1.0, 1.0)
-        rest = torch.zeros(obs.shape[0], 2 if self.descend else 1, dtype=obs.dtype, device=obs.device)
-        if self.descend:
-            rest[:, 0] = -1.0
-        return torch.cat([xy, rest], dim=1)
+        turn = torch.zeros(obs.shape[0], 1, dtype=obs.dtype, device=obs.device)
+        if self.footprint:  # the axis features hold 2 (axis - gripper yaw); the target is a quarter turn past it
+            sin2, cos2 = obs[:, self.footprint[2]], obs[:, self.footprint[3]]
+            turn = (-(torch.atan2(-sin2, -cos2) / 2) * self.inv_da).clamp(-1.0, 1.0).unsqueeze(1)
+        parts = [xy, torch.full_like(turn, -1.0), turn] if self.descend else [xy, turn]
+        return torch.cat(parts, dim=1)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         raw = self.base(obs) + self.actor(obs)

@@ -44,6 +44,9 @@ class TD3Config(InputConfig):
     noise_sigma: float = 0.1  # Fujimoto et al. 2018 (the report's DDPG used 1.0)
     critic_layer_norm: bool = False  # LayerNorm in the critics (DroQ, Hiraoka et al. 2022); off in Fujimoto et al.
     residual: bool = False  # the actor corrects the scripted controller (networks.ResidualActor; ours)
+    # the residual's base is the footprint controller at these columns (footprint_dx, footprint_dy, axis sin2,
+    # cos2); kuka_rl.config.agent_kwargs fills them when the features hold the footprint; empty: the plain base
+    residual_footprint_columns: tuple[int, ...] = ()
 
 
 class TD3(NoisyDeterministicAgent):
@@ -67,7 +70,7 @@ class TD3(NoisyDeterministicAgent):
             norm = self._input_norm()  # the residual base reads the raw features: only its correction sees it
             self.actor = DeterministicActor(obs_dim, action_dim, cfg.hidden_sizes, input_norm=norm)
             if cfg.residual:
-                self.actor = ResidualActor(self.actor, action_dim)
+                self.actor = ResidualActor(self.actor, action_dim, cfg.residual_footprint_columns)
             self.critic = TwinQCritic(obs_dim, action_dim, cfg.hidden_sizes, cfg.critic_layer_norm, input_norm=norm)
         self.actor.to(self.device)
         self.critic.to(self.device)

@@ -162,6 +162,48 @@ def test_a_residual_actor_starts_from_the_scripted_controller_and_learns_past_th
         ResidualActor(push, 2)
 
 
+def test_a_residual_actor_on_the_footprint_is_the_footprint_controller_plus_its_correction():
+    import numpy as np
+
+    from kuka_rl.agents.networks import ResidualActor
+    from kuka_rl.envs.scripted import scripted_action
+    from kuka_rl.task import feature_names
+
+    names = feature_names(include_object_footprint=True, include_object_silhouette=True)
+    columns = [names.index(n) for n in ("footprint_dx", "footprint_dy", "footprint_axis_sin2", "footprint_axis_cos2")]
+    rng = np.random.default_rng(2)
+    obs = rng.normal(0.0, 0.1, (256, len(names))).astype(np.float32)
+    angle = rng.uniform(-np.pi, np.pi, 256)  # every axis angle, both sides of the half-turn wrap
+    obs[:, columns[2]], obs[:, columns[3]] = np.sin(angle), np.cos(angle)
+    for hack, dims in ((True, 3), (False, 4)):
+        zero = torch.nn.Linear(len(names), dims)
+        torch.nn.init.zeros_(zero.weight), torch.nn.init.zeros_(zero.bias)
+        actor = ResidualActor(zero, dims, columns)
+        want = np.stack([scripted_action(o, height_hack=hack, names=names) for o in obs])
+        assert np.abs(want[:, -1]).max() > 0.9  # the controller turns: the base is not the plain one
+        np.testing.assert_allclose(actor(torch.from_numpy(obs)).detach().numpy(), want, atol=1e-5)
+    with pytest.raises(ValueError, match="4 column indices"):
+        ResidualActor(zero, 3, columns[:3])
+
+
+def test_the_config_gives_a_residual_on_footprint_features_the_footprint_controller():
+    from kuka_rl.config import agent_kwargs, load_config, sim_feature_names
+
+    config = load_config("config/recipe.yaml", {"learner_node.agent_params.residual": True,
+                                                "sim_node.include_object_silhouette": True})
+    params = agent_kwargs(config)
+    names = sim_feature_names(config)
+    assert [names[c] for c in params["residual_footprint_columns"]] == [
+        "footprint_dx", "footprint_dy", "footprint_axis_sin2", "footprint_axis_cos2"]
+    agent = make_agent("td3", len(names), 3, seed=0, **params)
+    assert agent.actor.footprint == params["residual_footprint_columns"]
+    again = make_agent(**agent.hparams())  # what a checkpoint or exported policy rebuilds
+    assert again.actor.footprint == agent.actor.footprint
+    assert "residual_footprint_columns" not in agent_kwargs(load_config("config/recipe.yaml"))
+    plain = load_config("config/td3.yaml", {"learner_node.agent_params.residual": True})  # no footprint
+    assert "residual_footprint_columns" not in agent_kwargs(plain)
+
+
 def test_td3_residual_acts_as_the_scripted_controller_plus_its_small_initial_correction():
     import numpy as np
 

@@ -79,11 +79,11 @@ ablation-figures: $(STAMP)
 		--group --figures success --prefix ablation_ --out $(FIGURES)
 
 # The results study (docs/results.md): 36 training runs + evaluations (about 90 minutes on 2 cores), 3-D GER
-# with a scripted burn-in (about 15 minutes), the shipped policy (the silhouette recipe, 2 seeds x 3,000 episodes), the figures in docs/figures/
+# with a scripted burn-in (about 15 minutes), the shipped policy (the silhouette recipe, 2 seeds x 10,000 episodes: about 1.5 hours), the figures in docs/figures/
 # and kuka_rl/assets/shipped_policy.*. Resumable: rerun after an interruption and finished runs are skipped.
 KUKA := $(VENV)/bin/kuka_rl
 STUDY := runs/experiments/results
-SHIPPED := runs/experiments/shipped
+SHIPPED := runs/experiments/shipped_10k
 GER3D := runs/experiments/ger3d_demo
 GER3D_BURN_IN := runs/shipped/scripted_burn_in_3d.safetensors
 $(GER3D_BURN_IN): | $(STAMP)
@@ -92,9 +92,9 @@ $(GER3D_BURN_IN): | $(STAMP)
 results: $(STAMP) $(GER3D_BURN_IN)
 	$(KUKA) experiment config/experiments/results.yaml --out $(STUDY)
 	$(KUKA) experiment config/experiments/ger3d_demo.yaml --out $(GER3D)
-	$(KUKA) experiment config/experiments/shipped.yaml --out $(SHIPPED)
+	$(KUKA) experiment config/experiments/shipped_10k.yaml --out $(SHIPPED)
 	$(KUKA) export $(foreach s,0 1,--checkpoint $(SHIPPED)/recipe/seed$(s)) --select-by default \
-		--out kuka_rl/assets/shipped_policy --note "config/experiments/shipped.yaml via make results"
+		--out kuka_rl/assets/shipped_policy --note "config/experiments/shipped_10k.yaml via make results"
 	$(MAKE) figures
 	$(MAKE) video
 	$(KUKA) evaluate --checkpoint shipped --split test --episodes 200

@@ -1,4 +1,5 @@
-# The shipped policy (kuka_rl/assets/shipped_policy.*, docs/results.md "The shipped policy"): the recipe
+# The policy shipped until 2026-12-24 (docs/results.md "The shipped policy"; since then its seed 0 continued to
+# 10,000 episodes, config/experiments/shipped_10k.yaml, is shipped): the recipe
 # (config/recipe.yaml: TD3 with the object's footprint, episodes from the mix of objects, a scripted burn-in, 3-step
 # returns, 4 updates per step, critic LayerNorm, the fast physics while training) with the silhouette features on
 # top of the footprint (`sim_node.include_object_silhouette`: the convex hull's area centroid and its widths along
@@ -8,7 +9,7 @@
 # Two seeds; each run's best snapshot on 100 validation episodes of its own (its training draw, training physics)
 # is evaluated greedily in the exact physics on 200 episodes per object set, and the seed with the higher success
 # on the ten default objects is exported (the held-out objects play no part in the choice; a tie goes to seed 0).
-# Run: make results, or by hand (about 1.6 hours on 2 cores):
+# Run by hand (about 1.6 hours on 2 cores):
 #   kuka_rl experiment config/experiments/shipped.yaml
 #   kuka_rl export --checkpoint runs/experiments/shipped/recipe/seed0 --checkpoint runs/experiments/shipped/recipe/seed1 \
 #       --select-by default --out kuka_rl/assets/shipped_policy

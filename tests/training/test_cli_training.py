@@ -222,15 +222,18 @@ def test_the_shipped_policy_loads_and_carries_its_documented_evaluations(tmp_pat
     meta, agent = load_policy(SHIPPED_POLICY)
     assert SHIPPED_POLICY.with_suffix(".safetensors").stat().st_size < 1_000_000  # small: the actor only
     evaluations = meta["extra"]["evaluations"]
-    assert set(evaluations) == {"default", "test", "train"}
-    for record in evaluations.values():  # docs/results.md quotes these: 200 greedy episodes of this checkpoint
+    # docs/results.md quotes these: 200 greedy episodes of this checkpoint, three evaluation seeds of each goal's set
+    goal_seeds = {f"{split}_seed{k}" for split in ("default", "test") for k in (1, 2)}
+    assert set(evaluations) == {"default", "test", "train", *goal_seeds}
+    for name, record in evaluations.items():
         assert record["episodes"] == 200 and record["trained_episodes"] == meta["counters"]["episode"]
+        assert record["seed"] == (int(name[-1]) if "_seed" in name else 0)
     record = tmp_path / "shipped.json"
     assert main(["evaluate", "--checkpoint", "shipped", "--split", "test", "--episodes", "1",
                  "--json", str(record)]) == 0
     evaluated = json.loads(record.read_text())
     assert evaluated["checkpoint"] == str(SHIPPED_POLICY)
-    assert evaluated["trained_episodes"] == meta["counters"]["episode"] <= 3000  # the selected snapshot
+    assert evaluated["trained_episodes"] == meta["counters"]["episode"] <= 10_000  # the selected snapshot
     assert evaluated["episodes"] == 1 and all(int(i) % 10 == 0 for i in evaluated["per_object"])  # held out
     assert agent.name == meta["agent_hparams"]["name"] == "td3"  # the recipe's
     sim = meta["config"]["sim_node"]["ros__parameters"]

@@ -319,6 +319,9 @@ def test_study_files_are_valid():
     long_10k = load_experiment("config/experiments/shipped_10k.yaml")  # the shipped config, 10,000 episodes
     assert long_10k.overrides == shipped.overrides and long_10k.seeds == shipped.seeds and long_10k.episodes == 10_000
     assert long_10k.select_last == shipped.episodes // 100 and long_10k.eval_splits == shipped.eval_splits
+    long_20k = load_experiment("config/experiments/shipped_20k.yaml")  # twice that
+    assert (long_20k.overrides, long_20k.seeds, long_20k.select_last) == (long_10k.overrides, long_10k.seeds, 30)
+    assert long_20k.episodes == 20_000 and long_20k.eval_splits == long_10k.eval_splits
     height_long = load_experiment("config/experiments/shipped_height_long.yaml")  # resumes shipped_height's runs
     assert height_long.overrides == height.overrides and height_long.seeds[:2] == height.seeds
     assert height_long.episodes == 1.5 * height.episodes and height_long.eval_splits == height.eval_splits

@@ -24,23 +24,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from kuka_rl.checkpoint import load_policy, write_policy  # noqa: E402
 from kuka_rl.envs.physics import wilson_interval  # noqa: E402
 from kuka_rl.training.evaluate import acting_config, evaluate_policy, greedy_policy  # noqa: E402
-from kuka_rl.training.learner import SNAPSHOTS  # noqa: E402
-from kuka_rl.training.selection import VALIDATION_SEED_OFFSET, VALIDATION_SPLITS  # noqa: E402
+from kuka_rl.training.selection import VALIDATION_SEED_OFFSET, VALIDATION_SPLITS, snapshots  # noqa: E402
 
 
-def averaged_agent(snapshots: list[Path]):
+def averaged_agent(paths: list[Path]):
     """The last snapshot's agent carrying the mean of every snapshot's policy weights; and its sidecar."""
     states = []
-    for path in snapshots:
+    for path in paths:
         meta, agent = load_policy(path)
         states.append(agent.policy_state_dict())
     agent.load_policy_state_dict({k: torch.stack([s[k].double() for s in states]).mean(0).to(states[0][k].dtype)
                                   for k in states[0]})
     return meta, agent
-
-
-def snapshot_episode(path: Path) -> int:
-    return int(path.stem.split("-")[1])  # policy-0002700 -> 2700
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,30 +49,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--save", type=Path, default=None, help="write each average as a policy file here")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    snapshots = sorted((args.run / SNAPSHOTS).glob("policy-*.json"))
+    try:
+        found = snapshots(args.run)  # by training episode, as `kuka_rl select` finds them
+    except ValueError as error:
+        parser.error(str(error))
     if args.end is not None:
-        ends = [p for p in snapshots if snapshot_episode(p) == args.end]
-        if not ends:
+        if args.end not in [c.episode for c in found]:
             parser.error(f"{args.run} has no snapshot of episode {args.end}")
-        snapshots = snapshots[: snapshots.index(ends[0]) + 1]
-    if not snapshots or any(k < 1 or k > len(snapshots) for k in args.last) or args.episodes < 1:
-        parser.error(f"{args.run} has {len(snapshots)} snapshots; --last takes 1..{len(snapshots)}, --episodes >= 1")
+        found = [c for c in found if c.episode <= args.end]
+    paths = [c.path for c in found]
+    if not paths or any(k < 1 or k > len(paths) for k in args.last) or args.episodes < 1:
+        parser.error(f"{args.run} has {len(paths)} snapshots; --last takes 1..{len(paths)}, --episodes >= 1")
     print(f"{args.run}: {args.episodes} validation episodes on the {args.split!r} objects, seed {args.seed}")
     for k in args.last:
-        meta, agent = averaged_agent(snapshots[-k:])
-        config = acting_config(meta["config"], str(snapshots[-1]))  # as `kuka_rl select` reads it
+        meta, agent = averaged_agent(paths[-k:])
+        config = acting_config(meta["config"], str(paths[-1]))  # as `kuka_rl select` reads it
         result = evaluate_policy(config, greedy_policy(config, agent), args.split, args.episodes, args.seed,
                                  reset=agent.reset, physics=config.sim.physics, seed_offset=VALIDATION_SEED_OFFSET)
         low, high = wilson_interval(result.successes, result.episodes)
-        names = f"{snapshots[-k].stem}..{snapshots[-1].stem}" if k > 1 else snapshots[-1].stem
+        names = f"{paths[-k].stem}..{paths[-1].stem}" if k > 1 else paths[-1].stem
         print(f"last {k:2d} ({names}): {result.successes}/{result.episodes} = "
               f"{result.successes / result.episodes:.3f} [{low:.3f}, {high:.3f}]")
         if args.save is not None:
             args.save.mkdir(parents=True, exist_ok=True)
-            out = args.save / f"average_{snapshot_episode(snapshots[-k])}_{snapshot_episode(snapshots[-1])}"
+            out = args.save / f"average_{found[-k].episode}_{found[-1].episode}"
             write_policy(out, agent, config=meta["config"], counters=meta.get("counters") or {},
-                         agent_hparams=meta["agent_hparams"], ger=meta.get("ger"), source=str(snapshots[-1]),
-                         extra={"averaged_snapshots": [p.name for p in snapshots[-k:]]})
+                         agent_hparams=meta["agent_hparams"], ger=meta.get("ger"), source=str(paths[-1]),
+                         extra={"averaged_snapshots": [p.name for p in paths[-k:]]})
     return 0
 
 

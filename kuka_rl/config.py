@@ -587,8 +587,8 @@ def agent_kwargs(config: Config) -> dict[str, Any]:
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in config.learner.agent_params.items()}
     if config.learner.normalize_features:
         params["input_shift"], params["input_scale"] = feature_normalization(agent_feature_names(config))
-    names = sim_feature_names(config)
-    if params.get("residual") and "footprint_dx" in names:  # the residual corrects the burn-in's controller
+    names = sim_feature_names(config) if params.get("residual") else ()
+    if "footprint_dx" in names:  # the residual corrects the burn-in's controller
         params["residual_footprint_columns"] = tuple(names.index(n) for n in RESIDUAL_FOOTPRINT_FEATURES)
     return params
 

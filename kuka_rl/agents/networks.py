@@ -117,10 +117,9 @@ class ResidualActor(nn.Module):
         from kuka_rl.task import BASE_FEATURES, DA, DV  # the task spec: no simulator
 
         self.actor = actor
-        self.dx, self.dy = BASE_FEATURES.index("object_dx"), BASE_FEATURES.index("object_dy")
         self.footprint = tuple(int(c) for c in footprint_columns)
-        if self.footprint:
-            self.dx, self.dy = self.footprint[:2]
+        plain = BASE_FEATURES.index("object_dx"), BASE_FEATURES.index("object_dy")
+        self.dx, self.dy = self.footprint[:2] if self.footprint else plain
         self.inv_dv, self.inv_da, self.descend = 1.0 / DV, 1.0 / DA, action_dim == 4
 
     def base(self, obs: torch.Tensor) -> torch.Tensor:

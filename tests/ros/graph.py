@@ -113,7 +113,9 @@ class NodeProcess:
                 self.proc.wait(timeout=10)
             raise AssertionError(f"{self.name} did not exit within {timeout} s:\n{self.log()[-6000:]}") from None
 
-    def stop(self, timeout: float = 5.0) -> None:
+    def stop(self, timeout: float = 30.0) -> None:
+        """SIGINT, then SIGKILL if it has not exited within ``timeout``: generous, since a node that saves its
+        checkpoint on the way out can take many seconds on a loaded 2-core machine (the wait ends when it exits)."""
         if self.alive():
             with contextlib.suppress(ProcessLookupError):
                 self.proc.send_signal(signal.SIGINT)

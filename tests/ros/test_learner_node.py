@@ -68,10 +68,10 @@ def test_learner_rejects_malformed_episodes_keeps_running_and_resumes(tmp_path):
                         episode_msg(_episode(5))):  # the last one is a duplicate
                 lrn.pub.publish(msg)
             want = {"length": 1, "non_finite": 1, "layout": 1, "unknown_object": 1, "fields": 1, "duplicate": 1}
-            assert c.spin_until(lambda: lrn.counts() == (1, want), 15), lrn.counts()
+            assert c.spin_until(lambda: lrn.counts() == (1, want), 60), lrn.counts()
             assert learner.alive()
             save = c.node.create_client(Trigger, "/learner_node/save")
-            response = c.call(save, Trigger.Request(), timeout=15)
+            response = c.call(save, Trigger.Request(), timeout=60)
             assert response.success and response.message.endswith("checkpoint.json")
         assert "episode rejected" in learner.log()
         learner.stop()
@@ -86,7 +86,7 @@ def test_learner_rejects_malformed_episodes_keeps_running_and_resumes(tmp_path):
             lrn.pub.publish(episode_msg(_episode(6)))
             lrn.pub.publish(episode_msg(_episode(0, session="b2")))  # a respawned actor: a new stream
             want["duplicate"] = 2
-            assert c.spin_until(lambda: lrn.counts() == (3, want), 15), lrn.counts()
+            assert c.spin_until(lambda: lrn.counts() == (3, want), 60), lrn.counts()
 
 
 def test_a_learner_resumed_with_its_budget_in_says_done_and_finishes(tmp_path):

@@ -55,14 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ranges", type=parse_range, action="append", required=True, metavar="FIRST-LAST")
     args = parser.parse_args(argv)
     for run in args.runs:
-        try:
+        try:  # a missing column or a cut-off row in the log is an error message, not a traceback
             rows = read_progress(run)
-        except (OSError, ValueError, KeyError) as error:
-            parser.error(f"{run}: {error}")
-        for first, last in args.ranges:
-            cells = []
-            for group, (s, n) in range_success(rows, first, last).items():
-                cells.append(f"{group} {s / n:.3f} ({s}/{n})" if n else f"{group} -")
+            counts = [range_success(rows, first, last) for first, last in args.ranges]
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            parser.error(f"{run}: unreadable progress log ({type(error).__name__}: {error})")
+        for (first, last), by_group in zip(args.ranges, counts, strict=True):
+            cells = [f"{group} {s / n:.3f} ({s}/{n})" if n else f"{group} -" for group, (s, n) in by_group.items()]
             print(f"{run} episodes {first}-{last}: " + ", ".join(cells))
     return 0
 

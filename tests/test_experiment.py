@@ -283,14 +283,16 @@ def test_method_overrides_reach_only_their_method_and_seed_order_interleaves(tmp
     assert [r.label for r in by_method] == ["ddpg seed 0", "ddpg seed 1", "ddqn seed 0", "ddqn seed 1"]
 
 
-NEEDS_GENERATED_FILES = {"ger3d_demo.yaml"}  # its method config names a burn-in file that `make` writes first
-
-
 @pytest.mark.parametrize("path", sorted(Path("config/experiments").glob("*.yaml")), ids=lambda p: p.name)
 def test_every_shipped_experiment_file_is_valid(path):
-    """A typo in a committed experiment file fails here, not hours into a study."""
-    experiment = load_experiment(path, check_overrides=path.name not in NEEDS_GENERATED_FILES)
+    """A typo in a committed experiment file fails here, not hours into a study. Some studies start from a file
+    an earlier one writes under runs/ (a burn-in); on a fresh clone it is absent, and only that is let pass."""
+    experiment = load_experiment(path, check_overrides=False)
     assert experiment.methods and experiment.seeds and experiment.episodes > 0
+    try:
+        load_experiment(path)
+    except ValueError as error:
+        assert "names a file that does not exist, got 'runs/" in str(error), error
 
 
 def test_study_files_are_valid():

@@ -283,7 +283,14 @@ def test_method_overrides_reach_only_their_method_and_seed_order_interleaves(tmp
     assert [r.label for r in by_method] == ["ddpg seed 0", "ddpg seed 1", "ddqn seed 0", "ddqn seed 1"]
 
 
-@pytest.mark.parametrize("path", sorted(Path("config/experiments").glob("*.yaml")), ids=lambda p: p.name)
+EXPERIMENT_FILES = sorted((Path(__file__).resolve().parents[1] / "config" / "experiments").glob("*.yaml"))
+
+
+def test_the_experiment_files_are_found():
+    assert len(EXPERIMENT_FILES) >= 30  # the parametrized test below would pass on none
+
+
+@pytest.mark.parametrize("path", EXPERIMENT_FILES, ids=lambda p: p.name)
 def test_every_shipped_experiment_file_is_valid(path):
     """A typo in a committed experiment file fails here, not hours into a study. Some studies start from a file
     an earlier one writes under runs/ (a burn-in); on a fresh clone it is absent, and only that is let pass."""

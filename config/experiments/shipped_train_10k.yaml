@@ -2,11 +2,12 @@
 # features) with every episode drawn from the 900 objects of the training split instead of the mix (half on the
 # ten default objects). Each of the 890 other shapes then comes up about 11 times in a run instead of about 6:
 # the shipped policy grasps the training split's objects no better than the held-out ones (182/200 and 188/200
-# on evaluation seed 0), so the held-out misses are not shapes it has overfitted away from but shapes it has seen
-# too rarely (docs/results.md "The shipped policy"). The ten default objects come up in about 1 % of the episodes.
+# on evaluation seed 0). Does a shape seen twice as often get grasped more? (Measured 2026-12-24: no, level with the
+# mix on every set; docs/results.md "Nor does training on the 900-object split".) The ten default objects come up
+# in about 1 % of the episodes.
 # The same protocol: the best snapshot among the last 30 on 100 validation episodes of its own training objects
 # (here the training split), 200 exact-physics evaluation episodes per object set.
-#   kuka_rl experiment config/experiments/shipped_train_10k.yaml   (about 80 minutes beside one other run here)
+#   kuka_rl experiment config/experiments/shipped_train_10k.yaml   (6,649 s of training beside one other run here)
 name: shipped_train_10k
 methods: [recipe]
 seeds: [0]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shlex
 import shutil
 import signal
@@ -130,7 +131,10 @@ def _config_overrides(args: argparse.Namespace) -> dict:
             raise ValueError(f"--set expects KEY=VALUE (e.g. learner_node.batch_size=32), got {item!r}")
         import yaml
 
-        overrides[key] = yaml.safe_load(text)
+        value = yaml.safe_load(text)
+        if isinstance(value, str) and re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value.strip()):
+            value = float(value)  # YAML 1.1 reads 1e-4 (no dot) as a string
+        overrides[key] = value
     return overrides
 
 
@@ -154,18 +158,22 @@ def cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from kuka_rl.checkpoint import load_checkpoint
-    from kuka_rl.config import config_from_dict, load_config
+    from kuka_rl.config import load_config, resumed_config
     from kuka_rl.training import train
 
+    resume_overrides = None
     if args.resume:
         if not args.out and not args.config:
             raise ValueError("--resume needs --out, the run directory to continue (or --config for runs/<method>)")
         out = Path(args.out) if args.out else Path("runs") / load_config(args.config).learner.method
         if not (out / "checkpoint").exists():
             raise ValueError(f"--resume: no checkpoint in {str(out)!r}")
-        config = config_from_dict(load_checkpoint(out / "checkpoint").config, source=str(out / "checkpoint"))
-        print(f"resuming {out}: the run's saved config is used (--config, --seed and --set are not applied); "
-              "--episodes counts episodes to add", file=sys.stderr)
+        resume_overrides = _config_overrides(args)
+        config = resumed_config(load_checkpoint(out / "checkpoint").config, resume_overrides,
+                                source=f"--resume {out}")  # fails here on a key a resume cannot change
+        print(f"resuming {out}: the run's saved config is used (not --config's), with the --set keys a resume "
+              "may change (learning rates, exploration noise, batch, update ratio, cadence); --episodes counts "
+              "episodes to add", file=sys.stderr)
     else:
         if not args.config:
             raise ValueError("--config is required (or --resume --out DIR to continue a run)")
@@ -173,7 +181,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path("runs") / config.learner.method
         if (out / "checkpoint").exists():
             raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
-    result = train(config, out, episodes=args.episodes, resume=args.resume, stop=_stop_on_signals())
+    result = train(config, out, episodes=args.episodes, resume=args.resume, stop=_stop_on_signals(),
+                   resume_overrides=resume_overrides)
     print(f"{config.learner.method}: {result.episodes} episodes, {result.env_steps} env steps, "
           f"{result.updates} updates; success {result.success_rate:.3f} this session; run in {result.out}")
     return 0
@@ -653,7 +662,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", default=None, help="run directory (default runs/<method>)")
     tr.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     tr.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a config key, e.g. learner_node.batch_size=32 (repeatable)")
+                    help="override a config key, e.g. learner_node.batch_size=32 (repeatable); with --resume only "
+                    "the keys of a fine-tune: learning rates, noise_sigma, batch_size, updates_per_step, cadence")
     tr.set_defaults(func=cmd_train)
 
     ex = sub.add_parser("experiment", help="train (method, seed) pairs from an experiment file, then aggregate")

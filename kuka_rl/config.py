@@ -463,6 +463,36 @@ def config_from_dict(
         raise ValueError(describe_errors(error, source)) from None
 
 
+#: What a resumed run may change (`kuka_rl train --resume --set`): how it goes on learning, never what its
+#: networks, replay buffer, rewards or episodes are, which the checkpoint holds. A fine-tune at a lower learning
+#: rate or exploration noise continues a run this way.
+RESUMABLE_KEYS = frozenset({
+    *(f"learner_node.agent_params.{key}" for key in ("actor_lr", "critic_lr", "alpha_lr", "learning_rate",
+                                                      "noise_sigma")),
+    *(f"learner_node.{key}" for key in ("batch_size", "updates_per_step", "checkpoint_every", "snapshot_every",
+                                        "torch_threads", "tensorboard")),
+})
+
+
+def resumed_config(saved: Mapping[str, Any], overrides: Mapping[str, Any], source: str = "checkpoint") -> Config:
+    """A checkpoint's config with ``overrides`` on top; a key outside ``RESUMABLE_KEYS`` may only repeat its
+    saved value (a resume keeps the run's networks and data, and an unchanged key on the command line is harmless)."""
+    for dotted, value in overrides.items():
+        if dotted not in RESUMABLE_KEYS and _value_at(saved, dotted) != value:
+            raise ValueError(f"{source}: a resumed run keeps {dotted!r} ({_value_at(saved, dotted)!r}); "
+                             f"a resume may change only {', '.join(sorted(RESUMABLE_KEYS))}")
+    return config_from_dict(saved, overrides, source=source)
+
+
+def _value_at(data: Mapping[str, Any], dotted: str) -> Any:
+    """The value at ``node.key[.subkey]`` of a ROS-params-shaped dict, None where absent."""
+    node, *keys = dotted.split(".")
+    value: Any = data.get(node, {}).get("ros__parameters", {}) if isinstance(data.get(node), Mapping) else {}
+    for key in keys:
+        value = value.get(key) if isinstance(value, Mapping) else None
+    return value
+
+
 def validate_node_params(section: str, values: Mapping[str, Any], source: str = "parameters") -> NodeParams:
     """A node's own parameters (``NODE_PARAMS[section]``), with the same messages as the run keys."""
     try:

@@ -54,7 +54,7 @@ from kuka_rl.checkpoint import (
     torch_rng_state,
     write_policy,
 )
-from kuka_rl.config import Config, config_from_dict
+from kuka_rl.config import RESUMABLE_KEYS, Config, resumed_config
 from kuka_rl.envs.objects import resolve_object_ids
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode
@@ -91,17 +91,22 @@ SNAPSHOTS = "snapshots"  # <out>/snapshots/policy-<episode>.json: learner_node.s
 EPISODE_LOG = "episodes.log"
 
 
+#: agent hyperparameters a resume may change (kuka_rl.config.RESUMABLE_KEYS)
+RESUMABLE_AGENT_PARAMS = frozenset(key.rsplit(".", 1)[1] for key in RESUMABLE_KEYS if ".agent_params." in key)
+
+
 class ResumeError(ValueError):
     """A checkpoint that cannot continue this run (missing, corrupt, or of another config)."""
 
 
-def checkpoint_config(out: str | Path) -> Config:
-    """The config a run directory's checkpoint was trained with (``kuka_rl train --resume``)."""
+def checkpoint_config(out: str | Path, overrides: Mapping[str, Any] | None = None) -> Config:
+    """The config a run directory's checkpoint was trained with (``kuka_rl train --resume``), with the
+    ``overrides`` a resume may make (``kuka_rl.config.RESUMABLE_KEYS``: learning rates, noise, schedule)."""
     try:
         checkpoint = load_checkpoint(Path(out) / "checkpoint", load_buffer=False)
     except (ValueError, KeyError, OSError) as error:
         raise ResumeError(f"cannot resume from {Path(out) / 'checkpoint'}: {error}") from None
-    return config_from_dict(checkpoint.config, source=str(checkpoint.path))
+    return resumed_config(checkpoint.config, overrides or {}, source=str(checkpoint.path))
 
 
 class Learner:
@@ -333,7 +338,15 @@ class Learner:
 
     def restore(self) -> None:
         """Continues from ``out/checkpoint``; refuses one whose agent does not fit this config."""
-        checkpoint, self.agent = self._load_fitting_checkpoint()
+        checkpoint, saved_agent = self._load_fitting_checkpoint()
+        changed = {key: value for key, value in self.agent.hparams().items()
+                   if key in RESUMABLE_AGENT_PARAMS and saved_agent.hparams().get(key) != value}
+        if changed:  # the config's agent (new learning rates or noise) takes the checkpoint's weights, moments, RNGs
+            self.agent.load_state_dict(checkpoint.agent_state)
+            self.log(f"resume: the agent continues with {', '.join(f'{k}={v}' for k, v in sorted(changed.items()))} "
+                     f"(the checkpoint had {', '.join(f'{k}={saved_agent.hparams()[k]}' for k in sorted(changed))})")
+        else:
+            self.agent = saved_agent
         self.buffer.load_state_dict(checkpoint.buffer_state)
         if self.ger is not None and checkpoint.meta.get("ger") is not None:
             self.ger.load_state_dict(checkpoint.meta["ger"])

@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import sys
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from kuka_rl.config import Config
 from kuka_rl.training.common import episode_seed, make_env
@@ -46,10 +48,12 @@ class TrainResult:
 
 
 class Trainer:
-    """A local env and a ``Learner``; ``train(n)`` runs n more episodes. ``resume`` reads the run's own config."""
+    """A local env and a ``Learner``; ``train(n)`` runs n more episodes. ``resume`` reads the run's own config,
+    with ``resume_overrides`` on top (``kuka_rl.config.RESUMABLE_KEYS``: a fine-tune's learning rates, noise)."""
 
-    def __init__(self, config: Config, out: str | Path, *, resume: bool = False, progress: bool = True) -> None:
-        config = checkpoint_config(out) if resume else prepare_scripted_burn_in(config, out)
+    def __init__(self, config: Config, out: str | Path, *, resume: bool = False, progress: bool = True,
+                 resume_overrides: Mapping[str, Any] | None = None) -> None:
+        config = checkpoint_config(out, resume_overrides) if resume else prepare_scripted_burn_in(config, out)
         self.config = config
         self.progress = progress
         self.env = make_env(config)
@@ -103,9 +107,10 @@ class Trainer:
 
 
 def train(config: Config, out: str | Path, *, episodes: int | None = None, resume: bool = False,
-          progress: bool = True, stop: threading.Event | None = None) -> TrainResult:
+          progress: bool = True, stop: threading.Event | None = None,
+          resume_overrides: Mapping[str, Any] | None = None) -> TrainResult:
     """Builds a ``Trainer``, runs it and closes it."""
-    trainer = Trainer(config, out, resume=resume, progress=progress)
+    trainer = Trainer(config, out, resume=resume, progress=progress, resume_overrides=resume_overrides)
     try:
         return trainer.train(episodes, stop)
     finally:

@@ -36,6 +36,13 @@ def test_train_resume_evaluate_burn_in_plot(tmp_path, capsys):
     assert "2 episodes" in capsys.readouterr().out
     assert main(["train", "--resume", "--out", str(run), "--episodes", "1"]) == 0  # the run's own config
     assert "3 episodes" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exc:  # a resume keeps the networks and data; it may fine-tune
+        main(["train", "--resume", "--out", str(run), "--episodes", "1", "--set", "learner_node.n_step=2"])
+    assert exc.value.code == 2 and "keeps 'learner_node.n_step'" in capsys.readouterr().err
+    assert main(["train", "--resume", "--out", str(run), "--episodes", "1",
+                 "--set", "learner_node.agent_params.actor_lr=1e-5"]) == 0
+    captured = capsys.readouterr()
+    assert "4 episodes" in captured.out and "actor_lr=1e-05 (the checkpoint had actor_lr=0.0001)" in captured.err
 
     assert main(["evaluate", "--checkpoint", str(run), "--split", "test", "--episodes", "2"]) == 0
     out = capsys.readouterr().out

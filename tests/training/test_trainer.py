@@ -84,6 +84,31 @@ def test_resume_continues_counters_and_buffer(tmp_path):
     assert _rows(tmp_path / "straight") == _rows(tmp_path)
 
 
+def test_a_resume_may_lower_the_learning_rates_and_noise_and_nothing_else(tmp_path):
+    train(tiny("td3"), tmp_path, episodes=2, progress=False)
+    saved = load_checkpoint(tmp_path)
+    lower = {"learner_node.agent_params.actor_lr": 1e-4, "learner_node.agent_params.critic_lr": 2e-4,
+             "learner_node.agent_params.noise_sigma": 0.05, "learner_node.agent_params.hidden_sizes": [8]}
+    trainer = Trainer(tiny("td3"), tmp_path, resume=True, progress=False, resume_overrides=lower)
+    try:
+        agent = trainer.learner.agent
+        assert [g["lr"] for g in agent.actor_opt.param_groups] == [1e-4]
+        assert [g["lr"] for g in agent.critic_opt.param_groups] == [2e-4] and agent.config.noise_sigma == 0.05
+        state = agent.state_dict()  # the checkpoint's networks, Adam moments, counters and RNGs, untouched
+        assert state.keys() == saved.agent_state.keys()
+        assert all(torch.equal(state[k], saved.agent_state[k]) for k in state)
+        assert trainer.train(1).episodes == 3
+    finally:
+        trainer.close()
+    after = load_checkpoint(tmp_path)  # the run records what it went on with
+    assert (after.meta["agent_hparams"]["actor_lr"], after.meta["agent_hparams"]["noise_sigma"]) == (1e-4, 0.05)
+    assert after.config["learner_node"]["ros__parameters"]["agent_params"]["critic_lr"] == 2e-4
+    for key, value in (("learner_node.n_step", 2), ("learner_node.agent_params.hidden_sizes", [16]),
+                       ("sim_node.objects", "mix")):
+        with pytest.raises(ValueError, match=f"keeps '{key}'.*may change only"):
+            Trainer(tiny("td3"), tmp_path, resume=True, progress=False, resume_overrides={key: value})
+
+
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="does not exist|missing"):
         Trainer(tiny("ddpg"), tmp_path / "none", resume=True, progress=False)

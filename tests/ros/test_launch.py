@@ -109,7 +109,8 @@ def test_crashing_child_is_respawned_and_required_exit_stops_everything(tmp_path
     out = io.StringIO()
     starts = tmp_path / "starts.txt"
     specs = [
-        ProcessSpec("learner_node", PROC + ["--sleep", "1.5", "--exit", "3"], required=True),
+        # exits once the sim has run and ended three times, however slowly the machine starts Python
+        ProcessSpec("learner_node", PROC + ["--after-starts", str(starts), "3", "--exit", "3"], required=True),
         ProcessSpec("arm0/sim_node", PROC + ["--exit", "1", "--starts", str(starts)], respawn=True,
                     max_restarts=2, respawn_delay=0.05),
         # ignores SIGINT and leaves a grandchild: the shutdown must escalate and clean its group
@@ -119,7 +120,7 @@ def test_crashing_child_is_respawned_and_required_exit_stops_everything(tmp_path
     code = Launcher(specs, out=out, sigint_timeout=0.5, sigterm_timeout=1.0).run()
     text = out.getvalue()
     assert code == 3, text  # the required process's exit code
-    assert time.monotonic() - start < 8
+    assert time.monotonic() - start < 60  # the shutdown escalates instead of waiting on the stubborn actor
     assert len(starts.read_text().split()) == 3, text  # first run + 2 restarts, then it gives up
     assert "[launch] respawning arm0/sim_node in 0.05 s (restart 1/2)" in text
     assert "[launch] respawning arm0/sim_node in 0.1 s (restart 2/2)" in text

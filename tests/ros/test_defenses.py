@@ -304,7 +304,9 @@ def test_kuka_rl_run_warns_on_domain_0_over_the_subnet(monkeypatch, capsys):
 def test_an_actor_exiting_stalled_takes_its_sim_down_and_both_respawn(tmp_path):
     starts = {name: tmp_path / f"{name}.txt" for name in ("sim0", "actor0", "sim1")}
     specs = [
-        ProcessSpec("learner_node", PROC + ["--sleep", "3"], required=True),
+        # ends the run once the actor has stalled twice and the sim has been restarted for each, however slow
+        ProcessSpec("learner_node", PROC + ["--after-starts", str(starts["actor0"]), "2",
+                                            "--after-listed", str(starts["sim0"]), "3"], required=True),
         # ignores SIGINT, as a SIGSTOPped sim would: the launcher must escalate to SIGKILL
         ProcessSpec("arm0/sim_node", PROC + ["--sleep", "-1", "--ignore-sigint", "--starts", str(starts["sim0"])],
                     respawn=True, respawn_delay=0.05, group="arm0"),

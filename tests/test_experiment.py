@@ -341,6 +341,9 @@ def test_study_files_are_valid():
     long_20k = load_experiment("config/experiments/shipped_20k.yaml")  # twice that
     assert (long_20k.overrides, long_20k.seeds, long_20k.select_last) == (long_10k.overrides, long_10k.seeds, 30)
     assert long_20k.episodes == 20_000 and long_20k.eval_splits == long_10k.eval_splits
+    big_buffer = load_experiment("config/experiments/shipped_buffer_20k.yaml")  # that, with a larger buffer
+    assert big_buffer.overrides == {**long_20k.overrides, "learner_node.buffer_capacity": 300_000}
+    assert (big_buffer.episodes, big_buffer.select_last, big_buffer.seeds) == (20_000, 30, [0])
     height_long = load_experiment("config/experiments/shipped_height_long.yaml")  # resumes shipped_height's runs
     assert height_long.overrides == height.overrides and height_long.seeds[:2] == height.seeds
     assert height_long.episodes == 1.5 * height.episodes and height_long.eval_splits == height.eval_splits

@@ -471,6 +471,7 @@ RESUMABLE_KEYS = frozenset({
                                                       "noise_sigma")),
     *(f"learner_node.{key}" for key in ("batch_size", "updates_per_step", "checkpoint_every", "snapshot_every",
                                         "torch_threads", "tensorboard")),
+    "learner_node.buffer_capacity",  # larger only, before the buffer is full (ReplayBuffer.load_state_dict)
 })
 
 

@@ -269,13 +269,17 @@ class ReplayBuffer:
             )
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
-        """Restore from ``state_dict()``; the buffer must have been built with the same configuration."""
+        """Restore from ``state_dict()``; the buffer must have been built with the same configuration, or with a
+        larger capacity while the saved one had not yet wrapped (its rows in insertion order: growing it then
+        loses nothing and changes no sample)."""
         self._check_keys(state)
-        if int(state["capacity"]) != self.capacity:
+        saved_capacity, size, ptr = int(state["capacity"]), int(state["size"]), int(state["ptr"])
+        grows = saved_capacity < self.capacity and size < saved_capacity and ptr == size
+        if saved_capacity != self.capacity and not grows:
             raise ValueError(
-                f"load_state_dict: saved capacity {int(state['capacity'])} != buffer's {self.capacity}"
+                f"load_state_dict: saved capacity {saved_capacity} != buffer's {self.capacity} (a buffer may grow "
+                f"only before it is full; this one holds {size} of {saved_capacity})"
             )
-        size, ptr = int(state["size"]), int(state["ptr"])
         if not (0 <= size <= self.capacity and 0 <= ptr < self.capacity):
             raise ValueError(f"load_state_dict: bad size {size} / ptr {ptr} for capacity {self.capacity}")
         for key, arr in self._data.items():

@@ -153,11 +153,29 @@ def test_state_dict_round_trip_exact_uniform():
     np.testing.assert_array_equal(fresh.add_batch(make_batch(1, extrinsic=True)), [3])
 
 
+def test_a_buffer_grows_before_it_is_full_exactly_and_not_after():
+    small, straight = (ReplayBuffer(c, OBS_DIM, (ACT_DIM,), seed=5) for c in (8, 16))
+    for buf in (small, straight):
+        buf.add_batch(make_batch(5))
+        buf.sample(3)
+    grown = ReplayBuffer(16, OBS_DIM, (ACT_DIM,), seed=99)
+    grown.load_state_dict(small.state_dict())  # 5 of 8, in insertion order: nothing lost, nothing reordered
+    for buf in (grown, straight):
+        buf.add_batch(make_batch(7, start=5))  # past the old capacity, nothing overwritten
+    assert len(grown) == 12 and list(counters(grown)) == list(range(12))
+    assert_same_batches(grown, straight)
+    small.add_batch(make_batch(6, start=5))  # 8 of 8, wrapped: its oldest rows are gone
+    with pytest.raises(ValueError, match="capacity 8 != buffer's 16 .*only before it is full; this one holds 8 of 8"):
+        ReplayBuffer(16, OBS_DIM, (ACT_DIM,)).load_state_dict(small.state_dict())
+
+
 def test_load_state_dict_rejects_mismatch():
+    buf = ReplayBuffer(16, OBS_DIM, (ACT_DIM,), seed=5)
+    buf.add_batch(make_batch(3))
+    with pytest.raises(ValueError, match="capacity 16 != buffer's 8"):  # never shrinks
+        ReplayBuffer(8, OBS_DIM, (ACT_DIM,)).load_state_dict(buf.state_dict())
     buf = ReplayBuffer(8, OBS_DIM, (ACT_DIM,), seed=5)
     buf.add_batch(make_batch(3))
-    with pytest.raises(ValueError, match="capacity 8 != buffer's 16"):
-        ReplayBuffer(16, OBS_DIM, (ACT_DIM,)).load_state_dict(buf.state_dict())
     with pytest.raises(ValueError, match=r"'obs' is \(3, 3\) float32, expected \(3, 4\) float32"):
         ReplayBuffer(8, 4, (ACT_DIM,)).load_state_dict(buf.state_dict())
     with pytest.raises(ValueError, match=r"missing \['max_priority', 'num_samples', 'priority'\]"):

@@ -109,6 +109,18 @@ def test_a_resume_may_lower_the_learning_rates_and_noise_and_nothing_else(tmp_pa
             Trainer(tiny("td3"), tmp_path, resume=True, progress=False, resume_overrides={key: value})
 
 
+def test_a_resume_may_grow_the_replay_buffer_before_it_is_full_and_trains_as_if_it_had_been_that_large(tmp_path):
+    train(tiny("td3"), tmp_path / "grown", episodes=2, progress=False)
+    grow = {"learner_node.buffer_capacity": 1000}
+    train(tiny("td3"), tmp_path / "grown", episodes=1, resume=True, progress=False, resume_overrides=grow)
+    train(tiny("td3", **grow), tmp_path / "straight", episodes=3, progress=False)
+    assert _rows(tmp_path / "grown") == _rows(tmp_path / "straight")
+    assert load_checkpoint(tmp_path / "grown").config["learner_node"]["ros__parameters"]["buffer_capacity"] == 1000
+    with pytest.raises(ValueError, match="saved capacity 1000 != buffer's 100"):  # never shrinks
+        Trainer(tiny("td3"), tmp_path / "grown", resume=True, progress=False,
+                resume_overrides={"learner_node.buffer_capacity": 100})
+
+
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="does not exist|missing"):
         Trainer(tiny("ddpg"), tmp_path / "none", resume=True, progress=False)

@@ -2,8 +2,12 @@
 # replay buffer three times larger (300,000 transitions instead of 100,000). At 100,000 the buffer is full after about
 # 13,500 episodes and drops its oldest transitions, the scripted burn-in first, which is where both 20,000-episode
 # runs stop improving; at 300,000 a 20,000-episode run (about 145,000 transitions with the burn-in) keeps every one.
-# Seed 0, from the start (a resume cannot change the buffer's capacity); about 2.5 hours alone on this 2-core VM.
-#   kuka_rl experiment config/experiments/shipped_buffer_20k.yaml     (resumable: rerun to continue)
+# Seed 0. From the start it is the shipped run (config/experiments/shipped_10k.yaml's seed 0) until the smaller buffer
+# would be full, so the run here continues the shipped run's 10,000-episode folder (75,123 transitions stored, the
+# buffer grown exactly): copy runs/experiments/shipped_10k/recipe/seed0 to runs/experiments/shipped_buffer_20k/recipe/
+# seed0, `kuka_rl train --resume --out runs/experiments/shipped_buffer_20k/recipe/seed0 --episodes 10000 --set
+# learner_node.buffer_capacity=300000` (about 1.5 hours alone on this 2-core VM), then the runner selects and evaluates.
+#   kuka_rl experiment config/experiments/shipped_buffer_20k.yaml     (from the start: about 2.5 hours; resumable)
 name: shipped_buffer_20k
 methods: [recipe]
 seeds: [0]

@@ -157,9 +157,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     """Train a method from its config file; `--resume` continues the run in --out from its checkpoint."""
     from pathlib import Path
 
-    from kuka_rl.checkpoint import load_checkpoint
-    from kuka_rl.config import load_config, resumed_config
+    from kuka_rl.config import load_config
     from kuka_rl.training import train
+    from kuka_rl.training.learner import checkpoint_config
 
     resume_overrides = None
     if args.resume:
@@ -169,8 +169,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not (out / "checkpoint").exists():
             raise ValueError(f"--resume: no checkpoint in {str(out)!r}")
         resume_overrides = _config_overrides(args)
-        config = resumed_config(load_checkpoint(out / "checkpoint").config, resume_overrides,
-                                source=f"--resume {out}")  # fails here on a key a resume cannot change
+        config = checkpoint_config(out, resume_overrides)  # fails here on a key a resume cannot change
         print(f"resuming {out}: the run's saved config is used (not --config's), with the --set keys a resume "
               "may change (learning rates, exploration noise, batch, update ratio, cadence); --episodes counts "
               "episodes to add", file=sys.stderr)

@@ -339,12 +339,12 @@ class Learner:
     def restore(self) -> None:
         """Continues from ``out/checkpoint``; refuses one whose agent does not fit this config."""
         checkpoint, saved_agent = self._load_fitting_checkpoint()
-        changed = {key: value for key, value in self.agent.hparams().items()
-                   if key in RESUMABLE_AGENT_PARAMS and saved_agent.hparams().get(key) != value}
+        wanted, saved = self.agent.hparams(), saved_agent.hparams()
+        changed = sorted(key for key in RESUMABLE_AGENT_PARAMS if key in wanted and wanted[key] != saved.get(key))
         if changed:  # the config's agent (new learning rates or noise) takes the checkpoint's weights, moments, RNGs
             self.agent.load_state_dict(checkpoint.agent_state)
-            self.log(f"resume: the agent continues with {', '.join(f'{k}={v}' for k, v in sorted(changed.items()))} "
-                     f"(the checkpoint had {', '.join(f'{k}={saved_agent.hparams()[k]}' for k in sorted(changed))})")
+            self.log(f"resume: the agent continues with {', '.join(f'{k}={wanted[k]}' for k in changed)} "
+                     f"(the checkpoint had {', '.join(f'{k}={saved.get(k)}' for k in changed)})")
         else:
             self.agent = saved_agent
         self.buffer.load_state_dict(checkpoint.buffer_state)

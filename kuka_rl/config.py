@@ -478,11 +478,12 @@ RESUMABLE_KEYS = frozenset({
 def resumed_config(saved: Mapping[str, Any], overrides: Mapping[str, Any], source: str = "checkpoint") -> Config:
     """A checkpoint's config with ``overrides`` on top; a key outside ``RESUMABLE_KEYS`` may only repeat its
     saved value (a resume keeps the run's networks and data, and an unchanged key on the command line is harmless)."""
+    config = config_from_dict(saved, overrides, source=source)  # unknown keys and bad values: the schema's message
     for dotted, value in overrides.items():
         if dotted not in RESUMABLE_KEYS and _value_at(saved, dotted) != value:
             raise ValueError(f"{source}: a resumed run keeps {dotted!r} ({_value_at(saved, dotted)!r}); "
                              f"a resume may change only {', '.join(sorted(RESUMABLE_KEYS))}")
-    return config_from_dict(saved, overrides, source=source)
+    return config
 
 
 def _value_at(data: Mapping[str, Any], dotted: str) -> Any:

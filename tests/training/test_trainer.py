@@ -107,6 +107,11 @@ def test_a_resume_may_lower_the_learning_rates_and_noise_and_nothing_else(tmp_pa
                        ("sim_node.objects", "mix")):
         with pytest.raises(ValueError, match=f"keeps '{key}'.*may change only"):
             Trainer(tiny("td3"), tmp_path, resume=True, progress=False, resume_overrides={key: value})
+    with pytest.raises(ValueError, match="learner_node.no_such_key"):  # the schema names an unknown key
+        Trainer(tiny("td3"), tmp_path, resume=True, progress=False, resume_overrides={"learner_node.no_such_key": 1})
+    with pytest.raises(ValueError, match="noise_sigma"):  # and a bad value of a key a resume may change
+        Trainer(tiny("td3"), tmp_path, resume=True, progress=False,
+                resume_overrides={"learner_node.agent_params.noise_sigma": -1.0})
 
 
 def test_a_resume_may_grow_the_replay_buffer_before_it_is_full_and_trains_as_if_it_had_been_that_large(tmp_path):

@@ -12,7 +12,6 @@ import shlex
 import shutil
 import signal
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kuka_rl.envs.objects import OBJECT_SETS, VALIDATION_SPLITS
+from kuka_rl.stop_signals import stop_on_signals
 
 if TYPE_CHECKING:
     from kuka_rl.video import VideoRecorder
@@ -138,21 +138,6 @@ def _config_overrides(args: argparse.Namespace) -> dict:
     return overrides
 
 
-def _stop_on_signals() -> threading.Event:
-    """Ctrl-C / SIGTERM set the event (the trainer checkpoints after the episode in progress and stops); a
-    second one stops at once. SIGINT too when the process was started with it ignored (a background job)."""
-    stop = threading.Event()
-
-    def request(signum: int, frame: object) -> None:
-        if stop.is_set():
-            raise KeyboardInterrupt
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, request)
-    return stop
-
-
 def cmd_train(args: argparse.Namespace) -> int:
     """Train a method from its config file; `--resume` continues the run in --out from its checkpoint."""
     from pathlib import Path
@@ -180,8 +165,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path("runs") / config.learner.method
         if (out / "checkpoint").exists():
             raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
-    result = train(config, out, episodes=args.episodes, resume=args.resume, stop=_stop_on_signals(),
-                   resume_overrides=resume_overrides)
+    with stop_on_signals() as stop:  # the trainer checkpoints after the episode in progress and stops
+        result = train(config, out, episodes=args.episodes, resume=args.resume, stop=stop,
+                       resume_overrides=resume_overrides)
     print(f"{config.learner.method}: {result.episodes} episodes, {result.env_steps} env steps, "
           f"{result.updates} updates; success {result.success_rate:.3f} this session; run in {result.out}")
     return 0

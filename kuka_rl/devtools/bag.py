@@ -33,7 +33,6 @@ import dataclasses
 import json
 import os
 import re
-import signal
 import struct
 import sys
 import threading
@@ -43,6 +42,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import yaml
+
+from kuka_rl.stop_signals import stop_on_signals
 
 STORAGE_ID = "mcap"
 METADATA_FILE = "metadata.yaml"
@@ -456,26 +457,15 @@ def record(directory: str | Path, topics: Sequence[str] = (), all_topics: bool =
     wanted = None if all_topics else dict(parse_topic_argument(t) for t in topics)
     out = out if out is not None else sys.stdout
     stop = stop if stop is not None else threading.Event()
-    previous = _stop_on_signals(stop)
-    try:
+    with stop_on_signals(stop, second_forces=False):
         writer = BagWriter(directory, compression=compression)  # an existing bag fails here, before DDS
         try:
             _record_into(writer, wanted, include_hidden, out, stop)
         finally:
             writer.close()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     counts = ", ".join(f"{t.name} {t.message_count}" for t in writer.topics.values()) or "no topic"
     print(f"[bag] wrote {writer.directory}: {writer.message_count} messages ({counts})", file=out, flush=True)
     return writer
-
-
-def _stop_on_signals(stop: threading.Event) -> dict[int, Any]:
-    """SIGINT / SIGTERM set ``stop`` (the recorder then closes the bag); only from the main thread."""
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-    return {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 def _record_into(writer: BagWriter, wanted: dict[str, str | None] | None, include_hidden: bool, out: TextIO,
@@ -721,12 +711,8 @@ def play(directory: str | Path, topics: Sequence[str] | None = None, rate: float
     unknown = [t for t in chosen if t not in recorded]
     if unknown:
         raise BagError(f"--topics: {', '.join(unknown)} not in the bag (it holds {', '.join(recorded) or 'none'})")
-    previous = _stop_on_signals(stop)
-    try:
+    with stop_on_signals(stop, second_forces=False):
         return _play(directory, [recorded[t] for t in chosen], rate, wait_s, out, stop)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def _play(directory: str | Path, topics: list[TopicRecord], rate: float, wait_s: float, out: TextIO,

@@ -11,13 +11,16 @@ from collections.abc import Callable
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from kuka_rl.ros.params import ParameterError
+from kuka_rl.stop_signals import stop_on_signals
 
 #: Seconds the teardown (destroy the node, shut the context down) may take once the node's work is saved:
 #: past it the stacks go to stderr and the process exits with its own code; a second watchdog in C (it needs
 #: no GIL) exits with 1 after twice as long. A DDS teardown that hangs must not hold a launcher or a test.
 TEARDOWN_GRACE_S = 15.0
+SPIN_PERIOD_S = 0.1  # the longest a signal waits for the spin loop to see it when no callback is due
 
 
 def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
@@ -25,39 +28,39 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
     """Spin `make_node()` until Ctrl-C / SIGTERM (or until `done(node)`); 2 for invalid parameters,
     else `exit_code(node)` (0 by default).
 
+    A signal ends the spin between callbacks, never inside one (kuka_rl.stop_signals): a learner storing an
+    episode finishes it before `destroy_node` checkpoints. A second signal stops at once.
     One executor for the node's life: `rclpy.spin_once(node)` would build a new one each call.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
-    try:
-        node = make_node()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        if done is None:
-            executor.spin()
-        else:
-            while rclpy.ok() and not done(node):
-                executor.spin_once(timeout_sec=0.1)
-        if exit_code is not None:
-            code = exit_code(node)
-    except ParameterError as error:
-        print(f"{name}: invalid parameters: {error}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():  # a real error; otherwise a callback was cut short by Ctrl-C / SIGTERM
-            code = 1
-            raise
-    finally:
-        cancel = _arm_teardown_watchdog(name, code)
+    with stop_on_signals() as stop:
         try:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+            node = make_node()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while rclpy.ok() and not stop.is_set() and not (done is not None and done(node)):
+                executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            if exit_code is not None:
+                code = exit_code(node)
+        except ParameterError as error:
+            print(f"{name}: invalid parameters: {error}", file=sys.stderr)
+            code = 2
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except Exception:
+            if rclpy.ok():  # a real error; otherwise a callback was cut short by a second Ctrl-C
+                code = 1
+                raise
         finally:
-            cancel()
+            cancel = _arm_teardown_watchdog(name, code)
+            try:
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
+            finally:
+                cancel()
     return code
 
 

@@ -1,10 +1,15 @@
 """kuka_rl.ros.node_main: a node whose teardown hangs after its work is done still exits, with its own code,
-and says where it hung."""
+and says where it hung; a signal ends the spin between callbacks, never inside one."""
 
+import queue
+import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+
+import pytest
 
 from tests.ros.graph import REPO, new_domain_id, ros_env
 
@@ -20,3 +25,47 @@ def test_a_hung_teardown_exits_with_the_nodes_code_after_the_grace_and_prints_th
     assert "destroying" in proc.stdout and took < 30
     assert "hanging_teardown: teardown took over 1 s; exiting with 3" in proc.stderr
     assert "in destroy_node" in proc.stderr  # the hung frame, from faulthandler
+
+
+SLOW = Path(__file__).resolve().parent / "fixtures" / "slow_callback.py"
+
+
+def _signal_inside_the_callback(tmp_path: Path, signals: list[int]) -> tuple[int, list[str]]:
+    """Starts the slow-callback node, sends ``signals`` once its callback runs, then releases the callback."""
+    release = tmp_path / "release"
+    proc = subprocess.Popen([sys.executable, "-u", str(SLOW), str(release)], env=ros_env(new_domain_id()),
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: queue.Queue[str] = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(line.rstrip()) for line in proc.stdout], daemon=True)
+    reader.start()
+    try:
+        seen = []
+        while "callback started" not in seen:
+            seen.append(lines.get(timeout=60))
+        for sig in signals:
+            proc.send_signal(sig)
+            time.sleep(0.5)  # (the handler runs before the callback's next bytecode; this only spaces the two)
+        release.touch()
+        code = proc.wait(timeout=60)
+    finally:
+        proc.kill()
+    reader.join(timeout=10)  # to the end of its output
+    while not lines.empty():
+        seen.append(lines.get())
+    return code, seen
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_inside_a_callback_lets_it_finish_and_then_stops_the_spin(tmp_path, stop_signal):
+    """Ctrl-C used to raise KeyboardInterrupt inside whatever callback ran: a learner halfway through storing
+    an episode then checkpointed the torn state (its counter raised, its progress row not written)."""
+    code, lines = _signal_inside_the_callback(tmp_path, [stop_signal])
+    assert code == 0, lines
+    assert lines.count("callback started") == 1, lines  # no callback after the signal
+    assert lines.index("callback finished") < lines.index("destroyed"), lines
+
+
+def test_a_second_signal_stops_at_once_even_inside_a_callback(tmp_path):
+    code, lines = _signal_inside_the_callback(tmp_path, [signal.SIGINT, signal.SIGINT])
+    assert code == 0, lines
+    assert "callback finished" not in lines and "destroyed" in lines, lines

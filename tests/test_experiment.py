@@ -338,6 +338,10 @@ def test_study_files_are_valid():
     long_10k = load_experiment("config/experiments/shipped_10k.yaml")  # the shipped config, 10,000 episodes
     assert long_10k.overrides == shipped.overrides and long_10k.seeds == shipped.seeds and long_10k.episodes == 10_000
     assert long_10k.select_last == shipped.episodes // 100 and long_10k.eval_splits == shipped.eval_splits
+    more_seeds = load_experiment("config/experiments/shipped_10k_more_seeds.yaml")  # the same, other seeds
+    assert (more_seeds.overrides, more_seeds.episodes, more_seeds.select_last, more_seeds.eval_splits) == (
+        long_10k.overrides, long_10k.episodes, long_10k.select_last, long_10k.eval_splits)
+    assert set(more_seeds.seeds).isdisjoint(long_10k.seeds)
     long_20k = load_experiment("config/experiments/shipped_20k.yaml")  # twice that
     assert (long_20k.overrides, long_20k.seeds, long_20k.select_last) == (long_10k.overrides, long_10k.seeds, 30)
     assert long_20k.episodes == 20_000 and long_20k.eval_splits == long_10k.eval_splits

@@ -29,7 +29,7 @@ def test_without_second_forces_every_signal_only_sets_the_event():
 
 
 def test_off_the_main_thread_no_handler_is_set():
-    seen = {}
+    seen, before = {}, signal.getsignal(signal.SIGINT)  # (SIG_IGN where a shell started the tests in the background)
 
     def body() -> None:
         with stop_on_signals() as stop:
@@ -38,4 +38,4 @@ def test_off_the_main_thread_no_handler_is_set():
     worker = threading.Thread(target=body)
     worker.start()
     worker.join()
-    assert seen == {"handler": signal.default_int_handler, "set": False}
+    assert seen == {"handler": before, "set": False}

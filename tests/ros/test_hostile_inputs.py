@@ -20,6 +20,7 @@ import signal
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -290,9 +291,13 @@ def _pid(text: str, name: str, nth: int = 0) -> int:
     return int(re.findall(rf"\[launch\] started {re.escape(name)} \(pid (\d+)\)", text)[nth])
 
 
-def _environ(pid: int) -> dict[str, str]:
-    entries = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
-    return dict(e.decode(errors="replace").split("=", 1) for e in entries if b"=" in e)
+def _environ(pid: int, timeout_s: float = 10.0) -> dict[str, str]:
+    """The child's environment, read until the kernel has set it: Popen returns when exec closes the child's
+    close-on-exec pipe, a moment before the new image's environment is in place (it reads empty until then)."""
+    deadline = time.monotonic() + timeout_s
+    while not (raw := Path(f"/proc/{pid}/environ").read_bytes()) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return dict(e.decode(errors="replace").split("=", 1) for e in raw.split(b"\0") if b"=" in e)
 
 
 def test_a_default_launch_is_private_authenticated_and_restarts_a_stalled_pair(tmp_path):

@@ -3,7 +3,10 @@
 # last 30 on 100 validation episodes of its own, 200 exact-physics evaluation episodes per object set. The shipped
 # rule, applied over the four seeds, keeps the one with the most successes on the ten default objects (evaluation
 # seed 0; a tie goes to the lower seed); the held-out objects play no part in the choice.
-# Run (2026-12-25, a 2-core VM, two at once: about 70 minutes of training and 7 of selection per run):
+# Cost: the shipped config's seed 1 trained at 0.42 s an episode beside another run (2026-12-24); on 2026-12-25 the
+# VM gave 0.74 s (0.68 alone), about 2 hours of training per run, two at once, then selection and evaluations:
+# start it first thing in a session with 2.5 hours free (a first try was stopped at episode 2,700 for lack of time).
+# Run:
 #   kuka_rl experiment config/experiments/shipped_10k_more_seeds.yaml
 name: shipped_10k_more_seeds
 methods: [recipe]

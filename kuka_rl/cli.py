@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import shlex
 import shutil
 import signal
@@ -129,12 +128,9 @@ def _config_overrides(args: argparse.Namespace) -> dict:
         key, sep, text = item.partition("=")
         if not sep:
             raise ValueError(f"--set expects KEY=VALUE (e.g. learner_node.batch_size=32), got {item!r}")
-        import yaml
+        from kuka_rl.config import load_yaml
 
-        value = yaml.safe_load(text)
-        if isinstance(value, str) and re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value.strip()):
-            value = float(value)  # YAML 1.1 reads 1e-4 (no dot) as a string
-        overrides[key] = value
+        overrides[key] = load_yaml(text, f"--set {item!r}")
     return overrides
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 import typing
 from collections.abc import Mapping
 from pathlib import Path
@@ -402,15 +403,29 @@ def config_layers(path: str | Path) -> list[Path]:
     return [path]
 
 
+class _YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader (YAML 1.1) reading ``1e-4``, a float without a dot, as a float, as YAML 1.2 and the
+    ROS 2 parameter parser do: a value means the same in a config file, an experiment file and ``--set``."""
+
+
+_YamlLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$"),
+                                  list("-+0123456789."))
+
+
+def load_yaml(text: str, source: str) -> Any:
+    """YAML text as Python data; invalid YAML is a ValueError naming ``source``."""
+    try:
+        return yaml.load(text, Loader=_YamlLoader)
+    except yaml.YAMLError as error:
+        raise ValueError(f"{source} is not valid YAML: {error}") from None
+
+
 def read_params_file(path: str | Path) -> dict[str, Any]:
     """One params file as a mapping ({} when empty); a ValueError names the file when it cannot be read."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config file {str(path)!r} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise ValueError(f"config file {str(path)!r} is not valid YAML: {error}") from None
+    data = load_yaml(path.read_text(), f"config file {str(path)!r}")
     if data is not None and not isinstance(data, Mapping):
         raise ValueError(f"config file {str(path)!r}: top level must be a mapping of node names, "
                          f"got {type(data).__name__}")

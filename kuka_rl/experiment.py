@@ -56,9 +56,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from kuka_rl.config import METHODS, load_config, method_config_path
+from kuka_rl.config import METHODS, load_config, load_yaml, method_config_path
 from kuka_rl.curves import archive_run, open_progress
 from kuka_rl.devtools.supervise import ChildExit, Launcher, ProcessSpec
 from kuka_rl.envs.objects import OBJECT_SETS
@@ -203,11 +201,10 @@ def _child_overrides(experiment: Experiment, method: str, seed: int) -> dict[str
 def load_experiment(path: str | Path, *, check_overrides: bool = True) -> Experiment:
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_text()
     except OSError as error:
         raise ValueError(f"cannot read experiment file {str(path)!r}: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        raise ValueError(f"experiment file {str(path)!r} is not valid YAML: {error}") from None
+    data = load_yaml(text, f"experiment file {str(path)!r}")
     return parse_experiment(data, str(path), check_overrides=check_overrides)
 
 
@@ -394,7 +391,7 @@ def command(experiment: Experiment, run: Run) -> list[str]:
     cmd = base + ["--episodes", str(experiment.episodes), "--seed", str(run.seed)]
     overrides = {**experiment.overrides, **experiment.method_overrides.get(run.method, {})}
     for key, value in overrides.items():
-        cmd += ["--set", f"{key}={json.dumps(value)}"]  # JSON is YAML: the CLI's yaml.safe_load reads it back
+        cmd += ["--set", f"{key}={json.dumps(value)}"]  # JSON is YAML: the CLI's load_yaml reads it back
     return cmd
 
 

@@ -3,6 +3,7 @@
 import pytest
 
 from kuka_rl.cli import main
+from kuka_rl.config import CONFIG_DIR
 
 
 def test_demo_prints_success_rates(capsys):
@@ -36,6 +37,15 @@ def test_an_option_given_twice_is_an_error_not_the_last_value(argv, capsys):
         main(argv)
     assert excinfo.value.code == 2
     assert f"{argv[-2]} given twice" in capsys.readouterr().err
+
+
+def test_a_set_value_that_is_not_yaml_is_a_clear_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as excinfo:  # (was a yaml.ParserError traceback)
+        main(["train", "--config", str(CONFIG_DIR / "recipe.yaml"), "--out", str(tmp_path / "run"), "--set", "a=[1,"])
+    assert excinfo.value.code == 2
+    err = capsys.readouterr().err
+    assert "--set 'a=[1,' is not valid YAML" in err and "Traceback" not in err
+    assert not (tmp_path / "run").exists()
 
 
 def test_bad_object_set_is_a_clear_error(capsys):

@@ -16,7 +16,9 @@ from kuka_rl.config import (
     config_from_dict,
     config_layers,
     load_config,
+    load_yaml,
     method_config_path,
+    read_params_file,
     validate_node_params,
 )
 
@@ -88,6 +90,18 @@ def test_missing_and_invalid_files(tmp_path):
     empty = tmp_path / "empty.yaml"
     empty.write_text("")
     assert load_config(empty) == Config()
+
+
+def test_an_exponent_without_a_dot_is_a_float_in_a_file_as_on_the_command_line(tmp_path):
+    # PyYAML (YAML 1.1) alone reads 1e-4 as the string "1e-4", which the strict schema refuses
+    mine = tmp_path / "mine.yaml"
+    mine.write_text("learner_node:\n  ros__parameters:\n    agent_params:\n      actor_lr: 1e-4\n"
+                    "      critic_lr: -2.5E+0\n      hidden_sizes: [16]\n")
+    data = read_params_file(mine)["learner_node"]["ros__parameters"]["agent_params"]
+    assert data == {"actor_lr": 1e-4, "critic_lr": -2.5, "hidden_sizes": [16]}
+    assert load_yaml("[1e3, 1.5e-3, .5e1, '1e-4', 1e, e5, 10]", "test") == [1000.0, 1.5e-3, 5.0, "1e-4", "1e", "e5", 10]
+    with pytest.raises(ValueError, match=r"^--set 'a=\[1,' is not valid YAML"):
+        load_yaml("[1,", "--set 'a=[1,'")
 
 
 # ---------------------------------------------------------------------------- base + overlay layering

@@ -125,7 +125,9 @@ def namespaced_params_file(config_path: str | Path, out_dir: str | Path) -> Path
     """
     import yaml
 
-    data = yaml.safe_load(Path(config_path).read_text()) or {}
+    from kuka_rl.config import load_yaml
+
+    data = load_yaml(Path(config_path).read_text(), f"config file {str(config_path)!r}") or {}
     rewritten = {(key if str(key).startswith("/") else f"/**/{key}"): value for key, value in data.items()}
     path = Path(out_dir) / f"params_{Path(config_path).stem}.yaml"
     path.write_text(yaml.safe_dump(rewritten, sort_keys=False))

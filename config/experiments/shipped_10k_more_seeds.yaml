@@ -3,9 +3,11 @@
 # last 30 on 100 validation episodes of its own, 200 exact-physics evaluation episodes per object set. The shipped
 # rule, applied over the four seeds, keeps the one with the most successes on the ten default objects (evaluation
 # seed 0; a tie goes to the lower seed); the held-out objects play no part in the choice.
-# Cost: the shipped config's seed 1 trained at 0.42 s an episode beside another run (2026-12-24); on 2026-12-25 the
-# VM gave 0.74 s (0.68 alone), about 2 hours of training per run, two at once, then selection and evaluations:
-# start it first thing in a session with 2.5 hours free (a first try was stopped at episode 2,700 for lack of time).
+# Cost on this 2-core VM, two at once: 0.65-0.74 s an episode per run on 2026-12-25 (0.42 s on 2026-12-24), about
+# 2 hours of training per run, then about 9 minutes of selection and 5 of evaluations. Stopped with SIGINT, it keeps
+# each run's checkpoint; rerunning the same command resumes (done once here, at episodes 2,827 and 2,732).
+# Result (2026-12-25): the rule keeps seed 0, the shipped policy; neither new seed meets the goal
+# (docs/results.md, "Two more seeds at 10,000 episodes").
 # Run:
 #   kuka_rl experiment config/experiments/shipped_10k_more_seeds.yaml
 name: shipped_10k_more_seeds

@@ -2,6 +2,7 @@
 
     python bench/grasp_ceiling.py [--checkpoint kuka_rl/assets/shipped_policy.json] [--split default]
                                   [--episodes 200] [--seed 0] [--yaws 8] [--offset-m 0.012] [--workers 1]
+                                  [--object ID]
 
 Each episode ends in the env's scripted close-and-lift at the gripper's last pose, so what any policy can grasp
 is bounded by the poses it can reach. The policy plays the evaluation scenes (`kuka_rl evaluate`'s: same split,
@@ -11,6 +12,9 @@ turned ``--yaws`` evenly spaced extra angles over the half turn (the gripper is 
 9 x ``yaws`` grasps per missed scene. It prints the policy's success, the scenes the search rescues, and the
 success a policy would have that grasped every scene the policy or the search grasps (an estimate of the
 ceiling from these poses, not a bound: a policy may reach poses off the grid), each with its Wilson interval.
+
+``--object ID`` asks how hard one object is instead: the policy is not played, and every scene of the evaluation
+whose object is ID is searched, grasped or not, with the share of the grid's poses that grasp it.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from kuka_rl.envs.objects import resolve_object_ids  # noqa: E402
 from kuka_rl.envs.physics import wilson_interval  # noqa: E402
 from kuka_rl.envs.scripted import scripted_action  # noqa: E402
 from kuka_rl.training.common import episode_seed, make_env, sim_feature_names  # noqa: E402
@@ -71,6 +76,32 @@ def _rate(successes: int, n: int) -> str:
     return f"{successes}/{n} = {successes / n:.3f} [{low:.3f}, {high:.3f}]"
 
 
+def scenes_of_object(checkpoint: str, split: str, episodes: int, seed: int, object_id: int) -> list[int]:
+    """The evaluation scenes (episode indices) whose object is ``object_id``: each scene's reset, as evaluate's."""
+    config, _ = _config(checkpoint)
+    env = make_env(config, objects=split, physics="exact")
+    try:
+        return [e for e in range(episodes)
+                if env.reset(seed=episode_seed(seed + EVAL_SEED_OFFSET, e))[1]["object_id"] == object_id]
+    finally:
+        env.close()
+
+
+def search_object(args: argparse.Namespace) -> int:
+    scenes = scenes_of_object(args.checkpoint, args.split, args.episodes, args.seed, args.object)
+    grid = len(search_grid(args.yaws, args.offset_m))
+    print(f"object {args.object} on {args.split} (seed {args.seed}, exact physics): {len(scenes)} of "
+          f"{args.episodes} scenes, {grid} grasps each", flush=True)
+    tasks = [(args.checkpoint, args.split, args.seed, e, args.yaws, args.offset_m) for e in scenes]
+    grasps = list(ordered_map(search_scene, tasks, args.workers, "search"))
+    for episode, count in zip(scenes, grasps, strict=True):
+        print(f"  scene {episode:4d}: {count}/{grid} grasps of the search", flush=True)
+    if scenes:
+        print(f"scenes with a grasping pose: {sum(g > 0 for g in grasps)} of {len(scenes)}; "
+              f"grasping poses: {_rate(sum(grasps), grid * len(scenes))}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", default=str(DEFAULT_CHECKPOINT))
@@ -80,10 +111,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--yaws", type=int, default=8)
     parser.add_argument("--offset-m", type=float, default=0.012)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--object", type=int, default=None, metavar="ID",
+                        help="search every scene of this object instead of the policy's misses")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.yaws < 1 or args.workers < 1 or not 0 <= args.offset_m <= 0.05:
         parser.error("--episodes, --yaws and --workers must be >= 1, --offset-m within [0, 0.05]")
     _config(args.checkpoint)  # before the policy's episodes: a policy the search cannot aim for fails at once
+    if args.object is not None:
+        if args.object not in resolve_object_ids(args.split):
+            parser.error(f"--object {args.object} is not in the {args.split} objects")
+        return search_object(args)
     outcomes = evaluate(args.checkpoint, args.split, args.episodes, args.seed, workers=args.workers).outcomes
     missed = [e for e, ok in enumerate(outcomes) if not ok]
     grid = len(search_grid(args.yaws, args.offset_m))

@@ -45,3 +45,21 @@ def test_the_search_rescues_a_scene_the_shipped_policy_misses(capsys):
     out = capsys.readouterr().out
     assert "6/7 = 0.857" in out and "scene    6:" in out
     assert "rescued by the search: 1 of 1 missed scenes" in out and "policy or search: 7/7 = 1.000" in out
+
+
+def test_an_object_search_covers_exactly_its_scenes_grasped_or_not(capsys):
+    """Default objects, seed 0: object 1 is in scenes 0, 1 and 5 of the first six (each found by its reset)."""
+    checkpoint = str(ceiling.DEFAULT_CHECKPOINT)
+    assert ceiling.scenes_of_object(checkpoint, "default", 6, 0, 1) == [0, 1, 5]
+    assert ceiling.main(["--object", "1", "--episodes", "6", "--yaws", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "object 1 on default (seed 0, exact physics): 3 of 6 scenes, 9 grasps each" in out
+    counts = [int(line.split(":")[1].split("/")[0]) for line in out.splitlines() if line.startswith("  scene ")]
+    assert len(counts) == 3 and f"grasping poses: {sum(counts)}/27 = " in out
+    assert f"scenes with a grasping pose: {sum(c > 0 for c in counts)} of 3" in out
+
+
+def test_an_object_outside_the_split_is_refused():
+    with pytest.raises(SystemExit) as stop:
+        ceiling.main(["--object", "350", "--split", "default"])
+    assert stop.value.code == 2

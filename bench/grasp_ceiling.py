@@ -88,6 +88,7 @@ def scenes_of_object(checkpoint: str, split: str, episodes: int, seed: int, obje
 
 
 def search_object(args: argparse.Namespace) -> int:
+    """Every scene of one object, grasped or not: how few poses hold it, whatever a policy did there."""
     scenes = scenes_of_object(args.checkpoint, args.split, args.episodes, args.seed, args.object)
     grid = len(search_grid(args.yaws, args.offset_m))
     print(f"object {args.object} on {args.split} (seed {args.seed}, exact physics): {len(scenes)} of "

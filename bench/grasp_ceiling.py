@@ -87,16 +87,24 @@ def scenes_of_object(checkpoint: str, split: str, episodes: int, seed: int, obje
         env.close()
 
 
+def search_scenes(args: argparse.Namespace, scenes: list[int]) -> list[int]:
+    """The grid's grasps on each of ``scenes``, printed as each comes (a long search shows its progress)."""
+    grid = len(search_grid(args.yaws, args.offset_m))
+    tasks = [(args.checkpoint, args.split, args.seed, e, args.yaws, args.offset_m) for e in scenes]
+    grasps = []
+    for episode, count in zip(scenes, ordered_map(search_scene, tasks, args.workers, "search"), strict=True):
+        print(f"  scene {episode:4d}: {count}/{grid} grasps of the search", flush=True)
+        grasps.append(count)
+    return grasps
+
+
 def search_object(args: argparse.Namespace) -> int:
     """Every scene of one object, grasped or not: how few poses hold it, whatever a policy did there."""
     scenes = scenes_of_object(args.checkpoint, args.split, args.episodes, args.seed, args.object)
     grid = len(search_grid(args.yaws, args.offset_m))
     print(f"object {args.object} on {args.split} (seed {args.seed}, exact physics): {len(scenes)} of "
           f"{args.episodes} scenes, {grid} grasps each", flush=True)
-    tasks = [(args.checkpoint, args.split, args.seed, e, args.yaws, args.offset_m) for e in scenes]
-    grasps = list(ordered_map(search_scene, tasks, args.workers, "search"))
-    for episode, count in zip(scenes, grasps, strict=True):
-        print(f"  scene {episode:4d}: {count}/{grid} grasps of the search", flush=True)
+    grasps = search_scenes(args, scenes)
     if scenes:
         print(f"scenes with a grasping pose: {sum(g > 0 for g in grasps)} of {len(scenes)}; "
               f"grasping poses: {_rate(sum(grasps), grid * len(scenes))}")
@@ -128,11 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"policy {args.checkpoint} on {args.split} (seed {args.seed}, exact physics): "
           f"{_rate(sum(outcomes), len(outcomes))}; searching {len(missed)} missed scenes, {grid} grasps each",
           flush=True)
-    tasks = [(args.checkpoint, args.split, args.seed, e, args.yaws, args.offset_m) for e in missed]
-    rescued = 0
-    for episode, grasps in zip(missed, ordered_map(search_scene, tasks, args.workers, "search"), strict=True):
-        rescued += grasps > 0
-        print(f"  scene {episode:4d}: {grasps}/{grid} grasps of the search", flush=True)
+    rescued = sum(grasps > 0 for grasps in search_scenes(args, missed))
     print(f"rescued by the search: {rescued} of {len(missed)} missed scenes")
     print(f"policy or search: {_rate(sum(outcomes) + rescued, len(outcomes))}")
     return 0

@@ -7,6 +7,7 @@ import pytest
 
 from kuka_rl.envs.scripted import scripted_action
 from kuka_rl.task import DA, feature_names
+from kuka_rl.training.evaluate import evaluate
 from tests.bench_scripts import load_bench
 
 ceiling = load_bench("grasp_ceiling")
@@ -51,6 +52,7 @@ def test_an_object_search_covers_exactly_its_scenes_grasped_or_not(capsys):
     """Default objects, seed 0: object 1 is in scenes 0, 1 and 5 of the first six (each found by its reset)."""
     checkpoint = str(ceiling.DEFAULT_CHECKPOINT)
     assert ceiling.scenes_of_object(checkpoint, "default", 6, 0, 1) == [0, 1, 5]
+    assert evaluate(checkpoint, "default", 6, 0).per_object[1][1] == 3  # the scenes kuka_rl evaluate plays
     assert ceiling.main(["--object", "1", "--episodes", "6", "--yaws", "1"]) == 0
     out = capsys.readouterr().out
     assert "object 1 on default (seed 0, exact physics): 3 of 6 scenes, 9 grasps each" in out

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kuka_rl.envs.objects import OBJECT_SETS, VALIDATION_SPLITS
+from kuka_rl.envs.physics import PHYSICS_NAMES
 from kuka_rl.stop_signals import stop_on_signals
 
 if TYPE_CHECKING:
@@ -709,7 +710,7 @@ def build_parser() -> argparse.ArgumentParser:
     bi.add_argument("--transitions", type=_positive_int, default=10_000)
     bi.add_argument("--out", required=True, help="output file (.safetensors)")
     bi.add_argument("--explore", action="store_true", help="act with exploration noise")
-    bi.add_argument("--physics", choices=("exact", "fast"), default=None,
+    bi.add_argument("--physics", choices=PHYSICS_NAMES, default=None,
                     help="with --checkpoint: the physics profile to collect in (default: the agent's own)")
     bi.add_argument("--seed", type=int, default=0)
     bi.add_argument("--workers", type=_positive_int, default=1,

@@ -120,9 +120,10 @@ class SimConfig(Section):
         "footprint rectangle: each cell's highest point relative to the object's highest (kuka_rl.task."
         "heightmap_features), what a top-down depth camera with segmentation sees, hollows and steps the convex "
         "silhouette hides; a real driver publishes the points on /object_cloud")
-    physics: Literal["exact", "fast"] = Field(
+    physics: Literal["exact", "fast", "fast_randomized"] = Field(
         "exact", description="'exact': the stock env's physics, bit for bit; 'fast': a cheaper training profile "
-        "(kuka_rl/envs/physics.py); evaluate under 'exact'")
+        "(kuka_rl/envs/physics.py); 'fast_randomized': 'fast' with each object's mass and friction scaled at "
+        "random per episode; evaluate under 'exact'")
     future_tolerance_s: float = Field(2.0, gt=0, description="sim_node refuses an ee_cmd stamped further ahead of "
                                       "its clock than this (s): a forged future stamp would make every honest "
                                       "command after it stale (ours; clock skew between hosts must stay below it)")

@@ -278,7 +278,19 @@ class KukaGraspEnv(gym.Env):
         for object_id, position, orientation in drops:
             uid = p.loadURDF(object_urdf_path(object_id, self._data_path), position, orientation, physicsClientId=c)
             self._object_uids.append(uid)
+            if self.physics.randomizes_objects:
+                self._randomize_dynamics(uid)
             self._let_objects_settle()
+
+    def _randomize_dynamics(self, uid: int) -> None:
+        """Scale a fresh object's URDF mass and friction by the profile's random factors (each load starts from
+        the URDF's values, so nothing accumulates over episodes)."""
+        c = self._client
+        mass, friction = p.getDynamicsInfo(uid, -1, physicsClientId=c)[:2]
+        (m_low, m_high), (f_low, f_high) = self.physics.object_mass_scale, self.physics.object_friction_scale
+        mass_scale = math.exp(self.np_random.uniform(math.log(m_low), math.log(m_high)))
+        friction_scale = self.np_random.uniform(f_low, f_high)
+        p.changeDynamics(uid, -1, mass=mass * mass_scale, lateralFriction=friction * friction_scale, physicsClientId=c)
 
     def _let_objects_settle(self) -> None:
         """`settle_steps` steps, or fewer where the profile settles until rest (two calm checks in a row)."""

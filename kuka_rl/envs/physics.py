@@ -4,8 +4,10 @@
 iterations, settling only until the objects are at rest and a shorter close, chosen by measurement
 (`bench/physics_fidelity.py`, docs/environment.md "Fast training physics"). It is not bitwise
 equal to "exact"; its contract is statistical: on the same scenes a policy's success rate must not
-differ by a two-proportion |z| >= 2. The time step and the action repeat are the same in every
-profile, so the control period a policy learns under never changes.
+differ by a two-proportion |z| >= 2. "fast_randomized" is "fast" with each dropped object's mass and
+friction scaled by a random factor per episode (domain randomization, Tobin et al. 2017; Peng et al. 2018):
+a grasp that holds over a range of dynamics has margin, not luck. The time step and the action repeat are the
+same in every profile, so the control period a policy learns under never changes.
 
 No pybullet import here: configs and the ROS nodes validate a profile name without a simulator.
 """
@@ -32,14 +34,33 @@ class PhysicsProfile:
     grasp_lift_steps: int
     #: End the settling early once every object is at rest (`at_rest`) at two checks in a row.
     settle_until_rest: bool = False
+    #: (low, high): each dropped object's mass is its URDF's times a log-uniform factor in this range, drawn per
+    #: episode; (1, 1) leaves it (and the env's random stream) untouched.
+    object_mass_scale: tuple[float, float] = (1.0, 1.0)
+    #: (low, high): the same for the object's lateral friction, a uniform factor.
+    object_friction_scale: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
             if name == "settle_until_rest":
                 if not isinstance(value, bool):
                     raise ValueError(f"PhysicsProfile.settle_until_rest must be a bool, got {value!r}")
+            elif name in ("object_mass_scale", "object_friction_scale"):
+                if not _is_scale_range(value):
+                    raise ValueError(f"PhysicsProfile.{name} must be (low, high) with 0 < low <= high, got {value!r}")
             elif isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"PhysicsProfile.{name} must be an integer >= 1, got {value!r}")
+
+    @property
+    def randomizes_objects(self) -> bool:
+        """Does a reset draw object dynamics (and so take numbers from the env's random stream)?"""
+        return self.object_mass_scale != (1.0, 1.0) or self.object_friction_scale != (1.0, 1.0)
+
+
+def _is_scale_range(value: Any) -> bool:
+    return (isinstance(value, tuple) and len(value) == 2
+            and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+            and 0 < value[0] <= value[1])
 
 
 PROFILES: dict[str, PhysicsProfile] = {
@@ -48,6 +69,10 @@ PROFILES: dict[str, PhysicsProfile] = {
     # chosen by bench/physics_fidelity.py, docs/environment.md "Fast training physics"
     "fast": PhysicsProfile(solver_iterations=30, settle_steps=500, grasp_close_steps=100, grasp_lift_steps=500,
                            settle_until_rest=True),
+    # "fast" with each object 0.67-1.5x as heavy and 0.7-1.1x as grippy as its URDF says (training only)
+    "fast_randomized": PhysicsProfile(solver_iterations=30, settle_steps=500, grasp_close_steps=100,
+                                      grasp_lift_steps=500, settle_until_rest=True,
+                                      object_mass_scale=(2 / 3, 1.5), object_friction_scale=(0.7, 1.1)),
 }
 PHYSICS_NAMES = tuple(PROFILES)
 

@@ -1,5 +1,7 @@
 """Physics profiles: the fast profile's mechanics, and the fidelity statistics on samples with known answers."""
 
+import dataclasses
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -95,7 +97,20 @@ def test_bad_physics_name_is_a_clear_error():
     with pytest.raises(ValueError, match="settle_until_rest must be a bool"):
         PhysicsProfile(solver_iterations=50, settle_steps=9, grasp_close_steps=200, grasp_lift_steps=500,
                        settle_until_rest=1)
-    assert PHYSICS_NAMES == ("exact", "fast")
+    for bad in ((0.0, 1.0), (1.5, 1.2), (1.0,), (1.0, float("inf")), [0.5, 1.0], (True, 1.0)):
+        with pytest.raises(ValueError, match="object_mass_scale must be \\(low, high\\)"):
+            PhysicsProfile(solver_iterations=50, settle_steps=9, grasp_close_steps=200, grasp_lift_steps=500,
+                           object_mass_scale=bad)
+    assert PHYSICS_NAMES == ("exact", "fast", "fast_randomized")
+
+
+def test_only_the_randomized_profile_draws_object_dynamics():
+    assert not PROFILES["exact"].randomizes_objects and not PROFILES["fast"].randomizes_objects
+    randomized = PROFILES["fast_randomized"]
+    assert randomized.randomizes_objects
+    # otherwise the fast profile: the same costs per phase
+    assert dataclasses.replace(randomized, object_mass_scale=(1.0, 1.0), object_friction_scale=(1.0, 1.0)) \
+        == PROFILES["fast"]
 
 
 @pytest.fixture(scope="module")
@@ -134,9 +149,33 @@ def test_fast_has_the_same_spaces(kwargs):
 def test_fast_draws_the_same_scenes(envs):
     for seed in range(5):
         drops = [env.sample_drops(np.random.default_rng(seed)) for env in envs.values()]
-        assert drops[0] == drops[1]
+        assert all(d == drops[0] for d in drops)
         infos = [env.reset(seed=seed)[1] for env in envs.values()]
-        assert infos[0]["object_ids"] == infos[1]["object_ids"]
+        assert all(i["object_ids"] == infos[0]["object_ids"] for i in infos)
+
+
+def _object_dynamics(env) -> tuple[float, float]:
+    mass, friction = p.getDynamicsInfo(env._object_uids[0], -1, physicsClientId=env._client)[:2]
+    return mass, friction
+
+
+def test_randomized_profile_scales_each_objects_mass_and_friction_per_episode(envs):
+    """The URDF's values (as "fast" loads them) times factors within the profile's ranges, new each episode,
+    the same for the same seed, and never compounded over episodes."""
+    fast, randomized = envs["fast"], envs["fast_randomized"]
+    (m_low, m_high), (f_low, f_high) = (PROFILES["fast_randomized"].object_mass_scale,
+                                        PROFILES["fast_randomized"].object_friction_scale)
+    ratios = []
+    for seed in range(6):
+        fast.reset(seed=seed)
+        randomized.reset(seed=seed)
+        (mass, friction), (r_mass, r_friction) = _object_dynamics(fast), _object_dynamics(randomized)
+        assert m_low <= r_mass / mass <= m_high and f_low <= r_friction / friction <= f_high
+        ratios.append((r_mass / mass, r_friction / friction))
+    assert len({round(m, 6) for m, _ in ratios}) == 6 and len({round(f, 6) for _, f in ratios}) == 6
+    fast.reset(seed=0)
+    randomized.reset(seed=0)
+    assert _object_dynamics(randomized)[0] / _object_dynamics(fast)[0] == pytest.approx(ratios[0][0])
 
 
 class StepCounter:

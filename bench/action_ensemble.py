@@ -4,9 +4,14 @@ ensemble is fixed before it plays (the policies given on the command line), so s
 evaluation scenes of `kuka_rl evaluate` (exact physics, the same scenes for every policy) selects nothing.
 
     python bench/action_ensemble.py POLICY.json POLICY.json ... --split default --episodes 200 [--each]
+                                    [--critics RUN RUN ...]
 
 Continuous actors only (TD3, DDPG, SAC): a mean of Q-network argmaxes is no action. ``--each`` also plays
-every member alone on the same scenes.
+every member alone on the same scenes and counts how far their misses overlap (scenes missed by any member, by
+at least half, by all): misses shared by all are the scenes' difficulty, the rest each policy's own.
+``--critics`` (TD3 training checkpoints, whose twin critics an exported policy lacks) plays a second ensemble:
+at each step the member action that the critics score highest, the mean over critics of min(Q1, Q2), is taken
+(a mixture of experts with the critics as the gate).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from kuka_rl.checkpoint import CheckpointError, is_policy_file  # noqa: E402
 from kuka_rl.envs.objects import OBJECT_SETS  # noqa: E402
 from kuka_rl.training.common import sim_feature_names  # noqa: E402
 from kuka_rl.training.evaluate import EvalResult, evaluate_policy, greedy_policy, load_acting_policy  # noqa: E402
@@ -52,9 +58,49 @@ def _averaged(members: list[tuple]):
     return members[0][0], act, reset
 
 
-def score(members: list[tuple], split: str, episodes: int, seed: int) -> EvalResult:
-    config, act, reset = _averaged(members)
+def load_critics(paths: list[str], config) -> list:
+    """The twin critics of TD3 training checkpoints that see the members' features."""
+    critics = []
+    for path in paths:
+        if is_policy_file(path):
+            raise ValueError(f"{path}: an exported policy has no critic; --critics takes TD3 training checkpoints")
+        critic_config, agent, _ = load_acting_policy(path)
+        if agent.name != "td3":
+            raise ValueError(f"{path}: --critics takes TD3 training checkpoints (an exported policy has no critic)")
+        if sim_feature_names(critic_config) != sim_feature_names(config):
+            raise ValueError(f"{path}: its critic sees other observation features than the members")
+        critics.append(agent.critic)
+    return critics
+
+
+def _critics_pick(members: list[tuple], critics: list):
+    """(config, act, reset): each step the member action the critics' mean min(Q1, Q2) scores highest."""
+    config, _, reset = _averaged(members)
+    actors = [agent.actor for _, agent, _ in members]
+
+    @torch.no_grad()
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(1, -1)
+        candidates = torch.cat([actor(x) for actor in actors])
+        states = x.expand(len(candidates), -1)
+        q = torch.stack([torch.minimum(*critic(states, candidates)).reshape(-1) for critic in critics]).mean(0)
+        return candidates[int(torch.argmax(q))].numpy()
+
+    return config, act, reset
+
+
+def score(members: list[tuple], split: str, episodes: int, seed: int, critics: list | None = None) -> EvalResult:
+    config, act, reset = _critics_pick(members, critics) if critics else _averaged(members)
     return evaluate_policy(config, act, split, episodes, seed, reset=reset)
+
+
+def miss_overlap(results: list[EvalResult]) -> str:
+    """How the members' missed scenes overlap: by any, by at least half, by all."""
+    misses = np.array([[not success for success in r.outcomes] for r in results])
+    per_scene = misses.sum(axis=0)
+    return (f"members' misses: {int((per_scene > 0).sum())} scenes missed by any, "
+            f"{int((2 * per_scene >= len(results)).sum())} by at least half, {int((per_scene == len(results)).sum())} "
+            f"by all {len(results)}")
 
 
 def line(name: str, result: EvalResult, seconds: float) -> str:
@@ -70,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as `kuka_rl evaluate --seed`")
     parser.add_argument("--each", action="store_true", help="also play every member alone on the same scenes")
+    parser.add_argument("--critics", nargs="+", default=[], metavar="CHECKPOINT",
+                        help="TD3 training checkpoints: also play the member action their critics score highest")
     args = parser.parse_args(argv)
     if args.episodes < 1 or len(args.policies) < 2:
         parser.error("give >= 2 policies and --episodes >= 1")
@@ -77,15 +125,25 @@ def main(argv: list[str] | None = None) -> int:
     try:
         members = [load_acting_policy(path) for path in args.policies]
         _averaged(members)  # fail on bad members before any episode
-    except (ValueError, OSError) as error:
+        critics = load_critics(args.critics, members[0][0])
+        if critics and any(agent.name != "td3" for _, agent, _ in members):
+            raise ValueError("--critics scores TD3 members' actions; give TD3 policies")
+    except (ValueError, OSError, CheckpointError) as error:
         parser.error(str(error))
     print(f"{len(args.policies)} policies, {args.episodes} exact-physics evaluation episodes on the "
           f"{args.split!r} objects, seed {args.seed}")
-    groups = ([[i] for i in range(len(members))] if args.each else []) + [list(range(len(members)))]
-    for group in groups:
+    alone = []
+    for i in range(len(members)) if args.each else ():
         start = time.monotonic()
-        result = score([members[i] for i in group], args.split, args.episodes, args.seed)
-        name = f"alone {args.policies[group[0]]}" if len(group) == 1 else f"average of {len(group)}"
+        alone.append(score([members[i]], args.split, args.episodes, args.seed))
+        print(line(f"alone {args.policies[i]}", alone[-1], time.monotonic() - start), flush=True)
+    if alone:
+        print(miss_overlap(alone), flush=True)
+    plays = [(f"average of {len(members)}", None)] + ([(f"critics' pick of {len(members)} "
+                                                        f"({len(critics)} critics)", critics)] if critics else [])
+    for name, gate in plays:
+        start = time.monotonic()
+        result = score(members, args.split, args.episodes, args.seed, gate)
         print(line(name, result, time.monotonic() - start), flush=True)
     return 0
 

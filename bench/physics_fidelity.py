@@ -18,6 +18,8 @@ its agreement with exact is what a perturbation far below any policy's precision
   python bench/physics_fidelity.py --scenes 40 --policies scripted             # a quick look
   python bench/physics_fidelity.py --scenes 200 --candidate fast \\
       --candidate solver_iterations=30,settle_steps=150,grasp_close_steps=200  # try other settings
+  python bench/physics_fidelity.py --scenes 300 --policies scripted --objects mix --candidate fast \\
+      --candidate fast_randomized --candidate solver_iterations=30,object_mass_scale=0.5:3   # randomized dynamics
 
 Policies: "scripted" (`kuka_rl.envs.scripted`: move over the object), "random" (uniform actions,
 a fixed seed per scene), "shipped" (the packaged trained policy, greedy, on its own env settings), "trained"
@@ -65,7 +67,7 @@ def parse_candidate(spec: str) -> PhysicsProfile:
         return PROFILES[spec]
     reference = PROFILES[REFERENCE]
     fields = dataclasses.asdict(reference)
-    values: dict[str, int | bool] = {}
+    values: dict[str, int | bool | tuple[float, float]] = {}
     for item in spec.split(","):
         key, sep, value = (part.strip() for part in item.partition("="))
         if not sep or key not in fields:
@@ -75,6 +77,13 @@ def parse_candidate(spec: str) -> PhysicsProfile:
             if value.lower() not in ("true", "false"):
                 raise ValueError(f"--candidate {spec!r}: {key} must be true or false, got {value!r}")
             values[key] = value.lower() == "true"
+            continue
+        if isinstance(fields[key], tuple | list):  # a scale range, LOW:HIGH
+            try:
+                low, high = (float(v) for v in value.split(":"))
+            except ValueError:
+                raise ValueError(f"--candidate {spec!r}: {key} must be LOW:HIGH, got {value!r}") from None
+            values[key] = (low, high)
             continue
         try:
             values[key] = int(value)

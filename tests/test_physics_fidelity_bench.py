@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
+
 from kuka_rl.checkpoint import SHIPPED_POLICY
 from kuka_rl.training.evaluate import load_acting_policy
 
@@ -31,3 +33,17 @@ def test_the_shipped_policy_plays_both_profiles_on_the_same_scenes(tmp_path):
         assert summary["scenes"] == 2
         assert [v["variant"] for v in summary["variants"]] == ["exact", "fast"]
         assert all(len(v["outcomes"]) == 2 for v in summary["variants"])
+
+
+def test_candidates_take_profile_names_and_scale_ranges():
+    bench = _bench_module()
+    from kuka_rl.envs.physics import PROFILES
+
+    assert bench.parse_candidate("fast_randomized") == PROFILES["fast_randomized"]
+    profile = bench.parse_candidate("solver_iterations=30,object_mass_scale=0.5:3")
+    assert profile.solver_iterations == 30 and profile.object_mass_scale == (0.5, 3.0)
+    assert profile.object_friction_scale == (1.0, 1.0) and profile.randomizes_objects
+    assert bench.profile_label(profile) == "solver_iterations=30,object_mass_scale=(0.5, 3.0)"
+    for bad, message in (("object_mass_scale=0.5", "must be LOW:HIGH"), ("object_mass_scale=3:0.5", "low <= high")):
+        with pytest.raises(ValueError, match=message):
+            bench.parse_candidate(bad)

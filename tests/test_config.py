@@ -257,7 +257,8 @@ def test_ger_min_sigma_reaches_the_ger():
         ({"learner_node.ger_min_sigma": 0.0}, "learner_node.ger_min_sigma must be > 0"),
         ({"learner_node.per_error_bound": 0.001}, "learner_node.per_error_bound must be 0 (auto) or >= 0.01"),
         ({"learner_node.updates_per_step": float("nan")}, "learner_node.updates_per_step must be finite"),
-        ({"sim_node.physics": "quick"}, "sim_node.physics must be one of 'exact', 'fast' or 'fast_randomized', got 'quick'"),
+        ({"sim_node.physics": "quick"},
+         "sim_node.physics must be one of 'exact', 'fast' or 'fast_randomized', got 'quick'"),
         ({"learner_node.batch_sise": 3}, "learner_node.batch_sise is an unknown key; valid: method, "),
     ],
 )

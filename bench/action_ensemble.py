@@ -49,7 +49,9 @@ def _averaged(members: list[tuple]):
     acts = [greedy_policy(config, agent) for config, agent, _ in members]
 
     def act(obs: np.ndarray) -> np.ndarray:
-        return np.mean([np.asarray(member(obs), dtype=np.float64) for member in acts], axis=0)
+        # float32, as every agent acts: the env computes the step in the action's dtype, and a grasp is chaotic
+        # enough that float64 actions change outcomes (a member alone then plays as `kuka_rl evaluate` does)
+        return np.mean([np.asarray(member(obs), dtype=np.float64) for member in acts], axis=0).astype(np.float32)
 
     def reset() -> None:
         for _, agent, _ in members:

@@ -28,7 +28,10 @@ def test_the_ensemble_acts_with_the_mean_action_and_plays_the_evaluation_scenes(
     obs = np.random.default_rng(0).uniform(-0.2, 0.2, size=len(ensemble.sim_feature_names(config)))
     first, second = (np.asarray(f(obs), dtype=np.float64) for f in alone)
     assert not np.allclose(first, second)  # training moved the weights between the snapshots
-    np.testing.assert_allclose(act(obs), (first + second) / 2)
+    assert act(obs).dtype == np.float32  # as the agents act: the env steps in the action's dtype
+    np.testing.assert_allclose(act(obs), (first + second) / 2, rtol=1e-6)
+    _, alone_act, _ = ensemble.ensemble_policy(members[:1])
+    assert np.array_equal(alone_act(obs), alone[0](obs))  # one member plays exactly as `kuka_rl evaluate`
 
     capsys.readouterr()  # the training's own output
     assert ensemble.main([*members, "--split", "default", "--episodes", "2", "--each"]) == 0

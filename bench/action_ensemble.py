@@ -4,14 +4,15 @@ ensemble is fixed before it plays (the policies given on the command line), so s
 evaluation scenes of `kuka_rl evaluate` (exact physics, the same scenes for every policy) selects nothing.
 
     python bench/action_ensemble.py POLICY.json POLICY.json ... --split default --episodes 200 [--each]
-                                    [--critics RUN RUN ...]
+                                    [--medoid] [--critics RUN RUN ...]
 
 Continuous actors only (TD3, DDPG, SAC): a mean of Q-network argmaxes is no action. ``--each`` also plays
 every member alone on the same scenes and counts how far their misses overlap (scenes missed by any member, by
 at least half, by all): misses shared by all are the scenes' difficulty, the rest each policy's own.
-``--critics`` (TD3 training checkpoints, whose twin critics an exported policy lacks) plays a second ensemble:
-at each step the member action that the critics score highest, the mean over critics of min(Q1, Q2), is taken
-(a mixture of experts with the critics as the gate).
+``--medoid`` plays the member action nearest the others (the least summed distance): a per-step majority, which a
+mean of two modes is not. ``--critics`` (TD3 training checkpoints, whose twin critics an exported policy lacks)
+plays another ensemble: at each step the member action that the critics score highest, the mean over critics of
+min(Q1, Q2), is taken (a mixture of experts with the critics as the gate).
 """
 
 from __future__ import annotations
@@ -91,8 +92,29 @@ def _critics_pick(members: list[tuple], critics: list):
     return config, act, reset
 
 
-def score(members: list[tuple], split: str, episodes: int, seed: int, critics: list | None = None) -> EvalResult:
-    config, act, reset = _critics_pick(members, critics) if critics else _averaged(members)
+def medoid_action(actions: np.ndarray) -> np.ndarray:
+    """The row of ``actions`` (members x action dims) with the least summed distance to the other rows."""
+    distances = np.linalg.norm(actions[:, None, :] - actions[None, :, :], axis=-1).sum(axis=1)
+    return actions[int(np.argmin(distances))]
+
+
+def _medoid(members: list[tuple]):
+    """(config, act, reset): each step the member action nearest the others."""
+    config, _, reset = _averaged(members)
+    acts = [greedy_policy(c, agent) for c, agent, _ in members]
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return medoid_action(np.stack([np.asarray(member(obs), dtype=np.float32) for member in acts]))
+
+    return config, act, reset
+
+
+def score(members: list[tuple], split: str, episodes: int, seed: int, gate: str | list = "mean") -> EvalResult:
+    """``gate``: "mean" (the average action), "medoid", or a list of critics (their pick)."""
+    if isinstance(gate, list):
+        config, act, reset = _critics_pick(members, gate)
+    else:
+        config, act, reset = _medoid(members) if gate == "medoid" else _averaged(members)
     return evaluate_policy(config, act, split, episodes, seed, reset=reset)
 
 
@@ -118,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed, as `kuka_rl evaluate --seed`")
     parser.add_argument("--each", action="store_true", help="also play every member alone on the same scenes")
+    parser.add_argument("--medoid", action="store_true", help="also play the member action nearest the others")
     parser.add_argument("--critics", nargs="+", default=[], metavar="CHECKPOINT",
                         help="TD3 training checkpoints: also play the member action their critics score highest")
     args = parser.parse_args(argv)
@@ -137,12 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     alone = []
     for i in range(len(members)) if args.each else ():
         start = time.monotonic()
-        alone.append(score([members[i]], args.split, args.episodes, args.seed))
+        alone.append(score([members[i]], args.split, args.episodes, args.seed))  # the mean of one: the member
         print(line(f"alone {args.policies[i]}", alone[-1], time.monotonic() - start), flush=True)
     if alone:
         print(miss_overlap(alone), flush=True)
-    plays = [(f"average of {len(members)}", None)] + ([(f"critics' pick of {len(members)} "
-                                                        f"({len(critics)} critics)", critics)] if critics else [])
+    plays = [(f"average of {len(members)}", "mean")]
+    plays += [(f"medoid of {len(members)}", "medoid")] if args.medoid else []
+    plays += [(f"critics' pick of {len(members)} ({len(critics)} critics)", critics)] if critics else []
     for name, gate in plays:
         start = time.monotonic()
         result = score(members, args.split, args.episodes, args.seed, gate)

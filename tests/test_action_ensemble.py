@@ -69,10 +69,10 @@ def test_the_critics_pick_one_members_action_and_the_misses_overlap_is_counted(t
                                    atol=1e-6)
 
     capsys.readouterr()
-    assert ensemble.main([*members, "--episodes", "2", "--each", "--critics", run]) == 0
+    assert ensemble.main([*members, "--episodes", "2", "--each", "--medoid", "--critics", run]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[3].startswith("members' misses: ") and out[3].endswith("by all 2")
-    assert [line.split(":")[0] for line in out[4:]] == ["average of 2", "critics' pick of 2 (1 critics)"]
+    assert [line.split(":")[0] for line in out[4:]] == ["average of 2", "medoid of 2", "critics' pick of 2 (1 critics)"]
     with pytest.raises(SystemExit):  # an exported policy has no critic
         ensemble.main([*members, "--critics", members[0]])
 
@@ -83,3 +83,9 @@ def test_miss_overlap_counts_scenes():
                EvalResult(4, 2, {}, None, [False, True, False, True])]
     assert ensemble.miss_overlap(results) == ("members' misses: 3 scenes missed by any, 1 by at least half, "
                                               "1 by all 3")
+
+
+def test_the_medoid_is_the_member_action_nearest_the_others():
+    actions = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [1.0, 1.0, 1.0]], dtype=np.float32)
+    np.testing.assert_array_equal(ensemble.medoid_action(actions), actions[1])  # the mean, 0.37, is no member's
+    np.testing.assert_array_equal(ensemble.medoid_action(actions[[2, 0, 1]]), actions[1])

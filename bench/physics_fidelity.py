@@ -179,7 +179,9 @@ def _episode(policy: str, env, drops: list, scene: int) -> dict[str, Any]:
     import pybullet as p
 
     start_steps, start = _WORKER["steps"], time.perf_counter()
-    obs, _ = env.reset(options={"drops": drops})
+    # seeded by the scene: a randomizing profile then draws the same dynamics however the scenes are chunked
+    obs, _ = env.reset(seed=int(np.random.default_rng([_WORKER["seed"], scene, 2]).integers(2**31)),
+                       options={"drops": drops})
     speed = float(np.linalg.norm(p.getBaseVelocity(env._object_uids[0], physicsClientId=env._client)[0]))
     act = _actor(policy, env, np.random.default_rng([_WORKER["seed"], scene, 1]))
     done, info = False, {}

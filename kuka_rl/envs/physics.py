@@ -4,9 +4,10 @@
 iterations, settling only until the objects are at rest and a shorter close, chosen by measurement
 (`bench/physics_fidelity.py`, docs/environment.md "Fast training physics"). It is not bitwise
 equal to "exact"; its contract is statistical: on the same scenes a policy's success rate must not
-differ by a two-proportion |z| >= 2. "fast_randomized" is "fast" with each dropped object's mass and
-friction scaled by a random factor per episode (domain randomization, Tobin et al. 2017; Peng et al. 2018):
-a grasp that holds over a range of dynamics has margin, not luck. The time step and the action repeat are the
+differ by a two-proportion |z| >= 2. "fast_randomized" is "fast" with each dropped object's mass (not its
+inertia tensor) and friction scaled by a random factor per episode, domain randomization (Tobin et al. 2017; Peng
+et al. 2018) for training only: a grasp learnt to hold over a range of dynamics should have margin (measured: the
+shipped config trained in it grasps no more often, docs/results.md). The time step and the action repeat are the
 same in every profile, so the control period a policy learns under never changes.
 
 No pybullet import here: configs and the ROS nodes validate a profile name without a simulator.

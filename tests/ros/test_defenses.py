@@ -310,8 +310,10 @@ def test_an_actor_exiting_stalled_takes_its_sim_down_and_both_respawn(tmp_path):
         # ignores SIGINT, as a SIGSTOPped sim would: the launcher must escalate to SIGKILL
         ProcessSpec("arm0/sim_node", PROC + ["--sleep", "-1", "--ignore-sigint", "--starts", str(starts["sim0"])],
                     respawn=True, respawn_delay=0.05, group="arm0"),
+        # each actor start waits for its sim's start to be on record: a stall that kills a sim still starting
+        # (slow under load) would leave that start unlisted and the count short
         ProcessSpec("arm0/actor_node", PROC + ["--sleep", "0.5", "--exit", str(EXIT_STALLED), "--starts",
-                                               str(starts["actor0"])],
+                                               str(starts["actor0"]), "--after-as-many", str(starts["sim0"])],
                     respawn=True, respawn_delay=0.05, max_restarts=1, group="arm0",
                     restart_group_on=(EXIT_STALLED,)),
         ProcessSpec("arm1/sim_node", PROC + ["--sleep", "-1", "--starts", str(starts["sim1"])], respawn=True,

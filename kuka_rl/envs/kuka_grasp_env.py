@@ -23,8 +23,9 @@ What this env does instead of the stock env's work (docs/environment.md has the 
 
 `physics="fast"` trades that equality for speed while training: fewer solver iterations, settling
 only until the objects are at rest, a shorter close (`kuka_rl/envs/physics.py`); its success rates
-match "exact" within sampling error on the same scenes (`bench/physics_fidelity.py`). Evaluate
-under "exact".
+match "exact" within sampling error on the same scenes (`bench/physics_fidelity.py`).
+`physics="fast_randomized"` is "fast" with each object's mass and friction scaled at random per
+episode, for training over varied dynamics. Evaluate under "exact".
 
 The observation at the terminal step is taken when the grasp triggers (before the scripted
 close and lift): it is where the policy chose to grasp, what GER and HER use as the final state,
@@ -66,7 +67,7 @@ from kuka_rl.task import (  # the task spec: control, action tables, features (p
 )
 from kuka_rl.task import DROP_SPREAD as BLOCK_RANDOM
 
-# Physics of the "exact" profile (the stock env's); kuka_rl/envs/physics.py holds both profiles.
+# Physics of the "exact" profile (the stock env's); kuka_rl/envs/physics.py holds every profile.
 SOLVER_ITERATIONS = 150
 GRAVITY = -10.0
 DROP_HEIGHT = 0.15
@@ -116,8 +117,9 @@ class KukaGraspEnv(gym.Env):
             (`kuka_rl.task.heightmap_features` of the points where vertical rays first hit the object's collision
             shape, `HEIGHTMAP_RAY_SPACING` apart: what a top-down depth camera with segmentation sees).
         skip_futile_grasp: skip grasp steps that cannot change the outcome (see module doc).
-        physics: "exact" (the stock env's physics, bit for bit) or "fast" (a cheaper training
-            profile, statistically equal; `kuka_rl.envs.physics.PROFILES`). A `PhysicsProfile`
+        physics: "exact" (the stock env's physics, bit for bit), "fast" (a cheaper training
+            profile, statistically equal) or "fast_randomized" (fast, with each object's mass and
+            friction drawn per episode; `kuka_rl.envs.physics.PROFILES`). A `PhysicsProfile`
             is accepted too, for benchmarks that try candidate settings.
     """
 

@@ -18,6 +18,7 @@ min(Q1, Q2), is taken (a mixture of experts with the critics as the gate).
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -38,8 +39,9 @@ def ensemble_policy(paths: list[str]):
     return _averaged([load_acting_policy(path) for path in paths])
 
 
-def _averaged(members: list[tuple]):
-    """``ensemble_policy`` of members already loaded (``load_acting_policy`` triples)."""
+def _shared_env(members: list[tuple]):
+    """(config, reset) of members that can play one env together (continuous actors, the same features): the
+    first member's config builds the env; every gate below starts here."""
     features = {(sim_feature_names(config), config.sim.height_hack) for config, _, _ in members}
     if any(agent.name not in ("td3", "ddpg", "sac") for _, agent, _ in members):
         raise ValueError("an action average needs continuous actors (td3, ddpg, sac); got "
@@ -47,18 +49,25 @@ def _averaged(members: list[tuple]):
     if len(features) > 1:
         raise ValueError("the policies see different observation features or height hacks; they cannot share "
                          "one env")
-    acts = [greedy_policy(config, agent) for config, agent, _ in members]
+
+    def reset() -> None:
+        for _, agent, _ in members:
+            agent.reset()
+
+    return members[0][0], reset
+
+
+def _averaged(members: list[tuple]):
+    """``ensemble_policy`` of members already loaded (``load_acting_policy`` triples)."""
+    config, reset = _shared_env(members)
+    acts = [greedy_policy(c, agent) for c, agent, _ in members]
 
     def act(obs: np.ndarray) -> np.ndarray:
         # float32, as every agent acts: the env computes the step in the action's dtype, and a grasp is chaotic
         # enough that float64 actions change outcomes (a member alone then plays as `kuka_rl evaluate` does)
         return np.mean([np.asarray(member(obs), dtype=np.float64) for member in acts], axis=0).astype(np.float32)
 
-    def reset() -> None:
-        for _, agent, _ in members:
-            agent.reset()
-
-    return members[0][0], act, reset
+    return config, act, reset
 
 
 def load_critics(paths: list[str], config) -> list:
@@ -78,7 +87,7 @@ def load_critics(paths: list[str], config) -> list:
 
 def _critics_pick(members: list[tuple], critics: list):
     """(config, act, reset): each step the member action the critics' mean min(Q1, Q2) scores highest."""
-    config, _, reset = _averaged(members)
+    config, reset = _shared_env(members)
     actors = [agent.actor for _, agent, _ in members]
 
     @torch.no_grad()
@@ -100,7 +109,7 @@ def medoid_action(actions: np.ndarray) -> np.ndarray:
 
 def _medoid(members: list[tuple]):
     """(config, act, reset): each step the member action nearest the others."""
-    config, _, reset = _averaged(members)
+    config, reset = _shared_env(members)
     acts = [greedy_policy(c, agent) for c, agent, _ in members]
 
     def act(obs: np.ndarray) -> np.ndarray:
@@ -109,12 +118,10 @@ def _medoid(members: list[tuple]):
     return config, act, reset
 
 
-def score(members: list[tuple], split: str, episodes: int, seed: int, gate: str | list = "mean") -> EvalResult:
-    """``gate``: "mean" (the average action), "medoid", or a list of critics (their pick)."""
-    if isinstance(gate, list):
-        config, act, reset = _critics_pick(members, gate)
-    else:
-        config, act, reset = _medoid(members) if gate == "medoid" else _averaged(members)
+def score(members: list[tuple], split: str, episodes: int, seed: int, gate=_averaged) -> EvalResult:
+    """The ensemble ``gate(members)`` builds (``_averaged``, ``_medoid``, a ``_critics_pick`` with its critics) on
+    `kuka_rl evaluate`'s scenes."""
+    config, act, reset = gate(members)
     return evaluate_policy(config, act, split, episodes, seed, reset=reset)
 
 
@@ -149,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     try:
         members = [load_acting_policy(path) for path in args.policies]
-        _averaged(members)  # fail on bad members before any episode
+        _shared_env(members)  # fail on bad members before any episode
         critics = load_critics(args.critics, members[0][0])
         if critics and any(agent.name != "td3" for _, agent, _ in members):
             raise ValueError("--critics scores TD3 members' actions; give TD3 policies")
@@ -164,9 +171,10 @@ def main(argv: list[str] | None = None) -> int:
         print(line(f"alone {args.policies[i]}", alone[-1], time.monotonic() - start), flush=True)
     if alone:
         print(miss_overlap(alone), flush=True)
-    plays = [(f"average of {len(members)}", "mean")]
-    plays += [(f"medoid of {len(members)}", "medoid")] if args.medoid else []
-    plays += [(f"critics' pick of {len(members)} ({len(critics)} critics)", critics)] if critics else []
+    plays = [(f"average of {len(members)}", _averaged)]
+    plays += [(f"medoid of {len(members)}", _medoid)] if args.medoid else []
+    plays += [(f"critics' pick of {len(members)} ({len(critics)} critics)",
+               functools.partial(_critics_pick, critics=critics))] if critics else []
     for name, gate in plays:
         start = time.monotonic()
         result = score(members, args.split, args.episodes, args.seed, gate)

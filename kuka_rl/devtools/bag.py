@@ -55,6 +55,9 @@ MESSAGE_ENCODING = "cdr"
 DELIMITER = "=" * 80
 FLUSH_PERIOD_S = 1.0  # the open MCAP chunk is closed and written at least this often while recording
 SCAN_PERIOD_S = 0.5  # the recorder looks for new topics on the graph this often
+# A subscription that has matched none of the publishers the graph shows for this long is made again (discovery
+# under heavy load has been seen to leave a recorder's subscription unmatched for a whole run).
+UNMATCHED_GRACE_S = 10.0
 # History of the recorder's subscriptions and the player's publishers (DDS does not tell a publisher's
 # depth: rosbag2 records it as 0): room for bursts, e.g. an actor's outbox sent at once when a learner appears.
 QUEUE_DEPTH = 1000
@@ -397,6 +400,10 @@ class Recorder:
         self.out = out if out is not None else sys.stdout
         self.subscriptions: dict[str, Any] = {}
         self._skipped: set[str] = set()
+        self._unmatched_since: dict[str, float] = {}
+        self._retried: set[str] = set()  # made again for being unmatched
+        self._gave_up: set[str] = set()
+        self.resubscriptions = 0
         for topic, type_name in (topics or {}).items():
             if type_name is not None:
                 self._subscribe(topic, type_name, [])
@@ -416,10 +423,44 @@ class Recorder:
             offered = [info.qos_profile for info in self.node.get_publishers_info_by_topic(topic)]
             if topic in self.subscriptions:
                 self.writer.add_offered_qos(topic, [qos_dict(q) for q in offered])
+                self._keep_matched(topic, offered)
             elif offered and topic not in self._skipped:
                 if len(types) > 1:
                     self._say(f"{topic} has several types ({', '.join(types)}): recording {types[0]}")
                 self._subscribe(topic, types[0], offered)
+
+    def _keep_matched(self, topic: str, offered: list[Any]) -> None:
+        """Makes a subscription again when it cannot hear the topic's publishers: a typed topic is subscribed
+        reliable before any publisher is known, which a best-effort publisher (a driver's sensor-data QoS)
+        never matches; and, once, one left unmatched by discovery for ``UNMATCHED_GRACE_S``."""
+        from rclpy.qos import ReliabilityPolicy
+
+        subscription = self.subscriptions[topic]
+        reliable = subscription.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        if reliable and any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered):
+            self._resubscribe(topic, offered, "a best-effort publisher: subscribing best-effort")
+            return
+        if not offered or subscription.get_publisher_count() >= len(offered):
+            self._unmatched_since.pop(topic, None)
+            return
+        since = self._unmatched_since.setdefault(topic, time.monotonic())
+        if time.monotonic() - since < UNMATCHED_GRACE_S or topic in self._gave_up:
+            return
+        unmatched = (f"{len(offered)} publisher(s) on the graph, {subscription.get_publisher_count()} matched for "
+                     f"{UNMATCHED_GRACE_S:.0f} s")
+        if topic in self._retried:  # once only: a publisher of another type under the name never matches
+            self._gave_up.add(topic)
+            self._say(f"{topic}: {unmatched} after subscribing again: not trying further")
+            return
+        self._retried.add(topic)
+        self._resubscribe(topic, offered, f"{unmatched}: subscribing again")
+
+    def _resubscribe(self, topic: str, offered: list[Any], why: str) -> None:
+        self.node.destroy_subscription(self.subscriptions.pop(topic))
+        self._unmatched_since.pop(topic, None)
+        self.resubscriptions += 1
+        self._say(f"{topic}: {why}")
+        self._create_subscription(topic, self.writer.topics[topic].type, offered)
 
     def _subscribe(self, topic: str, type_name: str, offered: list[Any]) -> None:
         from kuka_rl.devtools.topic_tools import ToolError, import_message_type
@@ -431,13 +472,18 @@ class Recorder:
             self._skipped.add(topic)
             self._say(f"not recording {topic}: {error}")
             return
+        self._create_subscription(topic, type_name, offered, msg_type)
+        self._say(f"recording {topic} ({type_name})")
+
+    def _create_subscription(self, topic: str, type_name: str, offered: list[Any], msg_type: Any = None) -> None:
+        from kuka_rl.devtools.topic_tools import import_message_type
+
         def on_message(data: bytes, info: Any) -> None:
             received, source = _timestamps(info)
             self.writer.write_serialized(topic, data, received, source)
 
         self.subscriptions[topic] = self.node.create_subscription(
-            msg_type, topic, on_message, _subscription_qos(offered), raw=True)
-        self._say(f"recording {topic} ({type_name})")
+            msg_type or import_message_type(type_name), topic, on_message, _subscription_qos(offered), raw=True)
 
 
 def _timestamps(info: Any) -> tuple[int | None, int | None]:

@@ -180,3 +180,71 @@ def test_bad_arguments_fail_with_a_clear_message(tmp_path, capsys):
         assert excinfo.value.code == 2, argv
         assert fragment in capsys.readouterr().err, argv
     assert not (tmp_path / "new").exists()  # refused before anything was written
+
+
+class _FakeSubscription:
+    def __init__(self, qos: QoSProfile, matched: list[int]) -> None:
+        self.qos_profile, self._matched = qos, matched
+
+    def get_publisher_count(self) -> int:
+        return self._matched[0]
+
+
+class _FakeNode:
+    """A graph with one publisher on /episodes whose subscription matches ``matched[0]`` publishers."""
+
+    def __init__(self, offered: QoSProfile, matched: list[int]) -> None:
+        self.offered, self.matched = offered, matched
+        self.created: list[QoSProfile] = []
+        self.destroyed = 0
+
+    def get_topic_names_and_types(self):
+        return [("/episodes", [EPISODES_TYPE])]
+
+    def get_publishers_info_by_topic(self, topic):
+        return [type("Info", (), {"qos_profile": self.offered})()]
+
+    def create_subscription(self, msg_type, topic, callback, qos, raw):
+        self.created.append(qos)
+        return _FakeSubscription(qos, self.matched)
+
+    def destroy_subscription(self, subscription) -> None:
+        self.destroyed += 1
+
+
+def test_the_recorder_subscribes_again_when_its_subscription_cannot_hear_the_publishers(tmp_path, monkeypatch):
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    out = tmp_path / "log"
+    with bag.BagWriter(tmp_path / "qos") as writer, out.open("w") as log:
+        node = _FakeNode(best_effort, [0])  # a typed topic subscribed before its best-effort publisher appeared
+        recorder = bag.Recorder(node, writer, {"/episodes": EPISODES_TYPE}, out=log)
+        assert [q.reliability for q in node.created] == [ReliabilityPolicy.RELIABLE]
+        recorder.scan()
+        node.matched[0] = 1
+        recorder.scan()
+        assert [q.reliability for q in node.created] == [ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT]
+        assert node.destroyed == recorder.resubscriptions == 1
+        assert writer.topics["/episodes"].type == EPISODES_TYPE
+
+    with bag.BagWriter(tmp_path / "unmatched") as writer, out.open("a") as log:
+        node = _FakeNode(reliable, [1])  # matched: left alone however long
+        recorder = bag.Recorder(node, writer, {"/episodes": EPISODES_TYPE}, out=log)
+        monkeypatch.setattr(bag, "UNMATCHED_GRACE_S", 0.0)
+        recorder.scan()
+        assert len(node.created) == 1 and recorder.resubscriptions == 0
+        node.matched[0] = 0  # a publisher on the graph, none matched: made again once the grace is over
+        monkeypatch.setattr(bag, "UNMATCHED_GRACE_S", 3600.0)
+        recorder.scan()
+        assert recorder.resubscriptions == 0
+        monkeypatch.setattr(bag, "UNMATCHED_GRACE_S", 0.0)
+        recorder.scan()
+        assert recorder.resubscriptions == node.destroyed == 1 and len(node.created) == 2
+        assert node.created[1].reliability == ReliabilityPolicy.RELIABLE
+        recorder.scan()
+        recorder.scan()  # still unmatched (e.g. another type under the name): said once, not made again
+        assert recorder.resubscriptions == 1 and len(node.created) == 2
+    text = out.read_text()
+    assert text.count("after subscribing again: not trying further") == 1
+    assert "/episodes: a best-effort publisher: subscribing best-effort" in text
+    assert "/episodes: 1 publisher(s) on the graph, 0 matched for 0 s: subscribing again" in text

@@ -186,3 +186,31 @@ def test_sigint_leaves_a_complete_bag_and_sigkill_a_file_bag_info_reads(tmp_path
     assert {t.name: t.type for t in info.topics} == {"/joint_states": "sensor_msgs/msg/JointState"}
     assert info.topics[0].message_count >= 20
     assert any("truncated" in note for note in info.notes) and any("no metadata.yaml" in n for n in info.notes)
+
+
+def test_a_typed_topic_is_recorded_from_a_best_effort_publisher(tmp_path):
+    """A typed topic is subscribed reliable before any publisher is known; a driver publishing sensor-data QoS
+    (best-effort) never matches that, so the recorder subscribes again best-effort once it sees one."""
+    env = ros_env(new_domain_id())
+    recorder = Output(KUKA_RL + ["bag", "record", "-o", str(tmp_path / "driver"),
+                                 "/joint_states:sensor_msgs/msg/JointState"], env)
+    try:
+        recorder.wait_for(r"^\[bag\] subscribed", 60)
+        talker = Output(CHATTER + ["talk", "--rate", "20", "--best-effort"], env)
+        try:
+            recorder.wait_for(r"^\[bag\] /joint_states: a best-effort publisher: subscribing best-effort$", 60)
+            deadline = time.monotonic() + 60
+            mcap = tmp_path / "driver" / "driver_0.mcap"
+            while bag.scan_mcap(mcap)[0].get("/joint_states", ("", 0))[1] < 20:
+                assert time.monotonic() < deadline, recorder.text
+                time.sleep(0.2)
+            recorder.proc.send_signal(signal.SIGINT)
+            assert recorder.proc.wait(timeout=20) == 0, recorder.text
+        finally:
+            talker.stop()
+    finally:
+        recorder.stop()
+    (topic,) = bag.bag_info(tmp_path / "driver").topics
+    assert topic.message_count >= 20
+    assert [q["reliability"] for q in topic.offered_qos_profiles] == ["best_effort"]
+    assert recorder.text.count("subscribing best-effort") == 1  # once: the new subscription matches

@@ -378,17 +378,6 @@ def parse_topic_argument(text: str) -> tuple[str, str | None]:
     return topic, type_name or None
 
 
-def _subscription_qos(offered: list[Any]) -> Any:
-    """rosbag2's rule: reliable only if every publisher is, transient_local only if every publisher is."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
 class Recorder:
     """Subscribes to the requested topics (or all) as they appear and writes what arrives to a ``BagWriter``."""
 
@@ -476,14 +465,15 @@ class Recorder:
         self._say(f"recording {topic} ({type_name})")
 
     def _create_subscription(self, topic: str, type_name: str, offered: list[Any], msg_type: Any = None) -> None:
-        from kuka_rl.devtools.topic_tools import import_message_type
+        from kuka_rl.devtools.topic_tools import choose_qos, import_message_type
 
         def on_message(data: bytes, info: Any) -> None:
             received, source = _timestamps(info)
             self.writer.write_serialized(topic, data, received, source)
 
         self.subscriptions[topic] = self.node.create_subscription(
-            msg_type or import_message_type(type_name), topic, on_message, _subscription_qos(offered), raw=True)
+            msg_type or import_message_type(type_name), topic, on_message, choose_qos(offered, QUEUE_DEPTH),
+            raw=True)
 
 
 def _timestamps(info: Any) -> tuple[int | None, int | None]:

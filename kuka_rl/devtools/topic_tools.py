@@ -255,17 +255,18 @@ def format_endpoint(info: Any) -> str:
     return "\n".join(lines)
 
 
-def choose_qos(publishers: Iterable[Any], depth: int = 10):
-    """A subscription QoS that matches every publisher, as ros2cli's echo picks it: reliable only if all
-    publishers are reliable, transient_local only if all are (so latched topics replay their sample)."""
+def choose_qos(offered: Iterable[Any], depth: int = 10):
+    """A subscription QoS that matches every publisher's offered QoS profile, as ros2cli's echo and rosbag2 pick
+    it: reliable only if all publishers are reliable, transient_local only if all are (so latched topics replay
+    their sample)."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    publishers = list(publishers)
+    offered = list(offered)
     reliability, durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
-    if publishers:
-        if not all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers):
+    if offered:
+        if not all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered):
             reliability = ReliabilityPolicy.BEST_EFFORT
-        if all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers):
+        if all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered):
             durability = DurabilityPolicy.TRANSIENT_LOCAL
     return QoSProfile(depth=depth, reliability=reliability, durability=durability)
 
@@ -483,7 +484,7 @@ def topic_echo(topic: str, msg_type: str | None = None, once: bool = False, time
         else:  # the type is known: still give publishers a moment, to match their QoS
             client.wait_until(lambda: bool(client.node.get_publishers_info_by_topic(topic)), wait)
         cls = import_message_type(msg_type)
-        qos = choose_qos(client.node.get_publishers_info_by_topic(topic))
+        qos = choose_qos(info.qos_profile for info in client.node.get_publishers_info_by_topic(topic))
         received = [0]
 
         def on_message(msg: Any) -> None:
@@ -520,7 +521,7 @@ def topic_hz(topic: str, window: int = 10_000, duration: float | None = None, wa
     stats = RateStats(window)
     with GraphClient() as client:
         cls = import_message_type(_single_type(topic, client.wait_for_topic(topic, wait), err))
-        qos = choose_qos(client.node.get_publishers_info_by_topic(topic))
+        qos = choose_qos(info.qos_profile for info in client.node.get_publishers_info_by_topic(topic))
         # raw: the period is all we need, so skip deserialisation (as ros2 topic hz does)
         client.node.create_subscription(cls, topic, lambda _: stats.add(time.monotonic()), qos, raw=True)
         subscribed = time.monotonic()

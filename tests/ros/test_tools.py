@@ -127,8 +127,8 @@ def test_qos_choice_matches_publishers_and_endpoint_format():
     from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-    latched = SimpleNamespace(qos_profile=QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    volatile = SimpleNamespace(qos_profile=QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    volatile = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
     qos = tools.choose_qos([latched])
     assert qos.durability == DurabilityPolicy.TRANSIENT_LOCAL and qos.reliability == ReliabilityPolicy.RELIABLE
     qos = tools.choose_qos([latched, volatile])

@@ -55,8 +55,9 @@ MESSAGE_ENCODING = "cdr"
 DELIMITER = "=" * 80
 FLUSH_PERIOD_S = 1.0  # the open MCAP chunk is closed and written at least this often while recording
 SCAN_PERIOD_S = 0.5  # the recorder looks for new topics on the graph this often
-# A subscription that has matched none of the publishers the graph shows for this long is made again (discovery
-# under heavy load has been seen to leave a recorder's subscription unmatched for a whole run).
+# A subscription that has matched fewer publishers than the graph shows for this long is made again, once (under
+# heavy load a launched run's bag once held none of the sim's topics, the cause not found; the line said then is
+# what tells the next time).
 UNMATCHED_GRACE_S = 10.0
 # History of the recorder's subscriptions and the player's publishers (DDS does not tell a publisher's
 # depth: rosbag2 records it as 0): room for bursts, e.g. an actor's outbox sent at once when a learner appears.

@@ -6,10 +6,13 @@
 # What ran (2026-12-25, this 2-core VM, two at once): copy runs/experiments/shipped_10k_more_seeds/recipe/seedS to
 # runs/experiments/shipped_buffer_20k_more_seeds/recipe/seedS (without its eval_*, selection and selected_policy
 # files), `kuka_rl train --resume --out runs/experiments/shipped_buffer_20k_more_seeds/recipe/seedS --episodes 10000
-# --set learner_node.buffer_capacity=300000` (about 0.8 s an episode per run, two at once), then the runner below
-# selects (the best of the last 30 snapshots on 100 validation episodes) and evaluates (200 exact-physics episodes
+# --set learner_node.buffer_capacity=300000` (7,321 / 7,316 s for the 10,000 episodes, two at once), then the runner
+# below selects (the best of the last 30 snapshots on 100 validation episodes) and evaluates (200 exact-physics episodes
 # per object set). From the start, the same command trains both seeds for 20,000 episodes (about 4 hours per run
 # here, two at once; resumable).
+# Result (2026-12-25): neither meets the goal; held-out level with the same seeds at 10,000 episodes (1098 against 1099
+# of 1200 on evaluation seeds 0-2), the ten default objects 19 of 1200 up (docs/results.md, "Nor does a replay buffer
+# three times larger").
 #   kuka_rl experiment config/experiments/shipped_buffer_20k_more_seeds.yaml
 name: shipped_buffer_20k_more_seeds
 methods: [recipe]

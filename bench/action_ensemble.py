@@ -57,17 +57,26 @@ def _shared_env(members: list[tuple]):
     return members[0][0], reset
 
 
-def _averaged(members: list[tuple]):
-    """``ensemble_policy`` of members already loaded (``load_acting_policy`` triples)."""
+def _per_step(members: list[tuple], combine):
+    """(config, act, reset): each step ``combine`` of the members' greedy actions."""
     config, reset = _shared_env(members)
     acts = [greedy_policy(c, agent) for c, agent, _ in members]
 
     def act(obs: np.ndarray) -> np.ndarray:
-        # float32, as every agent acts: the env computes the step in the action's dtype, and a grasp is chaotic
-        # enough that float64 actions change outcomes (a member alone then plays as `kuka_rl evaluate` does)
-        return np.mean([np.asarray(member(obs), dtype=np.float64) for member in acts], axis=0).astype(np.float32)
+        return combine([member(obs) for member in acts])
 
     return config, act, reset
+
+
+def _mean_action(actions: list) -> np.ndarray:
+    # float32, as every agent acts: the env computes the step in the action's dtype, and a grasp is chaotic
+    # enough that float64 actions change outcomes (a member alone then plays as `kuka_rl evaluate` does)
+    return np.mean([np.asarray(a, dtype=np.float64) for a in actions], axis=0).astype(np.float32)
+
+
+def _averaged(members: list[tuple]):
+    """``ensemble_policy`` of members already loaded (``load_acting_policy`` triples)."""
+    return _per_step(members, _mean_action)
 
 
 def load_critics(paths: list[str], config) -> list:
@@ -109,13 +118,8 @@ def medoid_action(actions: np.ndarray) -> np.ndarray:
 
 def _medoid(members: list[tuple]):
     """(config, act, reset): each step the member action nearest the others."""
-    config, reset = _shared_env(members)
-    acts = [greedy_policy(c, agent) for c, agent, _ in members]
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        return medoid_action(np.stack([np.asarray(member(obs), dtype=np.float32) for member in acts]))
-
-    return config, act, reset
+    return _per_step(members, lambda actions: medoid_action(np.stack([np.asarray(a, dtype=np.float32)
+                                                                      for a in actions])))
 
 
 def score(members: list[tuple], split: str, episodes: int, seed: int, gate=_averaged) -> EvalResult:

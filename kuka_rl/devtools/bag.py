@@ -391,8 +391,7 @@ class Recorder:
         self.subscriptions: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self._unmatched_since: dict[str, float] = {}
-        self._retried: set[str] = set()  # made again for being unmatched
-        self._gave_up: set[str] = set()
+        self._unmatched_tries: dict[str, int] = {}  # 1: made again for being unmatched; 2: given up
         self.resubscriptions = 0
         for topic, type_name in (topics or {}).items():
             if type_name is not None:
@@ -434,23 +433,24 @@ class Recorder:
             self._unmatched_since.pop(topic, None)
             return
         since = self._unmatched_since.setdefault(topic, time.monotonic())
-        if time.monotonic() - since < UNMATCHED_GRACE_S or topic in self._gave_up:
+        tries = self._unmatched_tries.get(topic, 0)
+        if time.monotonic() - since < UNMATCHED_GRACE_S or tries > 1:
             return
+        self._unmatched_tries[topic] = tries + 1
         unmatched = (f"{len(offered)} publisher(s) on the graph, {subscription.get_publisher_count()} matched for "
                      f"{UNMATCHED_GRACE_S:.0f} s")
-        if topic in self._retried:  # once only: a publisher of another type under the name never matches
-            self._gave_up.add(topic)
+        if tries == 1:  # once only: a publisher of another type under the name never matches
             self._say(f"{topic}: {unmatched} after subscribing again: not trying further")
-            return
-        self._retried.add(topic)
-        self._resubscribe(topic, offered, f"{unmatched}: subscribing again")
+        else:
+            self._resubscribe(topic, offered, f"{unmatched}: subscribing again")
 
     def _resubscribe(self, topic: str, offered: list[Any], why: str) -> None:
-        self.node.destroy_subscription(self.subscriptions.pop(topic))
+        subscription = self.subscriptions.pop(topic)
+        self.node.destroy_subscription(subscription)
         self._unmatched_since.pop(topic, None)
         self.resubscriptions += 1
         self._say(f"{topic}: {why}")
-        self._create_subscription(topic, self.writer.topics[topic].type, offered)
+        self._create_subscription(topic, subscription.msg_type, offered)
 
     def _subscribe(self, topic: str, type_name: str, offered: list[Any]) -> None:
         from kuka_rl.devtools.topic_tools import ToolError, import_message_type
@@ -462,19 +462,18 @@ class Recorder:
             self._skipped.add(topic)
             self._say(f"not recording {topic}: {error}")
             return
-        self._create_subscription(topic, type_name, offered, msg_type)
+        self._create_subscription(topic, msg_type, offered)
         self._say(f"recording {topic} ({type_name})")
 
-    def _create_subscription(self, topic: str, type_name: str, offered: list[Any], msg_type: Any = None) -> None:
-        from kuka_rl.devtools.topic_tools import choose_qos, import_message_type
+    def _create_subscription(self, topic: str, msg_type: Any, offered: list[Any]) -> None:
+        from kuka_rl.devtools.topic_tools import choose_qos
 
         def on_message(data: bytes, info: Any) -> None:
             received, source = _timestamps(info)
             self.writer.write_serialized(topic, data, received, source)
 
         self.subscriptions[topic] = self.node.create_subscription(
-            msg_type or import_message_type(type_name), topic, on_message, choose_qos(offered, QUEUE_DEPTH),
-            raw=True)
+            msg_type, topic, on_message, choose_qos(offered, QUEUE_DEPTH), raw=True)
 
 
 def _timestamps(info: Any) -> tuple[int | None, int | None]:

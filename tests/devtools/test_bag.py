@@ -183,8 +183,8 @@ def test_bad_arguments_fail_with_a_clear_message(tmp_path, capsys):
 
 
 class _FakeSubscription:
-    def __init__(self, qos: QoSProfile, matched: list[int]) -> None:
-        self.qos_profile, self._matched = qos, matched
+    def __init__(self, msg_type, qos: QoSProfile, matched: list[int]) -> None:
+        self.msg_type, self.qos_profile, self._matched = msg_type, qos, matched
 
     def get_publisher_count(self) -> int:
         return self._matched[0]
@@ -206,7 +206,7 @@ class _FakeNode:
 
     def create_subscription(self, msg_type, topic, callback, qos, raw):
         self.created.append(qos)
-        return _FakeSubscription(qos, self.matched)
+        return _FakeSubscription(msg_type, qos, self.matched)
 
     def destroy_subscription(self, subscription) -> None:
         self.destroyed += 1

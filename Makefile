@@ -133,7 +133,7 @@ video: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/kuka_rl demo
 
-# Two lanes (pytest-xdist): the ROS 2 tests one after another in one (tests/conftest.py), the rest beside them.
+# Two pytest-xdist workers; the ROS 2 tests give each worker its own ROS_DOMAIN_IDs (tests/conftest.py).
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q -n 2 --dist loadgroup

@@ -1,8 +1,8 @@
 # base: the run settings every method in config/ shares; config/<method>.yaml holds only what it changes.
 # Read first: `kuka_rl train --config config/<method>.yaml` merges this file, then the method file, over
-# the schema defaults (kuka_rl.config.config_layers); the nodes get `--params-file config/base.yaml
-# --params-file config/<method>.yaml` (kuka_rl launch passes both). Every key's type, range, default and
-# source: kuka_rl/config.py. per_alpha is left to the scheme (0.4 report, 0.6 schaul); per_error_bound
+# the schema defaults (kuka_rl.config.config_layers); kuka_rl launch passes the nodes both layers as
+# `--params-file` (rewritten to `/**/<node>` keys so namespaced nodes match them) plus `-p config:=<method file>`.
+# Every key's type, range, default and source: kuka_rl/config.py. per_alpha is left to the scheme (0.4 report, 0.6 schaul); per_error_bound
 # 0 = auto (1.0; 2.0 with additive GER).
 sim_node:
   ros__parameters:

@@ -2,8 +2,8 @@
 # Read first: `kuka_rl train --config config/<method>.yaml` merges this file, then the method file, over
 # the schema defaults (kuka_rl.config.config_layers); kuka_rl launch passes the nodes both layers as
 # `--params-file` (rewritten to `/**/<node>` keys so namespaced nodes match them) plus `-p config:=<method file>`.
-# Every key's type, range, default and source: kuka_rl/config.py. per_alpha is left to the scheme (0.4 report, 0.6 schaul); per_error_bound
-# 0 = auto (1.0; 2.0 with additive GER).
+# Every key's type, range, default and source: kuka_rl/config.py. per_alpha is left to the scheme (0.4 report,
+# 0.6 schaul); per_error_bound 0 = auto (1.0; 2.0 with additive GER).
 sim_node:
   ros__parameters:
     height_hack: true

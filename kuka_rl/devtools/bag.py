@@ -20,7 +20,8 @@ receive time and publish time = the publisher's source time, as rosbag2 stores t
 The recorder subscribes to each topic once it is on the graph (or at once, given ``TOPIC:TYPE``), with
 the publishers' reliability and durability (rosbag2's rule), and closes the file chunk every
 ``FLUSH_PERIOD_S``: a recorder stopped by Ctrl-C or SIGTERM writes a complete file and metadata.yaml; one
-killed outright leaves an MCAP file without its summary that ``bag info`` still reads up to the last chunk.
+killed outright leaves an MCAP file without its summary that ``bag info`` and ``bag play`` still read up to
+the last whole chunk (``_McapScan``, the one reader that needs no summary).
 Like ``ros2 bag record``, it hears what is published after its subscription matched the publisher.
 
 rclpy is imported only where the code talks to DDS or serializes; the definitions, the writer's
@@ -39,10 +40,11 @@ import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, BinaryIO, TextIO
 
 import yaml
 
+from kuka_rl.devtools.ros_domain import domain_id
 from kuka_rl.stop_signals import stop_on_signals
 
 STORAGE_ID = "mcap"
@@ -493,6 +495,7 @@ def record(directory: str | Path, topics: Sequence[str] = (), all_topics: bool =
     wanted = None if all_topics else dict(parse_topic_argument(t) for t in topics)
     out = out if out is not None else sys.stdout
     stop = stop if stop is not None else threading.Event()
+    domain_id()  # a bad ROS_DOMAIN_ID fails here, before the folder is made
     with stop_on_signals(stop, second_forces=False):
         writer = BagWriter(directory, compression=compression)  # an existing bag fails here, before DDS
         try:
@@ -514,7 +517,7 @@ def _record_into(writer: BagWriter, wanted: dict[str, str | None] | None, includ
     from kuka_rl.devtools.topic_tools import NODE_NAME_PREFIX
 
     context = Context()
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=[], context=context, domain_id=domain_id(), signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node(f"{NODE_NAME_PREFIX}_bag_record_{os.getpid()}", context=context,
                                  start_parameter_services=False, enable_rosout=False)
@@ -594,36 +597,68 @@ def _mcap_files(directory: Path) -> list[Path]:
     return sorted(directory.glob(f"*.{STORAGE_ID}"))
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first (and, in a finished file, the last) 8 bytes of every MCAP file
+
+
+def _check_magic(f: BinaryIO, path: str | Path) -> None:
+    """``BagError`` unless the file begins as an MCAP file does (or is cut short within its magic): a file of
+    something else is not a bag, where a killed recorder's is one read up to where it stops."""
+    head = f.read(len(MCAP_MAGIC))
+    f.seek(0)
+    if head != MCAP_MAGIC[:len(head)]:
+        raise BagError(f"{str(path)!r} is not an MCAP file (it does not begin with the MCAP magic)")
+
+
+class _McapScan:
+    """One MCAP file read record by record (no summary needed), the one reader of files that may be truncated:
+    ``messages()`` stops quietly after the last whole record, so a killed recorder's file is read up to its last
+    whole chunk; ``channels`` (id: (topic, type)) and ``complete`` (the footer was read) fill in as it goes."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.channels: dict[int, tuple[str, str]] = {}
+        self.complete = False
+
+    def messages(self) -> Iterator[tuple[str, str, Any]]:
+        """(topic, type, mcap Message record) in file order."""
+        from mcap.exceptions import McapError
+        from mcap.records import Channel, Footer, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        schemas: dict[int, str] = {}
+        with open(self.path, "rb") as f:
+            _check_magic(f, self.path)
+            try:
+                for rec in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+                    if isinstance(rec, Schema):
+                        schemas[rec.id] = rec.name
+                    elif isinstance(rec, Channel):
+                        self.channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+                    elif isinstance(rec, Message) and rec.channel_id in self.channels:
+                        yield (*self.channels[rec.channel_id], rec)
+                    elif isinstance(rec, Footer):
+                        self.complete = True
+            except (McapError, EOFError, struct.error):  # truncated: keep what was read
+                pass
+
+
 def scan_mcap(path: str | Path) -> tuple[dict[str, tuple[str, int]], int | None, int | None, bool]:
     """({topic: (type, count)}, first log time, last log time, complete) of an MCAP file, read record by
-    record, so a file a killed recorder left without its summary is read up to its last whole chunk."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader
-
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
+    record, so a file a killed recorder left without its summary is read up to its last whole chunk;
+    ``BagError`` if it is not an MCAP file."""
+    scan = _McapScan(path)
     counts: dict[str, int] = {}
     first = last = None
-    complete = False
-    with open(path, "rb") as f:
-        try:
-            for rec in StreamReader(f, skip_magic=False, emit_chunks=False).records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec.name
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
-                    counts.setdefault(rec.topic, 0)
-                elif isinstance(rec, Message) and rec.channel_id in channels:
-                    counts[channels[rec.channel_id][0]] += 1
-                    first = rec.log_time if first is None else min(first, rec.log_time)
-                    last = rec.log_time if last is None else max(last, rec.log_time)
-                elif isinstance(rec, Footer):
-                    complete = True
-        except (McapError, EOFError, struct.error):  # truncated: keep what was read
-            pass
-    types = {topic: type_name for topic, type_name in channels.values()}
-    return {t: (types[t], n) for t, n in counts.items()}, first, last, complete
+    for topic, _, message in scan.messages():
+        counts[topic] = counts.get(topic, 0) + 1
+        first = message.log_time if first is None else min(first, message.log_time)
+        last = message.log_time if last is None else max(last, message.log_time)
+    types = {topic: type_name for topic, type_name in scan.channels.values()}
+    return {t: (type_name, counts.get(t, 0)) for t, type_name in types.items()}, first, last, scan.complete
+
+
+def _truncated_note(path: Path) -> str:
+    return f"{path.name} is truncated (no footer): read up to its last whole chunk"
 
 
 def bag_info(directory: str | Path) -> BagInfo:
@@ -653,7 +688,7 @@ def bag_info(directory: str | Path) -> BagInfo:
     for f in files:
         found, f_first, f_last, complete = scan_mcap(f)
         if not complete:
-            notes.append(f"{f.name} is truncated (no footer): read up to its last whole chunk")
+            notes.append(_truncated_note(f))
         topics += [TopicRecord(name, type_name, message_count=n) for name, (type_name, n) in found.items()]
         first = f_first if first is None or (f_first is not None and f_first < first) else first
         last = f_last if last is None or (f_last is not None and f_last > last) else last
@@ -712,17 +747,53 @@ def format_info(info: BagInfo) -> str:
     return "\n".join(lines)
 
 
-def read_messages(directory: str | Path, topics: Sequence[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, type, log time ns, CDR bytes) of a bag's messages in log-time order."""
+def read_messages(directory: str | Path, topics: Sequence[str] | None = None,
+                  err: TextIO | None = None) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, type, log time ns, CDR bytes) of a bag's messages in log-time order, every whole one of a file
+    a killed recorder left without its summary too (said once on ``err``, default stderr, as ``bag info``
+    says it)."""
+    info = bag_info(directory)
+    wanted = set(topics) if topics else None
+    for path in info.files:
+        messages = _indexed_messages(path, wanted)
+        if messages is None:
+            messages = _scanned_messages(path, wanted, err if err is not None else sys.stderr)
+        yield from messages
+
+
+def _indexed_messages(path: Path, wanted: set[str] | None) -> Iterator[tuple[str, str, int, bytes]] | None:
+    """The messages through the file's summary and chunk indexes (the chunks read one at a time, in log-time
+    order), or None where it has no readable summary (a truncated file) or no chunk index."""
+    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
-    info = bag_info(directory)
-    for path in info.files:
+    with open(path, "rb") as f:
+        _check_magic(f, path)
+        try:
+            summary = make_reader(f).get_summary()
+        except (McapError, EOFError, OSError, struct.error):
+            return None
+    if summary is None or not summary.chunk_indexes:
+        return None
+
+    def messages() -> Iterator[tuple[str, str, int, bytes]]:
         with open(path, "rb") as f:
-            reader = make_reader(f)
-            for schema, channel, message in reader.iter_messages(topics=list(topics) if topics else None,
-                                                                 log_time_order=True):
+            chosen = list(wanted) if wanted is not None else None
+            for schema, channel, message in make_reader(f).iter_messages(topics=chosen, log_time_order=True):
                 yield channel.topic, schema.name if schema else "", message.log_time, message.data
+
+    return messages()
+
+
+def _scanned_messages(path: Path, wanted: set[str] | None, err: TextIO) -> Iterator[tuple[str, str, int, bytes]]:
+    """The messages of a file read record by record, sorted by log time in memory (there is no index to
+    merge chunks by; mcap's own non-seeking reader does the same)."""
+    scan = _McapScan(path)
+    found = [(topic, type_name, m.log_time, m.data) for topic, type_name, m in scan.messages()]
+    if not scan.complete:  # the file's count, as bag info gives it, whichever topics are played
+        print(f"[bag] {_truncated_note(path)} ({len(found)} messages)", file=err, flush=True)
+    found.sort(key=lambda m: m[2])  # stable: file order among equal log times
+    yield from (m for m in found if wanted is None or m[0] in wanted)
 
 
 # ------------------------------------------------------------------------------ playing
@@ -761,7 +832,7 @@ def _play(directory: str | Path, topics: list[TopicRecord], rate: float, wait_s:
     from kuka_rl.devtools.topic_tools import NODE_NAME_PREFIX, import_message_type
 
     context = Context()
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=[], context=context, domain_id=domain_id(), signal_handler_options=SignalHandlerOptions.NO)
     published = {t.name: 0 for t in topics}
     try:
         node = rclpy.create_node(f"{NODE_NAME_PREFIX}_bag_play_{os.getpid()}", context=context,

@@ -23,13 +23,13 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
+from kuka_rl.devtools.ros_domain import domain_id
 from kuka_rl.devtools.supervise import Launcher, ProcessSpec
 from kuka_rl.ros import auth  # no ROS import
 from kuka_rl.ros.contract import EXIT_STALLED
 
 DISCOVERY = ("localhost", "subnet")
 PICKED_DOMAINS = range(1, 102)  # where Fast DDS's port arithmetic stays clear of the ephemeral ports
-MAX_DOMAIN_ID = 232  # Fast DDS's largest on Linux
 
 NODES: dict[str, str] = {  # executable name -> module whose main() it runs (setup.py's console_scripts)
     "sim_node": "sim_node.sim_node",
@@ -77,12 +77,7 @@ def graph_network(discovery: str = "localhost", environ: Mapping[str, str] | Non
         raise ValueError(f"--discovery must be one of {', '.join(DISCOVERY)}, got {discovery!r}")
     environ = os.environ if environ is None else environ
     given = environ.get("ROS_DOMAIN_ID", "").strip()
-    try:
-        domain = int(given) if given else 0
-    except ValueError:
-        raise ValueError(f"ROS_DOMAIN_ID must be an integer 0..{MAX_DOMAIN_ID}, got {given!r}") from None
-    if not 0 <= domain <= MAX_DOMAIN_ID:
-        raise ValueError(f"ROS_DOMAIN_ID must be an integer 0..{MAX_DOMAIN_ID}, got {domain}")
+    domain = domain_id(environ)
     origin = "ROS_DOMAIN_ID"
     if domain == 0:
         domain = (pick or (lambda: secrets.choice(PICKED_DOMAINS)))()

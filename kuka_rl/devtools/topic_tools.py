@@ -9,7 +9,8 @@ project needs, for machines where ros2cli is not installable (the Jazzy PyPI whe
 
 Like ros2cli without its daemon, each command starts a (hidden) node, waits briefly for discovery
 (until the topic appears, or until the graph stops changing, at most ``--wait`` seconds), and
-fails with exit code 1 and a one-line message when the topic is not on the graph.
+fails with exit code 1 and a one-line message when the topic is not on the graph (exit 2 before any of
+that for a ROS_DOMAIN_ID that is not an integer 0..232, as ``kuka_rl launch`` refuses it).
 
 The formatting helpers (``format_message``, ``format_endpoint``, ``RateStats``, ...) are plain
 Python and do not need a running ROS context; rclpy is imported only by the code that talks to DDS.
@@ -24,6 +25,8 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any, TextIO
+
+from kuka_rl.devtools.ros_domain import domain_id
 
 # Discovery here (Fast DDS, localhost) usually completes in < 0.1 s, often takes ~2.5 s (a missed initial
 # announcement waits for the next periodic one), and took over 5 s while a 5-node graph saturated both cores.
@@ -314,10 +317,15 @@ def format_rate(stats: dict[str, float]) -> str:
 
 
 class GraphClient:
-    """A hidden rclpy node on its own context with one executor; use as a context manager."""
+    """A hidden rclpy node on its own context with one executor; use as a context manager.
+
+    ROS_DOMAIN_ID is checked first (``ros_domain.domain_id``, a ValueError: exit 2 with one line) and the
+    domain it names is handed to rclpy, so the tools join the graph ``kuka_rl launch`` starts for it."""
 
     def __init__(self, name: str | None = None):
         import os
+
+        domain = domain_id()
 
         import rclpy
         from rclpy.context import Context
@@ -326,7 +334,7 @@ class GraphClient:
 
         self._rclpy = rclpy
         self.context = Context()
-        rclpy.init(args=[], context=self.context)
+        rclpy.init(args=[], context=self.context, domain_id=domain)
         try:
             self.node = Node(name or f"{NODE_NAME_PREFIX}_{os.getpid()}", context=self.context,
                              start_parameter_services=False, enable_rosout=False)

@@ -151,6 +151,73 @@ def test_a_file_left_without_its_summary_is_read_up_to_its_last_chunk(tmp_path):
                                              f"the file holds 4 x {EPISODES_TYPE}")
 
 
+def _killed_mid_chunk(tmp_path):
+    """A bag folder as a recorder SIGKILLed while writing its second chunk leaves it: no metadata.yaml, the
+    first chunk whole (its messages written out of log-time order), the second cut short, no summary."""
+    writer = bag.BagWriter(tmp_path / "b")
+    writer.add_topic("/episodes", EPISODES_TYPE)
+    writer.add_topic("/arm0/actor_status", STATUS_TYPE)
+    t0 = 1_700_000_000_000_000_000
+    for k in range(4):
+        writer.write("/episodes", _episode(k), log_time_ns=t0 + k * 1_000_000)
+    for k in range(2):  # received after the episodes, stamped between them
+        writer.write("/arm0/actor_status", _status(k), log_time_ns=t0 + 500_000 + k * 10_000_000)
+    writer.flush()
+    first_chunk_end = writer.path.stat().st_size
+    for k in range(4, 7):
+        writer.write("/episodes", _episode(k), log_time_ns=t0 + k * 1_000_000)
+    writer.flush()
+    data = writer.path.read_bytes()
+    writer.close()
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    (killed / "killed_0.mcap").write_bytes(data[:(first_chunk_end + len(data)) // 2])
+    return killed
+
+
+def test_read_messages_reads_every_whole_chunk_of_a_truncated_file_in_log_time_order(tmp_path, capsys):
+    killed = _killed_mid_chunk(tmp_path)
+    messages = list(bag.read_messages(killed))
+    assert [(topic, log_time % 10**9) for topic, _, log_time, _ in messages] == [
+        ("/episodes", 0), ("/arm0/actor_status", 500_000), ("/episodes", 1_000_000), ("/episodes", 2_000_000),
+        ("/episodes", 3_000_000), ("/arm0/actor_status", 10_500_000)]
+    episodes = [deserialize_message(data, Float32MultiArray) for topic, _, _, data in messages if topic == "/episodes"]
+    assert episodes == [_episode(k) for k in range(4)]
+    assert {type_name for _, type_name, _, _ in messages} == {EPISODES_TYPE, STATUS_TYPE}
+    err = capsys.readouterr().err
+    assert err == "[bag] killed_0.mcap is truncated (no footer): read up to its last whole chunk (6 messages)\n"
+    assert bag.bag_info(killed).message_count == 6 and bag._truncated_note(killed / "killed_0.mcap") in err
+    # one topic: still the file's count said, as bag info gives it
+    assert [t for t, _, _, _ in bag.read_messages(killed, ["/arm0/actor_status"])] == ["/arm0/actor_status"] * 2
+    assert "(6 messages)" in capsys.readouterr().err
+
+
+def test_bag_play_plays_a_truncated_bag_and_says_so_once(tmp_path, monkeypatch, capsys):
+    from tests.ros.graph import new_domain_id
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(new_domain_id()))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    assert cli_main(["bag", "play", str(_killed_mid_chunk(tmp_path)), "--wait", "0.1", "--rate", "1000"]) == 0
+    captured = capsys.readouterr()
+    assert "[bag] played 6 messages (/episodes 4, /arm0/actor_status 2)" in captured.out
+    assert captured.err.count("killed_0.mcap is truncated (no footer): read up to its last whole chunk") == 1
+
+
+def test_a_file_that_is_not_an_mcap_is_refused_with_a_clear_message(tmp_path, capsys):
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "junk_0.mcap").write_bytes(bytes(range(256)) * 20)
+    for argv in (["bag", "info", str(junk)], ["bag", "play", str(junk), "--wait", "0.1"]):
+        with pytest.raises(SystemExit) as excinfo:
+            cli_main(argv)
+        assert excinfo.value.code == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith("kuka_rl bag: error: ") and "junk_0.mcap' is not an MCAP file" in err, argv
+    # cut within its first 8 bytes, a file is a killed recorder's, empty, not something else
+    (junk / "junk_0.mcap").write_bytes(bag.MCAP_MAGIC[:5])
+    assert bag.bag_info(junk).message_count == 0 and list(bag.read_messages(junk)) == []
+
+
 def test_qos_profiles_round_trip_through_the_metadata_form():
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

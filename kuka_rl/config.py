@@ -34,7 +34,7 @@ import dataclasses
 import math
 import re
 import typing
-from collections.abc import Mapping
+from collections.abc import Hashable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
@@ -49,7 +49,7 @@ from kuka_rl.rewards.ger import (
     MODES,
     error_bound,
 )
-from kuka_rl.task import feature_names, feature_normalization
+from kuka_rl.task import MAX_OBJECTS, feature_names, feature_normalization
 
 METHODS: dict[str, str] = {
     "ddqn": "Double DQN, discrete actions (report §2, baseline)",
@@ -74,6 +74,9 @@ GER_MODES = ("none", *MODES)
 PER_SCHEME_ALPHA = {"report": 0.4, "schaul": 0.6}
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+MAX_SEED = 2**31 - 1  # fits every seed consumer (numpy, torch, a ROS integer parameter) with room for offsets
+MAX_BUFFER_CAPACITY = 100_000_000  # transitions: a few GB of features; more is a typo, not a plan, on one machine
+MAX_TORCH_THREADS = 256  # torch crashes (not an error) on absurd thread counts
 BASE_FILE = "base.yaml"
 
 
@@ -99,8 +102,8 @@ class SimConfig(Section):
         "(the first 100 training-split objects, the default ten among them), 'train' or 'test' (the stock env's "
         "split: object folders ending in 0 are held out), 'mix' (the train split with half the episodes on the "
         "default ten), 'mix_flat' (the mix, each other flat object drawn three times as often)")
-    num_objects: int = Field(1, ge=1, description="objects in the tray per episode (the stock env drops 5; "
-                             "the report's Fig. 2 is per object)")
+    num_objects: int = Field(1, ge=1, le=MAX_OBJECTS, description="objects in the tray per episode (the stock "
+                             "env drops 5; the report's Fig. 2 is per object; kuka_rl.task.MAX_OBJECTS at most)")
     include_object_yaw: bool = Field(False, description="add the object's yaw relative to the gripper to the "
                                      "features (beyond the report: its §2 finds nothing indicated the rotation)")
     include_object_footprint: bool = Field(
@@ -156,12 +159,13 @@ class LearnerConfig(Section):
     agent_params: dict[str, Any] = Field(
         default_factory=dict, description="agent hyperparameters overriding its defaults (the agent's Config "
         "dataclass in kuka_rl/agents/<agent>.py); validated against that dataclass")
-    seed: int = Field(0, ge=0, description="run seed: networks, replay sampling and the episodes' env seeds")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="run seed: networks, replay sampling and the episodes' env "
+                      "seeds")
     episodes: int = Field(50_000, ge=1, description="training episodes (report §4.1, Fig. 1/3)")
     batch_size: int = Field(64, ge=1, description="minibatch size (not in the report; SB3 DDPG and CleanRL use "
                             "256; 64 keeps the CPU cost low)")
-    buffer_capacity: int = Field(100_000, ge=1, description="replay capacity in transitions (not in the report; "
-                                 "CleanRL uses 1e6)")
+    buffer_capacity: int = Field(100_000, ge=1, le=MAX_BUFFER_CAPACITY, description="replay capacity in "
+                                 "transitions (not in the report; CleanRL uses 1e6)")
     warmup_steps: int = Field(1_000, ge=0, description="random-action env steps before learning (SB3 "
                               "learning_starts); 0 with a burn-in file")
     n_step: int = Field(1, ge=1, le=8, description="n-step returns (Sutton & Barto 2018 §7.1): each stored "
@@ -218,8 +222,8 @@ class LearnerConfig(Section):
     checkpoint_every: int = Field(1_000, ge=1, description="episodes between checkpoints")
     snapshot_every: int = Field(0, ge=0, description="episodes between policy snapshots in <out>/snapshots/ "
                                 "(policy files, what `kuka_rl select` picks from); 0 = none")
-    torch_threads: int = Field(1, ge=1, description="torch intra-op threads for learning (the SB3 comparisons "
-                               "use 1 as well)")
+    torch_threads: int = Field(1, ge=1, le=MAX_TORCH_THREADS, description="torch intra-op threads for learning "
+                               "(the SB3 comparisons use 1 as well)")
     tensorboard: bool = Field(True, description="write TensorBoard scalars to <out>/tb")
 
     @field_validator("per_error_bound")
@@ -243,7 +247,8 @@ SECTIONS: dict[str, type[Section]] = {"sim_node": SimConfig, "actor_node": Actor
 class SimNodeParams(Section):
     """sim_node's own parameters (beside its section of the run)."""
 
-    seed: int = Field(0, ge=0, description="episode seeds: episode k uses the env seed the in-process trainer uses")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="episode seeds: episode k uses the env seed the in-process "
+                      "trainer uses")
     joint_names: list[str] = Field(default_factory=list, description="names published in joint_states, one per "
                                    "joint of the arm model (iiwa + gripper); [] = the model's own names")
     publish_clock: bool = Field(True, description="publish sim time on /clock (global: one sim per graph should)")
@@ -261,7 +266,8 @@ class ActorNodeParams(Section):
 
     actor_id: str = Field("", pattern=r"^([A-Za-z0-9_./-]{1,64})?$", description="id in episode messages; '' = "
                           "the namespace (arm0; 'actor' at the root)")
-    seed: int = Field(-1, ge=-1, description="exploration seed; -1 = derived from learner_node.seed and actor_id")
+    seed: int = Field(-1, ge=-1, le=MAX_SEED, description="exploration seed; -1 = derived from learner_node.seed and "
+                      "actor_id")
     episodes: int = Field(0, ge=0, description="stop acting after this many episodes (0 = no limit)")
     status_period_s: float = Field(1.0, gt=0, description="period of actor_status (s)")
     exit_on_stall: bool = Field(False, description="exit with code 75 when stalled (actor_node.stall_timeout_s), so "
@@ -406,7 +412,20 @@ def config_layers(path: str | Path) -> list[Path]:
 
 class _YamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader (YAML 1.1) reading ``1e-4``, a float without a dot, as a float, as YAML 1.2 and the
-    ROS 2 parameter parser do: a value means the same in a config file, an experiment file and ``--set``."""
+    ROS 2 parameter parser do: a value means the same in a config file, an experiment file and ``--set``. A key
+    written twice in one mapping is refused (PyYAML keeps the last silently: an edit that seems to do nothing)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *anchor` may be overridden key by key
+                continue
+            key = self.construct_object(key_node, deep=deep)
+            if isinstance(key, Hashable) and key in seen:
+                raise yaml.constructor.ConstructorError("while constructing a mapping", node.start_mark,
+                                                        f"found the key {key!r} twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 _YamlLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$"),
@@ -421,12 +440,26 @@ def load_yaml(text: str, source: str) -> Any:
         raise ValueError(f"{source} is not valid YAML: {error}") from None
 
 
+def read_text_file(path: str | Path, what: str) -> str:
+    """A UTF-8 text file's contents; a ValueError naming ``what`` and the path when it is missing, a folder,
+    unreadable or not UTF-8."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder, not a file")
+    if not path.exists():
+        raise ValueError(f"{what} {str(path)!r} does not exist")
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ValueError(f"cannot read {what} {str(path)!r}: {error.strerror}") from None
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{what} {str(path)!r} is not UTF-8 text ({error.reason} at byte {error.start})") from None
+
+
 def read_params_file(path: str | Path) -> dict[str, Any]:
     """One params file as a mapping ({} when empty); a ValueError names the file when it cannot be read."""
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"config file {str(path)!r} does not exist")
-    data = load_yaml(path.read_text(), f"config file {str(path)!r}")
+    data = load_yaml(read_text_file(path, "config file"), f"config file {str(path)!r}")
     if data is not None and not isinstance(data, Mapping):
         raise ValueError(f"config file {str(path)!r}: top level must be a mapping of node names, "
                          f"got {type(data).__name__}")

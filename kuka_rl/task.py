@@ -52,6 +52,7 @@ DA = 0.25  # wrist rotation per unit action, rad
 GRASP_HEIGHT = 0.1  # the scripted grasp starts once the end effector is at z <= this
 LIFT_SUCCESS_HEIGHT = 0.2  # reward 1 when an object ends above this
 DROP_SPREAD = 0.3  # objects are dropped at x = 0.4 + 0.3u, y = 0.3(u - 0.5), yaw = pi/2 + 0.3 pi u
+MAX_OBJECTS = 16  # objects per episode: each is dropped and settled in turn (20 took 48 s an episode on a 2-core VM)
 
 # ---- discrete actions: (dx, dy, [dz,] da) in units of DV and DA ----
 _DISCRETE_HACK = ((0, 0, 0), (-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, -1), (0, 0, 1))

@@ -73,6 +73,12 @@ def test_round_trip_through_dict():
         ({"sim_node.include_object_heightmap": "yes please"}, "sim_node.include_object_heightmap"),
         ({"robot_node.x": 1}, "robot_node"),
         ({"learner_node.burn_in_file": "/nonexistent/buffer.safetensors"}, "learner_node.burn_in_file"),
+        ({"learner_node.seed": 2**31}, "learner_node.seed"),
+        ({"learner_node.torch_threads": 100_000}, "learner_node.torch_threads"),
+        ({"learner_node.buffer_capacity": 10**11}, "learner_node.buffer_capacity"),
+        ({"sim_node.num_objects": 17}, "sim_node.num_objects"),
+        ({"learner_node.agent_params.noise": "bogus"}, "learner_node.agent_params"),
+        ({"learner_node.agent_params.final_init": -1.0}, "learner_node.agent_params"),
     ],
 )
 def test_bad_values_name_the_key(override, key):
@@ -90,6 +96,20 @@ def test_missing_and_invalid_files(tmp_path):
     empty = tmp_path / "empty.yaml"
     empty.write_text("")
     assert load_config(empty) == Config()
+    with pytest.raises(ValueError, match="is a folder, not a file"):
+        load_config(tmp_path)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"learner_node:\n  ros__parameters:\n    batch_size: 4 # \xff\n")
+    with pytest.raises(ValueError, match="binary.yaml' is not UTF-8 text"):
+        load_config(binary)
+
+
+def test_a_key_written_twice_is_refused_not_silently_overwritten(tmp_path):
+    twice = tmp_path / "twice.yaml"
+    twice.write_text("learner_node:\n  ros__parameters:\n    batch_size: 4\n    batch_size: 8\n")
+    with pytest.raises(ValueError, match="found the key 'batch_size' twice"):
+        load_config(twice)
+    assert load_yaml("a: &x {b: 1}\nc:\n  <<: *x\n  b: 2\n", "merge") == {"a": {"b": 1}, "c": {"b": 2}}
 
 
 def test_an_exponent_without_a_dot_is_a_float_in_a_file_as_on_the_command_line(tmp_path):

@@ -206,6 +206,42 @@ class InputConfig:
     input_shift: tuple[float, ...] = ()
     input_scale: tuple[float, ...] = ()
 
+    def __post_init__(self) -> None:
+        """Subclasses check their ranges here, so a bad value is refused when the config is loaded
+        (kuka_rl.config validates agent_params through make_config), not at the first gradient step."""
+        for name in ("gamma", "tau"):
+            if hasattr(self, name):
+                require_range(name, getattr(self, name), 0.0, 1.0)
+        for field in dataclasses.fields(self):
+            if field.name.endswith(("_lr", "learning_rate")):
+                require_positive(field.name, getattr(self, field.name))
+
+
+def require_range(name: str, value: float, low: float, high: float) -> None:
+    """Raises ValueError unless low <= value <= high."""
+    if not low <= value <= high:
+        raise ValueError(f"{name} must lie in [{low:g}, {high:g}], got {value!r}")
+
+
+def require_positive(name: str, value: float | None, allow_none: bool = False) -> None:
+    """Raises ValueError unless value > 0 (or is None where None means off)."""
+    if value is None and allow_none:
+        return
+    if value is None or not value > 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
+def require_at_least(name: str, value: float, low: float) -> None:
+    """Raises ValueError unless value >= low."""
+    if not value >= low:
+        raise ValueError(f"{name} must be >= {low:g}, got {value!r}")
+
+
+def require_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    """Raises ValueError naming the valid choices."""
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; valid: {', '.join(choices)}")
+
 
 class Agent(ABC):
     """Common interface of DDQN, DDPG, TD3 and SAC.

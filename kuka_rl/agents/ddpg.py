@@ -24,11 +24,14 @@ from kuka_rl.agents.base import (
     freeze,
     make_adam,
     polyak_update,
+    require_at_least,
+    require_choice,
+    require_positive,
     seeded_torch,
     weighted_mean,
 )
 from kuka_rl.agents.networks import DEFAULT_HIDDEN, DeterministicActor, QCritic
-from kuka_rl.agents.noise import make_noise
+from kuka_rl.agents.noise import NOISE_KINDS, make_noise
 
 
 @dataclass
@@ -42,6 +45,13 @@ class DDPGConfig(InputConfig):
     final_init: float | None = 3e-3  # last-layer U(-3e-3, 3e-3), Lillicrap et al. section 7
     noise: str = "gaussian"  # "gaussian" (report section 3), "ou" (Lillicrap et al.) or "none"
     noise_sigma: float = 1.0  # report section 3: pi(s) + N(0, 1); use 0.2 with "ou"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_at_least("critic_weight_decay", self.critic_weight_decay, 0.0)
+        require_positive("final_init", self.final_init, allow_none=True)
+        require_choice("noise", self.noise, NOISE_KINDS)
+        require_at_least("noise_sigma", self.noise_sigma, 0.0)
 
 
 class DDPG(NoisyDeterministicAgent):

@@ -20,7 +20,19 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from kuka_rl.agents.base import Agent, BatchLike, InputConfig, make_adam, polyak_update, seeded_torch, weighted_mean
+from kuka_rl.agents.base import (
+    Agent,
+    BatchLike,
+    InputConfig,
+    make_adam,
+    polyak_update,
+    require_at_least,
+    require_choice,
+    require_positive,
+    require_range,
+    seeded_torch,
+    weighted_mean,
+)
 from kuka_rl.agents.networks import DEFAULT_HIDDEN, DiscreteQNetwork
 
 LOSSES = ("huber", "mse")
@@ -40,6 +52,16 @@ class DDQNConfig(InputConfig):
     eps_decay_steps: int = 10_000
     max_grad_norm: float | None = 10.0  # SB3 DQN default; None disables clipping
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_choice("loss", self.loss, LOSSES)
+        require_positive("huber_delta", self.huber_delta)
+        require_at_least("target_update_interval", self.target_update_interval, 1)
+        require_range("eps_start", self.eps_start, 0.0, 1.0)
+        require_range("eps_end", self.eps_end, 0.0, 1.0)
+        require_at_least("eps_decay_steps", self.eps_decay_steps, 0)
+        require_positive("max_grad_norm", self.max_grad_norm, allow_none=True)
+
 
 class DDQN(Agent):
     name = "ddqn"
@@ -56,10 +78,6 @@ class DDQN(Agent):
         device: str | torch.device = "cpu",
     ) -> None:
         cfg = config or DDQNConfig()
-        if cfg.loss not in LOSSES:
-            raise ValueError(f"unknown loss {cfg.loss!r}; valid: {', '.join(LOSSES)}")
-        if cfg.target_update_interval < 1:
-            raise ValueError(f"target_update_interval must be >= 1, got {cfg.target_update_interval}")
         super().__init__(obs_dim, num_actions, cfg, seed, device)
         self.num_actions = int(num_actions)
         with seeded_torch(seed):

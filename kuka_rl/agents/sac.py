@@ -26,6 +26,7 @@ from kuka_rl.agents.base import (
     freeze,
     make_adam,
     polyak_update,
+    require_positive,
     seeded_torch,
     weighted_mean,
 )
@@ -47,6 +48,12 @@ class SACConfig(InputConfig):
     log_std_max: float = 2.0
     critic_layer_norm: bool = False  # LayerNorm in the critics (DroQ, Hiraoka et al. 2022); off in Haarnoja et al.
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_positive("init_alpha", self.init_alpha)
+        if not self.log_std_min < self.log_std_max:
+            raise ValueError(f"log_std_min must be < log_std_max, got {self.log_std_min!r} and {self.log_std_max!r}")
+
 
 class SAC(Agent):
     name = "sac"
@@ -62,8 +69,6 @@ class SAC(Agent):
         device: str | torch.device = "cpu",
     ) -> None:
         cfg = config or SACConfig()
-        if cfg.init_alpha <= 0:
-            raise ValueError(f"init_alpha must be > 0, got {cfg.init_alpha}")
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
             norm = self._input_norm()

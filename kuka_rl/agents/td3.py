@@ -23,11 +23,13 @@ from kuka_rl.agents.base import (
     freeze,
     make_adam,
     polyak_update,
+    require_at_least,
+    require_choice,
     seeded_torch,
     weighted_mean,
 )
 from kuka_rl.agents.networks import DEFAULT_HIDDEN, DeterministicActor, ResidualActor, TwinQCritic
-from kuka_rl.agents.noise import make_noise
+from kuka_rl.agents.noise import NOISE_KINDS, make_noise
 
 
 @dataclass
@@ -48,6 +50,14 @@ class TD3Config(InputConfig):
     # cos2); kuka_rl.config.agent_kwargs fills them when the features hold the footprint; empty: the plain base
     residual_footprint_columns: tuple[int, ...] = ()
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_at_least("policy_delay", self.policy_delay, 1)
+        require_at_least("target_noise", self.target_noise, 0.0)
+        require_at_least("target_noise_clip", self.target_noise_clip, 0.0)
+        require_choice("noise", self.noise, NOISE_KINDS)
+        require_at_least("noise_sigma", self.noise_sigma, 0.0)
+
 
 class TD3(NoisyDeterministicAgent):
     name = "td3"
@@ -63,8 +73,6 @@ class TD3(NoisyDeterministicAgent):
         device: str | torch.device = "cpu",
     ) -> None:
         cfg = config or TD3Config()
-        if cfg.policy_delay < 1:
-            raise ValueError(f"policy_delay must be >= 1, got {cfg.policy_delay}")
         super().__init__(obs_dim, action_dim, cfg, seed, device)
         with seeded_torch(seed):
             norm = self._input_norm()  # the residual base reads the raw features: only its correction sees it

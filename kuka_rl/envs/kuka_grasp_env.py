@@ -54,6 +54,7 @@ from kuka_rl.task import (  # the task spec: control, action tables, features (p
     DV,
     GRASP_HEIGHT,
     LIFT_SUCCESS_HEIGHT,
+    MAX_OBJECTS,
     MAX_STEPS,
     TIME_STEP,
     compose_features,
@@ -147,8 +148,9 @@ class KukaGraspEnv(gym.Env):
             raise ValueError(f"unknown action_type {action_type!r}: expected one of {ACTION_TYPES}")
         if observation not in OBSERVATION_TYPES:
             raise ValueError(f"unknown observation {observation!r}: expected one of {OBSERVATION_TYPES}")
-        if isinstance(num_objects, bool) or not isinstance(num_objects, int | np.integer) or num_objects < 1:
-            raise ValueError(f"num_objects must be an integer >= 1, got {num_objects!r}")
+        if (isinstance(num_objects, bool) or not isinstance(num_objects, int | np.integer)
+                or not 1 <= num_objects <= MAX_OBJECTS):
+            raise ValueError(f"num_objects must be an integer in 1..{MAX_OBJECTS}, got {num_objects!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}: expected None or 'rgb_array'")
         self.height_hack = bool(height_hack)

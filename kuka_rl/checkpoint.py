@@ -18,6 +18,7 @@ named file exists, has the recorded size and SHA-256, and parses; errors say whi
 from __future__ import annotations
 
 import dataclasses
+import errno
 import hashlib
 import json
 import os
@@ -77,20 +78,35 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (temp file in the same dir, fsync, os.replace, fsync dir).
 
     The temp file's name carries the writer's pid, so ``remove_stale_temp_files`` can tell one that a
-    killed process left behind from one that a live process is writing."""
+    killed process left behind from one that a live process is writing. An OSError names ``path``, not
+    the temp file: that is the name the caller knows."""
     path = Path(path)
+    if path.is_dir():  # os.replace would fail only after the whole write, naming the temp file
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
+    except OSError as error:
+        raise _naming(error, path) from error
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as error:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(error, OSError):
+            raise _naming(error, path) from error
         raise
     _fsync_dir(path.parent)
+
+
+def _naming(error: OSError, path: Path) -> OSError:
+    """``error`` (same errno, so the same OSError subclass) about ``path`` instead of a temp file."""
+    if error.errno is None:
+        return error
+    return OSError(error.errno, error.strerror, str(path))
 
 
 def remove_stale_temp_files(directory: str | Path) -> list[Path]:
@@ -235,9 +251,7 @@ def load_checkpoint(path: str | Path, *, load_buffer: bool = True) -> Checkpoint
         raise CheckpointError(f"{str(sidecar)!r} is not a kuka_rl checkpoint sidecar")
     if meta.get("version") != VERSION:
         raise CheckpointError(f"{str(sidecar)!r} has version {meta.get('version')!r}; this kuka_rl reads {VERSION}")
-    for key in ("files", "config", "counters"):
-        if key not in meta:
-            raise CheckpointError(f"{str(sidecar)!r} lacks {key!r}")
+    _require_mappings(meta, ("files", "config", "counters"), sidecar)
     files = meta["files"]
     if "agent" not in files:
         raise CheckpointError(f"{str(sidecar)!r} names no agent file")
@@ -249,7 +263,22 @@ def load_checkpoint(path: str | Path, *, load_buffer: bool = True) -> Checkpoint
     return Checkpoint(path=directory, meta=meta, agent_state=agent_state, buffer_state=buffer_state)
 
 
+def _require_mappings(meta: Mapping[str, Any], keys: tuple[str, ...], sidecar: Path) -> None:
+    """A hand-edited sidecar fails with its key named, not with an AttributeError deep in a loader."""
+    for key in keys:
+        if meta.get(key) is None:
+            raise CheckpointError(f"{str(sidecar)!r} lacks {key!r}")
+        if not isinstance(meta[key], Mapping):
+            raise CheckpointError(f"{str(sidecar)!r}: {key!r} must be a mapping, got {meta[key]!r}"[:300])
+    counters = meta.get("counters", {})
+    if isinstance(counters, Mapping) and not all(isinstance(v, int) and not isinstance(v, bool)
+                                                 for v in counters.values()):
+        raise CheckpointError(f"{str(sidecar)!r}: 'counters' must hold integers, got {counters!r}"[:300])
+
+
 def _read_data(directory: Path, entry: Mapping[str, Any], loader: Any) -> dict[str, Any]:
+    if not isinstance(entry, Mapping):
+        raise CheckpointError(f"a file entry in {str(directory)!r}'s sidecar must be a mapping, got {entry!r}"[:300])
     file = directory / str(entry.get("name", ""))
     if not file.is_file():
         raise CheckpointError(f"checkpoint file {str(file)!r} is missing")
@@ -367,9 +396,9 @@ def load_policy(path: str | Path) -> tuple[dict[str, Any], Any]:
         raise CheckpointError(f"policy sidecar {str(sidecar)!r} is unreadable or corrupt: {error}") from None
     if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT or meta.get("version") != VERSION:
         raise CheckpointError(f"{str(sidecar)!r} is not a kuka_rl policy sidecar (format {POLICY_FORMAT} v{VERSION})")
-    for key in ("file", "config", "agent_hparams"):
-        if not meta.get(key):
-            raise CheckpointError(f"{str(sidecar)!r} lacks {key!r}")
+    _require_mappings(meta, ("file", "config", "agent_hparams"), sidecar)
+    if not isinstance(meta.get("counters", {}), Mapping):
+        raise CheckpointError(f"{str(sidecar)!r}: 'counters' must be a mapping, got {meta['counters']!r}")
     state = _read_data(sidecar.parent, meta["file"], load_torch)
     agent = _agent_from_hparams(meta["agent_hparams"], sidecar)
     try:

@@ -118,7 +118,7 @@ def _add_video_arguments(parser: argparse.ArgumentParser, what: str) -> None:
                         help="frames while each action's 80 physics steps run, and as often during the grasp "
                              "(1-80, default 2)")
     parser.add_argument("--video-fps", type=_positive_int, default=None, metavar="FPS",
-                        help="frames per second of the file (default 10)")
+                        help="frames per second of the file (1-50: a GIF plays no faster; default 10)")
 
 
 def _config_overrides(args: argparse.Namespace) -> dict:
@@ -179,7 +179,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         return 0
     _, failed = run_experiment(args.file, out=args.out, parallel=args.parallel)
     if failed:
-        print(f"kuka_rl experiment: {failed} run(s) failed; see the logs above", file=sys.stderr)
+        print(f"kuka_rl experiment: {failed} run(s) failed or not archived; see the lines above", file=sys.stderr)
     return 1 if failed else 0
 
 
@@ -190,11 +190,29 @@ def _policy_path(checkpoint: str) -> str:
     return str(SHIPPED_POLICY) if checkpoint == "shipped" else checkpoint
 
 
+def _check_output_file(option: str, path: str | Path) -> None:
+    """An output FILE, checked before any episode runs: it is written only after all of them."""
+    import os
+
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f"{option} {str(target)!r} is a directory; give a file path")
+    folder = target.parent
+    while not folder.exists() and folder != folder.parent:  # missing folders are made at the write
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f"{option} {str(target)!r}: {str(folder)!r} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {str(target)!r}: folder {str(folder)!r} is not writable")
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Greedy evaluation of a checkpoint: success rate, Wilson 95 % interval, per-object success."""
     from kuka_rl.checkpoint import atomic_write_bytes
     from kuka_rl.training import evaluate
 
+    if args.json:
+        _check_output_file("--json", args.json)
     checkpoint = _policy_path(args.checkpoint)
     recorder = _video_recorder(args)  # checked before any episode runs
     result = evaluate(checkpoint, split=args.split, episodes=args.episodes, seed=args.seed, recorder=recorder,
@@ -328,7 +346,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     A run directory with a selected snapshot exports that snapshot: it is what the run's evaluations measured."""
     from kuka_rl.checkpoint import export_policy, is_policy_file, load_policy, write_policy
 
-    chosen = _select_checkpoint(args.checkpoint, args.select_by)
+    chosen = _select_checkpoint([_policy_path(c) for c in args.checkpoint], args.select_by)
     trained = _trained_episodes(chosen)
     if args.eval_json:
         records = [_read_eval_record(p, trained) for p in args.eval_json]
@@ -357,11 +375,16 @@ def cmd_burn_in(args: argparse.Namespace) -> int:
 
     if bool(args.checkpoint) == bool(args.scripted):
         raise ValueError("burn-in needs exactly one source: --checkpoint RUN or --scripted --config FILE")
+    _check_output_file("--out", args.out)
     if args.scripted:
         if not args.config:
             raise ValueError("--scripted needs --config, the method file whose env the transitions are for")
-        summary = collect_scripted_burn_in(load_config(args.config), args.transitions, args.out, seed=args.seed,
-                                           workers=args.workers)
+        if args.explore:
+            raise ValueError("--explore adds a trained agent's exploration noise; the scripted controller has "
+                             "none (use --checkpoint, or drop --explore)")
+        overrides = {"sim_node.physics": args.physics} if args.physics else None
+        summary = collect_scripted_burn_in(load_config(args.config, overrides), args.transitions, args.out,
+                                           seed=args.seed, workers=args.workers)
     else:
         if args.workers != 1:
             raise ValueError("--workers splits a --scripted burn-in; an agent's runs in one process")
@@ -374,9 +397,11 @@ def cmd_burn_in(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Report figures from run directories' progress.csv."""
-    from kuka_rl.plots import plot_runs
+    from kuka_rl.plots import FIGURES, plot_runs
 
     figures = [f.strip() for f in args.figures.split(",") if f.strip()]
+    if not figures:
+        raise ValueError(f"--figures {args.figures!r} names no figure; choose from {', '.join(FIGURES)}")
     for path in plot_runs(args.runs, args.out, window=args.window, group=args.group, figures=figures,
                           prefix=args.prefix):
         print(path)
@@ -691,7 +716,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     xp = sub.add_parser("export", help="write a checkpoint's policy alone (small safetensors + JSON sidecar)")
     xp.add_argument("--checkpoint", required=True, action="append",
-                    help="checkpoint or run directory; repeat with --select-by to export the best of several runs")
+                    help="checkpoint, run directory, exported policy or 'shipped'; repeat with --select-by to export "
+                    "the best of several runs")
     xp.add_argument("--select-by", default=None, choices=list(OBJECT_SETS),
                     help="pick the run whose eval_<SPLIT>.json (kuka_rl experiment) has the highest success")
     xp.add_argument("--out", required=True, help="output path without suffix, e.g. kuka_rl/assets/shipped_policy")
@@ -709,9 +735,11 @@ def build_parser() -> argparse.ArgumentParser:
     bi.add_argument("--config", default=None, help="with --scripted: method file the env is built from")
     bi.add_argument("--transitions", type=_positive_int, default=10_000)
     bi.add_argument("--out", required=True, help="output file (.safetensors)")
-    bi.add_argument("--explore", action="store_true", help="act with exploration noise")
+    bi.add_argument("--explore", action="store_true",
+                    help="with --checkpoint: act with exploration noise (the scripted controller has none)")
     bi.add_argument("--physics", choices=PHYSICS_NAMES, default=None,
-                    help="with --checkpoint: the physics profile to collect in (default: the agent's own)")
+                    help="the physics profile to collect in (default: the agent's own, or --config's with "
+                         "--scripted)")
     bi.add_argument("--seed", type=int, default=0)
     bi.add_argument("--workers", type=_positive_int, default=1,
                     help="with --scripted: processes that collect it (the same file with any number)")

@@ -14,6 +14,7 @@ import csv
 import gzip
 import io
 import shutil
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -44,19 +45,16 @@ def archive_run(run: str | Path, out: str | Path) -> Path:
     source = run / PROGRESS
     if not source.is_file():
         raise ValueError(f"{str(run)!r} has no {PROGRESS} to archive")
-    with source.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in COLUMNS if c not in (reader.fieldnames or []) and c != "wall_s"]
-        if missing:
-            raise ValueError(f"{str(source)!r} lacks columns {missing}")
-        columns = [c for c in COLUMNS if c in (reader.fieldnames or [])]
-        text = io.StringIO()
-        writer = csv.writer(text, lineterminator="\n")
-        writer.writerow(columns)
-        rows = 0
-        for row in reader:
-            writer.writerow([_rounded(c, row[c]) for c in columns])
-            rows += 1
+    fields, rows = read_progress_rows(source)
+    missing = [c for c in COLUMNS if c not in fields and c != "wall_s"]
+    if missing:
+        raise ValueError(f"{str(source)!r} lacks columns {missing}")
+    columns = [c for c in COLUMNS if c in fields]
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_rounded(c, row[c]) for c in columns])
     if not rows:
         raise ValueError(f"{str(source)!r} has no episodes to archive")
     out.mkdir(parents=True, exist_ok=True)
@@ -84,15 +82,64 @@ def archive_runs(runs: Sequence[str | Path], out: str | Path) -> list[Path]:
     return [archive_run(run, target) for run, target in zip(runs, targets, strict=True)]
 
 
-def open_progress(path: Path) -> io.TextIOBase:
-    """A run directory's (or archive's) progress as text: ``progress.csv``, else ``progress.csv.gz``; or the
-    file ``path`` itself (plain or gzipped)."""
+def progress_file(path: Path) -> Path:
+    """A run directory's (or archive's) progress file: ``progress.csv``, else ``progress.csv.gz``; or the
+    file ``path`` itself."""
     if path.is_dir():
         if not (path / PROGRESS).is_file() and not (path / ARCHIVED_PROGRESS).is_file():
             raise ValueError(f"no {PROGRESS} (or {ARCHIVED_PROGRESS}) in {str(path)!r}")
-        path = path / PROGRESS if (path / PROGRESS).is_file() else path / ARCHIVED_PROGRESS
-    elif not path.is_file():
+        return path / PROGRESS if (path / PROGRESS).is_file() else path / ARCHIVED_PROGRESS
+    if not path.is_file():
         raise ValueError(f"no {PROGRESS} at {str(path)!r}")
+    return path
+
+
+def open_progress(path: Path) -> io.TextIOBase:
+    """A run's progress (``progress_file``) as text, plain or gzipped."""
+    path = progress_file(path)
     if path.suffix == ".gz":
         return gzip.open(path, "rt", newline="")
     return path.open(newline="")
+
+
+def read_progress_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """A run's progress (``progress_file``) as its header and rows, the ``COLUMNS`` it has checked as numbers.
+
+    A learner killed mid-write leaves its last row cut short (no line end, a value like ``-``): that row is
+    skipped with a warning on stderr, so the episodes before it still plot and archive. A bad row anywhere
+    else is damage, not a cut: ValueError naming the file and line."""
+    source = progress_file(Path(path))
+    with open_progress(source) as f:
+        text = f.read()
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    numbered = [(reader.line_num, row) for row in reader]
+    fields = list(reader.fieldnames or [])
+    numeric = [c for c in COLUMNS if c in fields]
+    rows = []
+    for index, (line, row) in enumerate(numbered):
+        problem = _row_problem(row, numeric)
+        if index == len(numbered) - 1 and (problem or not text.endswith(("\n", "\r"))):
+            why = problem or "no line end"
+            print(f"warning: {str(source)!r} line {line}: skipped its last row, cut short ({why}); "
+                  "was its writer stopped?", file=sys.stderr)
+            break
+        if problem:
+            raise ValueError(f"{str(source)!r} line {line}: {problem}")
+        rows.append(row)
+    return fields, rows
+
+
+def _row_problem(row: dict[str | None, str | None], numeric: Sequence[str]) -> str | None:
+    """What is wrong with one progress row, or None."""
+    if None in row:
+        return "more values than columns"
+    if any(value is None for value in row.values()):
+        return "fewer values than columns"
+    for column in numeric:
+        value = row[column]
+        if value != "":
+            try:
+                float(value)
+            except ValueError:
+                return f"{column} {value!r} is not a number"
+    return None

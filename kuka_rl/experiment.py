@@ -47,17 +47,18 @@ Written to ``<out>/results.json`` and ``<out>/results.md``.
 
 from __future__ import annotations
 
-import csv
+import itertools
 import json
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from kuka_rl.config import METHODS, load_config, load_yaml, method_config_path
-from kuka_rl.curves import archive_run, open_progress
+from kuka_rl.config import METHODS, load_config, load_yaml, method_config_path, read_text_file
+from kuka_rl.curves import archive_run, read_progress_rows
 from kuka_rl.devtools.supervise import ChildExit, Launcher, ProcessSpec
 from kuka_rl.envs.objects import OBJECT_SETS
 from kuka_rl.training.common import wilson_interval
@@ -68,6 +69,7 @@ THRESHOLDS = (0.5, 0.9)
 KEYS = ("name", "methods", "seeds", "episodes", "overrides", "parallel", "eval_episodes", "eval_splits", "reference",
         "select_episodes", "select_split", "select_last", "method_overrides", "order", "archive")
 ORDERS = ("method", "seed")
+EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")  # a folder name: no path, no dot-folder
 DEFAULT_EVAL_SPLITS = ("default", "test")
 WALLCLOCK = "wallclock.json"
 
@@ -109,8 +111,9 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
         if key not in data:
             raise ValueError(f"{source}: missing required key {key!r}")
     name = data["name"]
-    if not isinstance(name, str) or not name.strip() or "/" in name:
-        raise ValueError(f"{source}: 'name' must be a non-empty string without '/', got {name!r}")
+    if not isinstance(name, str) or not EXPERIMENT_NAME.fullmatch(name):
+        raise ValueError(f"{source}: 'name' must be letters, digits, '_', '-' or '.' (not first), got {name!r} "
+                         "(it names the folder runs/experiments/<name>)")
     methods = data["methods"]
     if not isinstance(methods, list) or not methods:
         raise ValueError(f"{source}: 'methods' must be a non-empty list of method names, got {methods!r}")
@@ -175,12 +178,12 @@ def parse_experiment(data: Any, source: str = "<experiment>", *, check_overrides
     experiment = Experiment(name, list(methods), list(seeds), episodes, dict(overrides), parallel,
                             eval_episodes, list(splits), {k: str(v) for k, v in reference.items()}, select_episodes,
                             method_overrides, order, archive, select_split, select_last)
-    if check_overrides:  # fail now, not in every child process
-        for method in experiment.methods:
+    if check_overrides:  # fail now, not in every child process (each seed: the seed is a config key too)
+        for method, seed in itertools.product(experiment.methods, experiment.seeds):
             try:
-                load_config(method_config_path(method), _child_overrides(experiment, method, experiment.seeds[0]))
+                load_config(method_config_path(method), _child_overrides(experiment, method, seed))
             except ValueError as error:
-                raise ValueError(f"{source}: 'overrides' with method {method!r}: {error}") from None
+                raise ValueError(f"{source}: 'overrides' with method {method!r}, seed {seed}: {error}") from None
     return experiment
 
 
@@ -200,10 +203,7 @@ def _child_overrides(experiment: Experiment, method: str, seed: int) -> dict[str
 
 def load_experiment(path: str | Path, *, check_overrides: bool = True) -> Experiment:
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ValueError(f"cannot read experiment file {str(path)!r}: {error.strerror}") from None
+    text = read_text_file(path, "experiment file")
     data = load_yaml(text, f"experiment file {str(path)!r}")
     return parse_experiment(data, str(path), check_overrides=check_overrides)
 
@@ -437,9 +437,10 @@ class _Job:
         return ProcessSpec(f"{self.run.label}: {self.stage}", argv, env=_thread_env(), log_file=self.run.log)
 
 
-def _archive(experiment: Experiment, run: Run, log) -> None:
-    """A finished run's curves and evaluations into the experiment's ``archive`` folder; a failure is reported
-    and leaves the run as it is (the archive is a copy)."""
+def _archive(experiment: Experiment, run: Run, log, status: dict[str, dict[str, Any]]) -> None:
+    """A finished run's curves and evaluations into the experiment's ``archive`` folder; a failure is reported,
+    recorded in the run's status (the command then exits non-zero) and leaves the run as it is (the archive is
+    a copy)."""
     target = archive_dir(experiment, run.method, run.seed)
     if target is None or not (run.dir / "progress.csv").is_file():
         return  # no archive wanted, or the run is known only by its archive
@@ -447,6 +448,9 @@ def _archive(experiment: Experiment, run: Run, log) -> None:
         archive_run(run.dir, target)
     except (OSError, ValueError) as error:
         log(f"{run.label}: not archived ({error})")
+        status.setdefault(run.label, {"status": "ok"})["archive_error"] = str(error)
+        return
+    status.get(run.label, {}).pop("archive_error", None)
 
 
 def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print) -> dict[str, dict[str, Any]]:
@@ -474,7 +478,7 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
         if stages:
             jobs.append(_Job(run, stages))
         elif run.action == "skip":
-            _archive(experiment, run, log)
+            _archive(experiment, run, log, status)
     if not jobs:
         return status
     total, finished = len(jobs), 0
@@ -498,7 +502,7 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
             verb = "resumed" if run.action == "resume" else "ran"
             status[run.label] = {"status": "ok", "seconds": seconds}
             log(f"{run.label}: {verb} {experiment.episodes - run.done} episodes in {seconds:.1f} s")
-            _archive(experiment, run, log)  # the curves now; the evaluations when they are done
+            _archive(experiment, run, log, status)  # the curves now; the evaluations when they are done
         elif code == 0:
             log(f"{run.label}: {job.stage} in {seconds:.1f} s")
         if code == 0 and job.stages:
@@ -507,7 +511,7 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
         if code == 0:
             status.setdefault(run.label, {"status": "ok"})
             log(f"[{finished}/{total}] {run.label}: done")
-            _archive(experiment, run, log)
+            _archive(experiment, run, log, status)
         else:
             status[run.label] = {"status": "failed", "stage": job.stage, "exit_code": code, "log": str(run.log)}
             log(f"[{finished}/{total}] FAILED {run.label}: {job.stage} exit code {code}; log {run.log}")
@@ -526,9 +530,9 @@ def run_all(experiment: Experiment, runs: list[Run], *, parallel: int, log=print
 
 
 def read_progress(run_dir: Path, budget: int | None = None) -> list[dict[str, str]]:
-    """A run folder's (or its archive's) progress rows, the first ``budget`` episodes."""
-    with open_progress(run_dir) as f:
-        rows = list(csv.DictReader(f))
+    """A run folder's (or its archive's) progress rows, the first ``budget`` episodes (a row cut short by a
+    killed writer is skipped, as everywhere: kuka_rl.curves.read_progress_rows)."""
+    _, rows = read_progress_rows(run_dir)
     return rows if budget is None else [r for r in rows if int(r["episode"]) <= budget]
 
 
@@ -748,7 +752,8 @@ def write_results(results: dict[str, Any], out: Path) -> str:
 
 def run_experiment(path: str | Path, out: str | Path | None = None, parallel: int | None = None,
                    log=print) -> tuple[dict[str, Any], int]:
-    """Runs (or resumes) an experiment file and aggregates it; returns (results, number of failed runs)."""
+    """Runs (or resumes) an experiment file and aggregates it; returns (results, number of runs that failed or
+    could not be archived)."""
     experiment = load_experiment(path)
     out = Path(out) if out else Path("runs") / "experiments" / experiment.name
     workers = parallel or experiment.workers()
@@ -760,7 +765,7 @@ def run_experiment(path: str | Path, out: str | Path | None = None, parallel: in
     results = aggregate(experiment, out, status)
     log(write_results(results, out))
     log(f"results: {out / 'results.md'}, {out / 'results.json'}")
-    failed = sum(s["status"] == "failed" for s in status.values())
+    failed = sum(s["status"] == "failed" or "archive_error" in s for s in status.values())
     return results, failed
 
 

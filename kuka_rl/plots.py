@@ -24,7 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from kuka_rl.curves import open_progress  # noqa: E402
+from kuka_rl.curves import read_progress_rows  # noqa: E402
 
 NUMERIC = ("episode", "reward", "success", "object_id", "final_rel_x", "final_rel_y", "intrinsic_reward",
            "extrinsic_reward")
@@ -33,20 +33,20 @@ OPTIONAL = ("wall_s",)  # read when present (older runs lack it)
 
 def read_progress(run: str | Path) -> dict[str, np.ndarray]:
     """Columns of a run's ``progress.csv`` (a run directory, a curve archive of kuka_rl.curves, or the CSV
-    file itself) as float arrays; ValueError for a missing or empty file."""
+    file itself) as float arrays; ValueError for a missing, empty or damaged file. A last row cut short by a
+    killed writer is skipped with a warning (``read_progress_rows``)."""
     path = Path(run)
     try:
-        with open_progress(path) as f:
-            rows = list(csv.DictReader(f))
+        fields, rows = read_progress_rows(path)
     except (EOFError, OSError, zlib.error, UnicodeDecodeError, csv.Error) as error:  # a truncated or foreign file
         raise ValueError(f"the progress of {str(path)!r} is unreadable ({error})") from None
     if not rows:
         raise ValueError(f"{str(path)!r} has no episodes yet")
-    missing = [c for c in NUMERIC if c not in rows[0]]
+    missing = [c for c in NUMERIC if c not in fields]
     if missing:
         raise ValueError(f"{str(path)!r} lacks columns {missing}")
-    columns = [*NUMERIC, *(c for c in OPTIONAL if c in rows[0])]
-    return {c: np.array([float(r[c]) if r[c] not in ("", None) else np.nan for r in rows]) for c in columns}
+    columns = [*NUMERIC, *(c for c in OPTIONAL if c in fields)]
+    return {c: np.array([float(r[c]) if r[c] != "" else np.nan for r in rows]) for c in columns}
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:
@@ -197,17 +197,19 @@ def plot_rewards(label: str, seeds: list[dict[str, np.ndarray]], out: Path, wind
 def plot_runs(runs: Sequence[str | Path], out: str | Path = "plots", window: int = 100, *, group: bool = False,
               figures: Sequence[str] = FIGURES, prefix: str = "") -> list[Path]:
     """Writes the chosen figures for ``runs`` into ``out``; returns the PNG paths."""
+    if not figures:
+        raise ValueError(f"no figure named; choose from {', '.join(FIGURES)}")
     unknown = [f for f in figures if f not in FIGURES]
-    if unknown or not figures:
+    if unknown:
         raise ValueError(f"unknown figure(s) {unknown}; choose from {', '.join(FIGURES)}")
     if "/" in prefix or "\\" in prefix:
         raise ValueError(f"prefix {prefix!r} must be a file-name prefix, without folders")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
     labels = group_labels(runs) if group else run_labels(runs)
     for run, label in zip(runs, labels, strict=True):
         groups.setdefault(label, []).append(read_progress(run))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)  # only now: a run that cannot be read leaves no empty folder behind
     paths = []
     if "curves" in figures:
         paths.append(plot_training_curves(groups, out, window, f"{prefix}training_curves.png"))

@@ -32,6 +32,11 @@ CAMERA_PITCH = -35.0
 CAMERA_FOV = 45.0
 #: How long an episode's last frame (labelled with its outcome) stays on screen.
 OUTCOME_HOLD_S = 1.0
+#: The fastest frame rate a file may ask for. A GIF counts each frame's delay in 1/100 s, and browsers and
+#: most players show a delay under 2/100 s as 1/10 s, so above 50 fps a GIF plays slower, not faster (1000
+#: fps rounds to no delay at all, shown at about 10 fps); an MP4 shares the bound, so the option means the
+#: same for both formats. It also bounds the frames that hold an episode's outcome (OUTCOME_HOLD_S * fps).
+MAX_FPS = 50
 #: Colours of a GIF: one palette for the whole clip keeps still pixels identical from frame to frame,
 #: so the GIF stores only what moved.
 GIF_COLORS = 128
@@ -59,6 +64,9 @@ class VideoSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise VideoError(f"video {name} must be an integer >= 1, got {value!r}")
+        if self.fps > MAX_FPS:
+            raise VideoError(f"video fps {self.fps}: at most {MAX_FPS} (a GIF's frame delay counts in 1/100 s "
+                             "and players show one under 2/100 s as 1/10 s)")
         if self.frames_per_action > ACTION_REPEAT:
             raise VideoError(f"video frames_per_action {self.frames_per_action}: an action has only "
                              f"{ACTION_REPEAT} physics steps")

@@ -1,6 +1,7 @@
 """Checkpoints: exact round trip, atomic files, clear errors on missing or corrupt files."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -8,9 +9,11 @@ import torch
 
 from kuka_rl.agents import make_agent
 from kuka_rl.checkpoint import (
+    SHIPPED_POLICY,
     SIDECAR,
     CheckpointError,
     load_checkpoint,
+    load_policy,
     restore_agent,
     save_checkpoint,
 )
@@ -102,3 +105,32 @@ def test_corrupt_and_missing_files_are_clear_errors(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(CheckpointError, match="missing"):
         load_checkpoint(tmp_path / "empty")
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("counters", "x", "'counters' must be a mapping"),
+    ("counters", {"episode": "ten"}, "'counters' must hold integers"),
+    ("files", ["agent.safetensors"], "'files' must be a mapping"),
+    ("config", None, "lacks 'config'"),
+])
+def test_a_hand_edited_checkpoint_sidecar_names_its_bad_key(tmp_path, key, value, message):
+    agent, buf = _agent_and_buffer()
+    _save(tmp_path, agent, buf)
+    meta = json.loads((tmp_path / SIDECAR).read_text())
+    (tmp_path / SIDECAR).write_text(json.dumps({**meta, key: value}))
+    with pytest.raises(CheckpointError, match=message):
+        load_checkpoint(tmp_path)
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("counters", "x", "'counters' must be a mapping"),
+    ("file", "x.safetensors", "'file' must be a mapping"),
+    ("agent_hparams", [1], "'agent_hparams' must be a mapping"),
+])
+def test_a_hand_edited_policy_sidecar_names_its_bad_key(tmp_path, key, value, message):
+    for suffix in (".json", ".safetensors"):
+        shutil.copy(SHIPPED_POLICY.with_suffix(suffix), tmp_path / f"policy{suffix}")
+    meta = json.loads((tmp_path / "policy.json").read_text())
+    (tmp_path / "policy.json").write_text(json.dumps({**meta, key: value}))
+    with pytest.raises(CheckpointError, match=message):
+        load_policy(tmp_path / "policy.json")

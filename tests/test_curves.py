@@ -84,3 +84,12 @@ def test_rearchiving_drops_records_the_run_no_longer_has_and_a_broken_archive_is
     target.write_bytes(b"garbage, not gzip")
     with pytest.raises(ValueError, match="is unreadable"):
         read_progress(tmp_path / "arch")
+
+
+def test_archiving_a_run_whose_writer_was_killed_mid_row_keeps_the_complete_rows(runs, tmp_path, capsys):
+    run = runs / "ddpg" / "seed0"
+    with (run / "progress.csv").open("a") as f:
+        f.write("61,0,0,1,0.01,-")  # what a learner killed mid-write leaves
+    archive_run(run, tmp_path / "arch")
+    assert "line 62: skipped its last row" in capsys.readouterr().err
+    np.testing.assert_array_equal(read_progress(tmp_path / "arch")["episode"], np.arange(1, 61))

@@ -53,7 +53,11 @@ VALID = {"name": "t", "methods": ["ddpg", "ddqn"], "seeds": [0, 1], "episodes": 
     ({"parallel": 0}, "'parallel' must be an integer >= 1"),
     ({"overrides": ["x"]}, "'overrides' must map"),
     ({"overrides": {"learner_node.no_such_key": 1}}, "'overrides' with method 'ddpg'.*no_such_key"),
-    ({"name": ""}, "'name' must be a non-empty string"),
+    ({"name": ""}, "'name' must be letters, digits"),
+    ({"name": ".."}, "'name' must be letters, digits"),
+    ({"name": "a/b"}, "'name' must be letters, digits"),
+    ({"seeds": [0, -1]}, "'overrides' with method 'ddpg', seed -1.*learner_node.seed"),
+    ({"overrides": {"learner_node.agent_params.noise": "bogus"}}, "'overrides' with method 'ddpg'.*unknown noise"),
     ({"eval_episodes": -1}, "'eval_episodes' must be an integer >= 0"),
     ({"eval_splits": ["moon"]}, "'eval_splits' must be a non-empty list of distinct object sets"),
     ({"eval_splits": ["test", "test"]}, "'eval_splits' must be a non-empty list of distinct"),
@@ -74,8 +78,14 @@ def test_validation_errors_name_the_key(change, match):
 def test_missing_key_and_bad_file(tmp_path):
     with pytest.raises(ValueError, match="missing required key 'seeds'"):
         parse_experiment({k: v for k, v in VALID.items() if k != "seeds"})
-    with pytest.raises(ValueError, match="cannot read experiment file"):
+    with pytest.raises(ValueError, match="experiment file .*nope.yaml' does not exist"):
         load_experiment(tmp_path / "nope.yaml")
+    with pytest.raises(ValueError, match="is a folder, not a file"):
+        load_experiment(tmp_path)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"name: x\n\xff\xfe")
+    with pytest.raises(ValueError, match="binary.yaml' is not UTF-8 text"):
+        load_experiment(binary)
 
 
 def test_example_file_is_valid():
@@ -250,6 +260,17 @@ def test_evaluations_run_after_training_and_only_rerun_when_stale(tmp_path, caps
     (archived / "eval_test.json").unlink()  # an archive without every evaluation is not a finished run
     assert main(["experiment", str(spec), "--out", str(out)]) == 0
     assert "ran 2 episodes" in capsys.readouterr().out and (run / "checkpoint").is_dir()
+
+
+def test_a_run_that_cannot_be_archived_makes_the_command_fail(tmp_path, capsys):
+    spec = tmp_path / "blocked.yaml"
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    spec.write_text(yaml.safe_dump({**VALID, "methods": ["ddpg"], "seeds": [0], "archive": str(blocker)}))
+    assert main(["experiment", str(spec), "--out", str(tmp_path / "out")]) == 1
+    captured = capsys.readouterr()
+    assert "ddpg seed 0: not archived" in captured.out and "1 run(s) failed or not archived" in captured.err
+    assert (tmp_path / "out" / "ddpg" / "seed0" / "progress.csv").is_file()  # the run itself is kept
 
 
 def test_eval_aggregation_pools_episodes_and_ignores_stale_records(tmp_path):

@@ -5,7 +5,7 @@ import csv
 import numpy as np
 import pytest
 
-from kuka_rl.plots import moving_average, plot_runs
+from kuka_rl.plots import moving_average, plot_runs, read_progress
 from kuka_rl.training import CSV_COLUMNS
 
 
@@ -37,6 +37,34 @@ def test_plot_writes_pngs(tmp_path):
 def test_plot_errors(tmp_path):
     with pytest.raises(ValueError, match="no progress.csv"):
         plot_runs([tmp_path / "missing"], tmp_path / "out")
+    assert not (tmp_path / "out").exists()  # made only once there is something to write
+
+
+@pytest.mark.parametrize("tail", ["51,0,0,1,0.01,-", "51,0,0,1,0.01,0.02,-0.2,0,1.5,,,1.0,7,357,0,25.5"])
+def test_a_last_row_cut_short_by_a_killed_writer_is_skipped_with_a_warning(tail, tmp_path, capsys):
+    _fake_run(tmp_path / "run")
+    csv_path = tmp_path / "run" / "progress.csv"
+    with csv_path.open("a") as f:
+        f.write(tail)  # no line end: the writer died mid-row (the second even parses, but may be cut short)
+    assert len(read_progress(tmp_path / "run")["episode"]) == 50
+    err = capsys.readouterr().err
+    assert err.count("warning") == 1 and f"{str(csv_path)!r} line 52" in err
+    assert [p.name for p in plot_runs([tmp_path / "run"], tmp_path / "out", figures=["curves"])] == [
+        "training_curves.png"]
+
+
+def test_a_bad_row_before_the_last_is_an_error_naming_file_and_line(tmp_path):
+    _fake_run(tmp_path / "run")
+    csv_path = tmp_path / "run" / "progress.csv"
+    lines = csv_path.read_text().splitlines(keepends=True)
+    fields = lines[9].split(",")
+    lines[9] = ",".join([fields[0], "-", *fields[2:]])  # episode 9's reward, on line 10
+    csv_path.write_text("".join(lines))
+    with pytest.raises(ValueError, match=r"progress.csv' line 10: reward '-' is not a number"):
+        read_progress(tmp_path / "run")
+    csv_path.write_text("".join(lines[:5] + ["5,1\n"] + lines[6:]))  # a short row mid-file
+    with pytest.raises(ValueError, match="line 6: fewer values than columns"):
+        read_progress(tmp_path / "run")
 
 
 def test_moving_average():
@@ -76,6 +104,8 @@ def test_plot_option_errors(tmp_path):
     _fake_run(tmp_path / "ddpg")
     with pytest.raises(ValueError, match="unknown figure"):
         plot_runs([tmp_path / "ddpg"], tmp_path / "out", figures=["pie"])
+    with pytest.raises(ValueError, match="no figure named"):
+        plot_runs([tmp_path / "ddpg"], tmp_path / "out", figures=[])
     with pytest.raises(ValueError, match="prefix"):
         plot_runs([tmp_path / "ddpg"], tmp_path / "out", prefix="a/b")
 

@@ -3,12 +3,15 @@ checkpoints) and a temp file that the next save removes; live writers' temp file
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
+import pytest
 import torch
 
 from kuka_rl.checkpoint import SIDECAR, atomic_write_bytes, remove_stale_temp_files, save_checkpoint
@@ -75,3 +78,33 @@ def test_temp_file_names_carry_the_writers_pid(tmp_path, monkeypatch):
     stale = tmp_path / f".a.json.{dead_pid()}.zzzzzzzz.tmp"
     stale.write_bytes(b"{}")
     assert remove_stale_temp_files(tmp_path) == [stale]
+
+
+def test_a_write_that_cannot_happen_names_the_target_not_its_temp_file(tmp_path, monkeypatch):
+    folder = tmp_path / "in_the_way.json"
+    folder.mkdir()
+    with pytest.raises(IsADirectoryError) as exc:
+        atomic_write_bytes(folder, b"{}")
+    assert exc.value.filename == str(folder) and temp_files(tmp_path) == []
+    (tmp_path / "a_file").write_bytes(b"")
+    with pytest.raises(OSError) as exc:  # its parent cannot be made: a file is in the way
+        atomic_write_bytes(tmp_path / "a_file" / "x.json", b"{}")
+    assert ".tmp" not in str(exc.value.filename)
+    target = tmp_path / "x.json"
+
+    def unwritable(*, dir, prefix, suffix):  # what mkstemp raises in a folder without write permission
+        raise PermissionError(errno.EACCES, "Permission denied", f"{dir}/{prefix}abcdefgh{suffix}")
+
+    monkeypatch.setattr(tempfile, "mkstemp", unwritable)
+    with pytest.raises(PermissionError) as exc:
+        atomic_write_bytes(target, b"{}")
+    assert exc.value.filename == str(target)
+    monkeypatch.undo()
+
+    def full(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device", src)
+
+    monkeypatch.setattr(os, "replace", full)
+    with pytest.raises(OSError) as exc:
+        atomic_write_bytes(target, b"{}")
+    assert exc.value.errno == errno.ENOSPC and exc.value.filename == str(target) and temp_files(tmp_path) == []

@@ -16,6 +16,7 @@ from kuka_rl.task import ACTION_REPEAT
 from kuka_rl.training.episode import rollout
 from kuka_rl.video import (
     FAILURE_COLOR,
+    MAX_FPS,
     SUCCESS_COLOR,
     VideoError,
     VideoRecorder,
@@ -97,6 +98,19 @@ def test_mp4_holds_every_frame(tmp_path):
     assert frames.shape == (len(recorder.frames), 48, 64, 3)
 
 
+def test_a_gif_at_the_fastest_frame_rate_keeps_its_frame_delay(tmp_path):
+    """GIF delays count in 1/100 s and players slow delays under 2/100 s down to 1/10 s: MAX_FPS is the
+    fastest rate whose delay a GIF stores as asked."""
+    from PIL import Image
+
+    with pytest.raises(VideoError, match=f"at most {MAX_FPS}"):
+        VideoSettings(fps=1000)  # 1 ms a frame: stored as no delay, played at about 10 fps
+    recorder = VideoRecorder(tmp_path / "fast.gif", VideoSettings(size=(64, 48), fps=MAX_FPS))
+    recorder.frames = [np.full((48, 64, 3), shade, np.uint8) for shade in (0, 120, 240)]
+    with Image.open(recorder.save()) as gif:
+        assert gif.n_frames == 3 and gif.info["duration"] == 1000 // MAX_FPS == 20
+
+
 def test_bad_outputs_and_options_are_clear_errors(tmp_path, monkeypatch):
     with pytest.raises(VideoError, match="unknown extension '.avi'"):
         check_video_path(tmp_path / "clip.avi")
@@ -112,7 +126,7 @@ def test_bad_outputs_and_options_are_clear_errors(tmp_path, monkeypatch):
         with pytest.raises(VideoError, match="WIDTHxHEIGHT"):
             parse_frame_size(text)
     for bad in ({"size": (8, 48)}, {"frames_per_action": 0}, {"frames_per_action": 81}, {"episodes": 0},
-                {"fps": 1.5}):
+                {"fps": 1.5}, {"fps": MAX_FPS + 1}):
         with pytest.raises(VideoError):
             VideoSettings(**bad)
     real_find_spec = importlib.util.find_spec
@@ -169,6 +183,8 @@ def _refuse(*_args, **_kwargs):
         (["demo", "--video", "{tmp}/missing/clip.mp4"], "does not exist"),
         (["demo", "--video", "{tmp}/clip.webm"], "unknown extension"),
         (["demo", "--frames-per-action", "0"], "--frames-per-action"),
+        (["evaluate", "--checkpoint", "shipped", "--video", "{tmp}/c.gif", "--video-fps", "100000"],
+         f"video fps 100000: at most {MAX_FPS}"),
     ],
 )
 def test_bad_video_commands_fail_before_any_episode(argv, message, tmp_path, monkeypatch, capsys):

@@ -125,7 +125,6 @@ class Learner:
         self.out.mkdir(parents=True, exist_ok=True)
         for directory in (self.out, self.out / "checkpoint"):
             remove_stale_temp_files(directory)  # left by a writer killed mid-save
-        config.save(self.out / "config.yaml")
 
         self.layout = layout = layout_from_config(config)
         self.object_ids = resolve_object_ids(config.sim.objects)
@@ -162,6 +161,7 @@ class Learner:
         elif lc.burn_in_file:
             load_burn_in_buffer(config, lc.burn_in_file, self.buffer, self.ger, layout.feature_names,
                                 layout.goal_cols, self.gamma)
+        config.save(self.out / "config.yaml")  # only once accepted: a refused resume leaves the run's own
         self.csv_path = self.out / "progress.csv"
         self._prepare_progress_log()
         self.writer = None

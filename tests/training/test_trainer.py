@@ -121,9 +121,11 @@ def test_a_resume_may_grow_the_replay_buffer_before_it_is_full_and_trains_as_if_
     train(tiny("td3", **grow), tmp_path / "straight", episodes=3, progress=False)
     assert _rows(tmp_path / "grown") == _rows(tmp_path / "straight")
     assert load_checkpoint(tmp_path / "grown").config["learner_node"]["ros__parameters"]["buffer_capacity"] == 1000
+    saved = (tmp_path / "grown" / "config.yaml").read_bytes()
     with pytest.raises(ValueError, match="saved capacity 1000 != buffer's 100"):  # never shrinks
         Trainer(tiny("td3"), tmp_path / "grown", resume=True, progress=False,
                 resume_overrides={"learner_node.buffer_capacity": 100})
+    assert (tmp_path / "grown" / "config.yaml").read_bytes() == saved  # a refused resume leaves the run's config
 
 
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):

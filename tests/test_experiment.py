@@ -80,12 +80,8 @@ def test_missing_key_and_bad_file(tmp_path):
         parse_experiment({k: v for k, v in VALID.items() if k != "seeds"})
     with pytest.raises(ValueError, match="experiment file .*nope.yaml' does not exist"):
         load_experiment(tmp_path / "nope.yaml")
-    with pytest.raises(ValueError, match="is a folder, not a file"):
+    with pytest.raises(ValueError, match="experiment file .* is a folder"):  # config.read_text_file's checks
         load_experiment(tmp_path)
-    binary = tmp_path / "binary.yaml"
-    binary.write_bytes(b"name: x\n\xff\xfe")
-    with pytest.raises(ValueError, match="binary.yaml' is not UTF-8 text"):
-        load_experiment(binary)
 
 
 def test_example_file_is_valid():

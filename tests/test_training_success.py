@@ -35,12 +35,17 @@ def test_ranges_count_each_group_and_the_whole(tmp_path, capsys):
         bench.main([str(tmp_path / "missing"), "--ranges", "1-2"])
 
 
-def test_a_log_without_object_ids_or_with_a_cut_off_row_is_a_clear_error(tmp_path, capsys):
+def test_a_damaged_log_is_a_clear_error_and_a_cut_off_last_row_is_skipped(tmp_path, capsys):
     (tmp_path / "progress.csv").write_text("episode,success\n1,1\n")  # no object_id column
     with pytest.raises(SystemExit):
         bench.main([str(tmp_path), "--ranges", "1-1"])
     assert "unreadable progress log (KeyError" in capsys.readouterr().err
     (tmp_path / "progress.csv").write_text("episode,success,object_id\n1,1,4\n2,1\n")  # the last row cut off
+    assert bench.main([str(tmp_path), "--ranges", "1-2"]) == 0  # skipped, as a killed learner leaves it
+    captured = capsys.readouterr()
+    assert "line 3: skipped its last row, cut short" in captured.err and "all 1.000 (1/1)" in captured.out
+    (tmp_path / "progress.csv").write_text("episode,success,object_id\n1,x,4\n2,1,4\n")  # damage mid-log
     with pytest.raises(SystemExit):
         bench.main([str(tmp_path), "--ranges", "1-2"])
-    assert "unreadable progress log (TypeError" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "unreadable progress log (ValueError" in err and "line 2" in err

@@ -27,8 +27,10 @@ from kuka_rl.devtools.ros_domain import domain_id
 from kuka_rl.devtools.supervise import Launcher, ProcessSpec
 from kuka_rl.ros import auth  # no ROS import
 from kuka_rl.ros.contract import EXIT_STALLED
+from kuka_rl.run_folder import run_markers
 
 DISCOVERY = ("localhost", "subnet")
+MAX_ACTORS = 64  # sim/actor pairs on one host (the learner takes max_streams = 128 streams by default)
 PICKED_DOMAINS = range(1, 102)  # where Fast DDS's port arithmetic stays clear of the ephemeral ports
 
 NODES: dict[str, str] = {  # executable name -> module whose main() it runs (setup.py's console_scripts)
@@ -98,6 +100,15 @@ def graph_network(discovery: str = "localhost", environ: Mapping[str, str] | Non
     return env, lines
 
 
+def check_counts(actors: int, episodes: int | None) -> None:
+    """``--actors`` and ``--episodes``, before anything starts."""
+    if not 1 <= actors <= MAX_ACTORS:
+        raise ValueError(f"--actors must be in 1..{MAX_ACTORS} (each is a sim and an actor process on this host), "
+                         f"got {actors}")
+    if episodes is not None and episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+
+
 def prepare_run_key(path: str | Path, dry_run: bool = False) -> tuple[Path, str]:
     """``--run-key FILE``: the file checked (mode 0600, long enough), or made when missing; its absolute path
     and a line for the launch log. A ``RunKeyError`` (a ValueError) names the file."""
@@ -105,6 +116,9 @@ def prepare_run_key(path: str | Path, dry_run: bool = False) -> tuple[Path, str]
     if path.exists():
         auth.read_run_key(path)
         return path, f"run key {path}: /episodes and /policy_weights are authenticated (HMAC-SHA256)"
+    existing = next(p for p in path.parents if p.exists())
+    if not existing.is_dir():
+        raise ValueError(f"--run-key {str(path)!r} is under {str(existing)!r}, which is a file")
     if dry_run:
         return path, f"run key {path} would be made (mode 0600)"
     auth.make_run_key(path)
@@ -148,10 +162,7 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
     error other than bad parameters, code 2) is respawned with ``resume:=true``: it continues from its
     checkpoint and episode log, and the actors resend what it had not acknowledged.
     ``learner_params``: more ``-p name:=value`` for the learner (the launch's scripted burn-in file)."""
-    if actors < 1:
-        raise ValueError(f"--actors must be >= 1, got {actors}")
-    if episodes is not None and episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    check_counts(actors, episodes)
     files = [params_file] if isinstance(params_file, str | Path) else params_file
     params = [arg for file in files for arg in ("--params-file", str(file))]
     if config is not None:
@@ -187,7 +198,7 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
 def check_resume(out_dir: Path, resume: bool) -> None:
     """A run directory is continued only on purpose: relaunching on it would restart the learner's counters
     and progress.csv from zero."""
-    holds = [name for name in ("checkpoint", "progress.csv") if (out_dir / name).exists()]
+    holds = run_markers(out_dir)
     if holds and not resume:
         raise ValueError(f"--out {str(out_dir)!r} already holds a run ({', '.join(holds)}); pass --resume to "
                          "continue it, or choose another --out")
@@ -255,10 +266,7 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
     from kuka_rl.config import NODE_PARAMS, config_layers, load_config
     from kuka_rl.training.evaluate import SCRIPTED_BURN_IN_FILE, prepare_scripted_burn_in
 
-    if actors < 1:
-        raise ValueError(f"--actors must be >= 1, got {actors}")
-    if episodes is not None and episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    check_counts(actors, episodes)
     overrides = {"learner_node.episodes": episodes} if episodes is not None else None
     config = load_config(config_path, overrides)  # a bad file fails here, naming the key, before anything starts
     out_dir = check_run_dir(run_dir if run_dir is not None else NODE_PARAMS["learner_node"]().out,
@@ -273,6 +281,12 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
         for directory in (out_dir, out_dir / "checkpoint"):
             remove_stale_temp_files(directory)
     network, notices = graph_network(discovery)
+    key_path = None
+    if run_key is not None:  # before the burn-in: a bad key file fails at once, not minutes later
+        key_path, key_notice = prepare_run_key(run_key, dry_run)
+        notices.append(key_notice)
+    elif discovery == "subnet":
+        notices.append("no --run-key: episodes and weights from any host in the domain are accepted")
     learner_params: dict[str, Any] = {"resume": True} if resume else {}
     if config.learner.burn_in_scripted and not resume:  # a resumed learner restores its buffer instead
         if dry_run:
@@ -281,12 +295,6 @@ def launch_graph(config_path: str | Path, actors: int = 1, episodes: int | None 
         else:  # here, before the graph (the learner has no simulator), on every core: nothing else runs yet
             burnt = prepare_scripted_burn_in(config, out_dir, workers=os.cpu_count() or 1).learner
             learner_params = {"burn_in_file": burnt.burn_in_file, "burn_in_scripted": False}
-    key_path = None
-    if run_key is not None:
-        key_path, key_notice = prepare_run_key(run_key, dry_run)
-        notices.append(key_notice)
-    elif discovery == "subnet":
-        notices.append("no --run-key: episodes and weights from any host in the domain are accepted")
     for line in notices:  # a dry run's stdout stays the process list
         print(f"[launch] {line}", file=sys.stderr if dry_run else out, flush=True)
     tmp = tempfile.mkdtemp(prefix="kuka_rl_launch_")

@@ -10,8 +10,10 @@ from collections.abc import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
 from kuka_rl.ros.params import ParameterError
 from kuka_rl.stop_signals import stop_on_signals
@@ -32,7 +34,15 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
     episode finishes it before `destroy_node` checkpoints. A second signal stops at once.
     One executor for the node's life: `rclpy.spin_once(node)` would build a new one each call.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    problem = command_line_problem(sys.argv if args is None else args)
+    if problem is None:
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except _rclpy.RCLError as error:  # a malformed -p / --params-file / -r: rcl's own message, not a traceback
+            problem = f"invalid --ros-args: {str(error).split(', at /')[0]}"
+    if problem is not None:
+        print(f"{name}: {problem}", file=sys.stderr)
+        return 2
     node = None
     code = 0
     with stop_on_signals() as stop:
@@ -62,6 +72,19 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
             finally:
                 cancel()
     return code
+
+
+def command_line_problem(argv: list[str]) -> str | None:
+    """What is wrong with a node's command line, or None: rclpy ignores arguments outside ``--ros-args``, so
+    ``sim_node -p seed:=5`` would run with seed 0 without a word."""
+    try:
+        extra = remove_ros_args(list(argv))[1:]
+    except _rclpy.RCLError as error:
+        return f"invalid --ros-args: {str(error).split(', at /')[0]}"
+    if extra:
+        return (f"unexpected argument(s) {' '.join(extra)!r}: node parameters go after --ros-args, e.g. "
+                "--ros-args -p seed:=5 (docs/interfaces.md)")
+    return None
 
 
 def _arm_teardown_watchdog(name: str, code: int) -> Callable[[], None]:

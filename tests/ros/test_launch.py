@@ -278,7 +278,11 @@ def test_launch_flags_are_validated(tmp_path, capsys):
     held = tmp_path / "held"
     held.mkdir()
     (held / "progress.csv").write_text("episode\n1\n")
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
     cases = [([good, "--actors", "0"], "--actors: expected a positive integer"),
+             ([good, "--actors", "65", "--dry-run"], "--actors must be in 1..64"),
+             ([good, "--dry-run", "--run-key", str(blocker / "key")], "which is a file"),
              ([good, "--dry-run", "--out", str(held)], "already holds a run (progress.csv); pass --resume"),
              ([good, "--dry-run", "--out", str(tmp_path / "empty"), "--resume"], "--resume: no checkpoint"),
              ([good, "--episodes", "0"], "--episodes: expected a positive integer"),
@@ -289,6 +293,17 @@ def test_launch_flags_are_validated(tmp_path, capsys):
             cli_main(["launch", *argv])
         assert excinfo.value.code == 2
         assert fragment in capsys.readouterr().err
+
+
+def test_a_bad_run_key_fails_before_the_scripted_burn_in(tmp_path, capsys):
+    loose = tmp_path / "loose.key"
+    loose.write_text("x" * 64)
+    loose.chmod(0o644)
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as excinfo:  # (the recipe's 5,000 transitions took minutes before the refusal)
+        cli_main(["launch", str(REPO / "config" / "recipe.yaml"), "--out", str(out), "--run-key", str(loose)])
+    assert excinfo.value.code == 2 and "0644" in capsys.readouterr().err
+    assert not (out / "burn_in.safetensors").exists()
 
 
 def test_launch_dry_run_prints_the_graph(capsys, monkeypatch):

@@ -1,5 +1,6 @@
 """kuka_rl.ros.node_main: a node whose teardown hangs after its work is done still exits, with its own code,
-and says where it hung; a signal ends the spin between callbacks, never inside one."""
+and says where it hung; a signal ends the spin between callbacks, never inside one; a command line rclpy
+would ignore or choke on is one line and exit 2."""
 
 import queue
 import signal
@@ -69,3 +70,28 @@ def test_a_second_signal_stops_at_once_even_inside_a_callback(tmp_path):
     code, lines = _signal_inside_the_callback(tmp_path, [signal.SIGINT, signal.SIGINT])
     assert code == 0, lines
     assert "callback finished" not in lines and "destroyed" in lines, lines
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["-p", "seed:=5"], "unexpected argument(s) '-p seed:=5': node parameters go after --ros-args"),
+    (["--bogus"], "unexpected argument(s) '--bogus'"),
+    (["--ros-args", "-p", "seed"], "invalid --ros-args: Failed to parse ROS arguments: Couldn't parse parameter"),
+    (["--ros-args", "--params-file", "/nonexistent.yaml"], "invalid --ros-args"),
+])
+def test_a_node_command_line_rclpy_would_ignore_or_choke_on_is_one_line_and_exit_2(argv, fragment):
+    proc = subprocess.run([sys.executable, "-m", "kuka_rl.cli", "run", "sim_node", *argv], env=ros_env(new_domain_id()),
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert fragment in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_learner_node_refuses_a_folder_that_holds_a_run_unless_resuming(tmp_path):
+    held = tmp_path / "held"
+    held.mkdir()
+    (held / "progress.csv").write_text("episode,success\n1,1\n")
+    proc = subprocess.run([sys.executable, "-m", "kuka_rl.cli", "run", "learner_node", "--ros-args", "-p",
+                           f"config:={REPO / 'config' / 'ddpg.yaml'}", "-p", f"out:={held}"],
+                          env=ros_env(new_domain_id()), cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "already holds a run (progress.csv); set resume:=true" in proc.stderr
+    assert (held / "progress.csv").read_text() == "episode,success\n1,1\n" and not (held / "checkpoint").exists()

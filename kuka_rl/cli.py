@@ -303,11 +303,13 @@ def _evaluations_by_name(records: list[dict]) -> dict[str, dict]:
 def cmd_select(args: argparse.Namespace) -> int:
     """The best snapshot of the runs on validation scenes (training objects or --split, training physics) as a
     policy file."""
-    from kuka_rl.training.selection import SELECTED_POLICY, check_selection, score_during, select_policy
+    from kuka_rl.training.selection import check_selection, policy_stem, score_during, select_policy
 
+    check_selection(args.episodes, args.last, args.finalists, args.final_episodes, args.workers, args.split)
+    _check_distinct_runs(args.runs)
+    _check_select_outputs(args.runs, args.out)
     known = None
     if args.during is not None:
-        check_selection(args.episodes, args.last, args.finalists, args.final_episodes, args.workers, args.split)
         command = _during_command(args.during)
         code, known = score_during(command, [Path(run) for run in args.runs], args.split, args.episodes, args.seed)
         if code != 0:
@@ -320,13 +322,49 @@ def cmd_select(args: argparse.Namespace) -> int:
     best, pool = select_policy(args.runs, episodes=args.episodes, seed=args.seed, split=args.split, out=args.out,
                                last=args.last, finalists=args.finalists, final_episodes=args.final_episodes,
                                workers=args.workers, known=known)
-    out = Path(args.out) if args.out else Path(args.runs[0]) / SELECTED_POLICY
+    out = policy_stem(args.runs, args.out)
     finalists = sum(1 for c in pool if c.final_episodes)
     final = f" + {best.final_successes}/{best.final_episodes} in the final round of {finalists}" if finalists else ""
     print(f"selected {best.path} (episode {best.episode}): {best.successes}/{best.episodes} validation "
           f"successes{final}, best of {len(pool)} candidates; wrote {out.with_suffix('.json')}\n"
           f"its evaluation: kuka_rl evaluate --checkpoint {out.with_suffix('.json')} --split default")
     return 0
+
+
+def _check_distinct_runs(runs: list[str]) -> None:
+    """The same folder named twice (``RUN RUN/``) would be scored or archived twice."""
+    seen: dict[Path, str] = {}
+    for run in runs:
+        key = Path(run).resolve()
+        if key in seen:
+            raise ValueError(f"{run!r} names the same folder as {seen[key]!r}; name each run once")
+        seen[key] = run
+
+
+def _check_select_outputs(runs: list[str], out: str | None) -> None:
+    """Every file select writes, checked before the scoring (and --during's training) that comes first."""
+    from kuka_rl.training.selection import selection_outputs
+
+    targets = selection_outputs(runs, out)
+    for target in targets:
+        _check_output_file("--out", target)
+    _check_folder_makable("--out", targets[0])
+
+
+def _check_folder_makable(option: str, target: Path) -> None:
+    """A folder can be made where ``target`` goes: os.access says yes to root even where mkdir fails (/proc),
+    so one is made in the nearest existing folder and removed."""
+    import os
+    import tempfile
+
+    folder = target.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".kuka_rl-check-", dir=folder))
+    except OSError as error:
+        raise ValueError(f"{option} {str(target)!r}: cannot write in {str(folder)!r} "
+                         f"({error.strerror or error})") from None
 
 
 def _during_command(text: str) -> list[str]:
@@ -414,6 +452,9 @@ def cmd_archive(args: argparse.Namespace) -> int:
     """Finished runs' learning curves and evaluation records, small enough to commit (kuka_rl.curves)."""
     from kuka_rl.curves import archive_runs
 
+    if not args.out:
+        raise ValueError("--out '' names no folder; give the archive folder")
+    _check_distinct_runs(args.runs)
     for run in args.runs:
         if not Path(run).is_dir():
             raise ValueError(f"{run!r} is not a run directory")

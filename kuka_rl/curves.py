@@ -41,7 +41,13 @@ def _rounded(column: str, text: str | None) -> str:
 
 def archive_run(run: str | Path, out: str | Path) -> Path:
     """Writes ``out/progress.csv.gz`` and copies the run's ``eval_*.json`` / ``selection.json`` into ``out``."""
-    run, out = Path(run), Path(out)
+    _check_archive_folder(Path(out))
+    return _write_archive(Path(run), Path(out), _archived_progress(Path(run)))
+
+
+def _archived_progress(run: Path) -> bytes:
+    """The run's plotted columns, rounded and gzipped; a run that has none to archive is a ValueError, raised
+    before anything is written."""
     source = run / PROGRESS
     if not source.is_file():
         raise ValueError(f"{str(run)!r} has no {PROGRESS} to archive")
@@ -57,10 +63,24 @@ def archive_run(run: str | Path, out: str | Path) -> Path:
         writer.writerow([_rounded(c, row[c]) for c in columns])
     if not rows:
         raise ValueError(f"{str(source)!r} has no episodes to archive")
+    return gzip.compress(text.getvalue().encode(), compresslevel=9, mtime=0)
+
+
+def _check_archive_folder(out: Path) -> None:
+    """``out`` is a folder or can be made one: the nearest of it and its parents that exists is a folder."""
+    folder = out
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f"cannot archive into {str(out)!r}: {str(folder)!r} is not a folder")
+
+
+def _write_archive(run: Path, out: Path, progress: bytes) -> Path:
+    """``progress`` (``_archived_progress``) and the run's records into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     target = out / ARCHIVED_PROGRESS
     partial = target.with_name(target.name + ".partial")
-    partial.write_bytes(gzip.compress(text.getvalue().encode(), compresslevel=9, mtime=0))
+    partial.write_bytes(progress)
     partial.replace(target)
     for pattern in RECORDS:
         for stale in out.glob(pattern):  # a record the run no longer has (an evaluation since removed)
@@ -75,11 +95,15 @@ def archive_run(run: str | Path, out: str | Path) -> Path:
 
 def archive_runs(runs: Sequence[str | Path], out: str | Path) -> list[Path]:
     """Each run ``.../<method>/<seed folder>`` into ``out/<method>/<seed folder>``, the layout
-    ``kuka_rl plot --group`` groups by."""
+    ``kuka_rl plot --group`` groups by. All or nothing: every run and target is checked before the first write."""
     targets = [Path(out) / Path(run).resolve().parent.name / Path(run).resolve().name for run in runs]
     if len(set(targets)) != len(targets):
         raise ValueError("two runs share their method and seed folder names; archive them into different --out")
-    return [archive_run(run, target) for run, target in zip(runs, targets, strict=True)]
+    for target in targets:
+        _check_archive_folder(target)
+    archives = [_archived_progress(Path(run)) for run in runs]
+    return [_write_archive(Path(run), target, progress)
+            for run, target, progress in zip(runs, targets, archives, strict=True)]
 
 
 def progress_file(path: Path) -> Path:

@@ -4,6 +4,7 @@ evaluation records travel with them, and kuka_rl plot reads an archive as it rea
 import csv
 import gzip
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,3 +94,23 @@ def test_archiving_a_run_whose_writer_was_killed_mid_row_keeps_the_complete_rows
     archive_run(run, tmp_path / "arch")
     assert "line 62: skipped its last row" in capsys.readouterr().err
     np.testing.assert_array_equal(read_progress(tmp_path / "arch")["episode"], np.arange(1, 61))
+
+
+def test_archive_checks_every_run_and_target_before_it_writes_any(runs, tmp_path, capsys, monkeypatch):
+    good, empty = runs / "ddpg" / "seed0", tmp_path / "empty" / "m" / "seed0"
+    empty.mkdir(parents=True)
+    arch, taken = tmp_path / "arch", tmp_path / "taken"
+    taken.mkdir()
+    (taken / "td3").touch()  # where the second run's <method> folder goes
+    for argv, out, message in (([good, empty], arch, "no progress.csv to archive"),
+                               ([good, runs / "td3" / "seed0"], taken, "td3' is not a folder"),
+                               ([good, f"{good}/"], arch, "names the same folder as")):
+        with pytest.raises(SystemExit) as exc:
+            main(["archive", *map(str, argv), "--out", str(out)])
+        assert exc.value.code == 2 and message in capsys.readouterr().err
+        assert not arch.exists() and [p.name for p in taken.iterdir()] == ["td3"]  # nothing written
+    monkeypatch.chdir(tmp_path / "empty")
+    with pytest.raises(SystemExit) as exc:
+        main(["archive", str(good), "--out", ""])
+    assert exc.value.code == 2 and "--out '' names no folder" in capsys.readouterr().err
+    assert sorted(p.name for p in Path().iterdir()) == ["m"]

@@ -205,7 +205,7 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
     fresh scenes shrink that winner's curse. ``known``: first-round scores already played (``score_during``)."""
     check_selection(episodes, last, finalists, final_episodes, workers, split)
     runs = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
-    out = runs[0] / SELECTED_POLICY if out is None else Path(out)
+    out = policy_stem(runs, out)
     pool = [c for run in runs for c in candidates(run)[-(last or 0):]]
     scores = _score_all(pool, split, episodes, seed, 0, workers, progress, "", known)
     for candidate, score in zip(pool, scores, strict=True):
@@ -223,8 +223,29 @@ def select_policy(runs: str | Path | list[str | Path], episodes: int = 100, seed
                               "episodes": c.episodes, "final_successes": c.final_successes,
                               "final_episodes": c.final_episodes} for c in pool]}
     _write_selected(best, out, {"selection": {k: v for k, v in record.items() if k != "candidates"}})
-    atomic_write_bytes(out.parent / SELECTION_FILE, json.dumps(record, indent=1).encode())
+    atomic_write_bytes(selection_outputs(runs, out)[-1], json.dumps(record, indent=1).encode())
     return best, pool
+
+
+def policy_stem(runs: Sequence[str | Path], out: str | Path | None) -> Path:
+    """The selected policy's path without suffix (default ``<first run>/selected_policy``), refused before any
+    scoring where it names no file: an empty one would fail only at the write, and a folder's would put the
+    policy beside the folder, not in it."""
+    if out is None:
+        return Path(runs[0]) / SELECTED_POLICY
+    if Path(out).name in ("", ".."):  # '', '.', '/', '..': a folder's name, or none
+        raise ValueError(f"--out {str(out)!r} names no file; give a policy path without suffix")
+    if Path(out).is_dir():
+        raise ValueError(f"--out {str(out)!r} is a folder; give a policy path without suffix, e.g. "
+                         f"{str(Path(out) / SELECTED_POLICY)!r}")
+    return Path(out)
+
+
+def selection_outputs(runs: Sequence[str | Path], out: str | Path | None) -> list[Path]:
+    """Every file ``select_policy`` writes (the policy's sidecar and weights, ``_write_selected``; then the scores
+    beside them), so that a caller can check them all before the scoring."""
+    stem = policy_stem(runs, out)
+    return [stem.with_suffix(".json"), stem.with_suffix(".safetensors"), stem.parent / SELECTION_FILE]
 
 
 def _write_selected(best: Candidate, out: Path, extra: dict[str, Any]) -> Path:

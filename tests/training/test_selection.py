@@ -267,3 +267,40 @@ def test_select_during_a_training_selects_what_select_afterwards_does(tmp_path, 
     with pytest.raises(SystemExit) as exc:
         main(["select", str(tmp_path / "x"), "--finalists", "2", "--during", f"touch {marker}"])
     assert exc.value.code == 2 and "go together" in capsys.readouterr().err and not marker.exists()
+
+
+@pytest.fixture()
+def no_scoring(monkeypatch):
+    def refuse(*_, **__):
+        raise AssertionError("scored before its outputs were checked")
+
+    monkeypatch.setattr(selection, "_score_all", refuse)
+
+
+def test_every_output_is_checked_before_any_scoring_or_training(run, tmp_path, no_scoring, capsys):
+    (tmp_path / "afile").touch()
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "in_the_way" / "selection.json").mkdir(parents=True)
+    cases = [("", "names no file"), (str(tmp_path), "is a folder; give a policy path without suffix"),
+             (str(tmp_path / "afile" / "sel"), "is not a folder"),
+             (str(tmp_path / "in_the_way" / "sel"), "selection.json' is a directory")]
+    if Path("/proc/self").is_dir():  # root may write anywhere os.access can tell, but not make a folder in /proc
+        cases.append(("/proc/qa/sel", "cannot write in '/proc'"))
+    for out, message in cases:
+        with pytest.raises(SystemExit) as exc:
+            main(["select", str(run), "--episodes", "1", "--out", out])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and "--out" in err and message in err, (out, err)
+    marker = tmp_path / "trained"
+    with pytest.raises(SystemExit) as exc:
+        main(["select", str(tmp_path / "new"), "--out", str(tmp_path / "afile" / "sel"), "--during", f"touch {marker}"])
+    assert exc.value.code == 2 and "is not a folder" in capsys.readouterr().err and not marker.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "in_the_way", "taken"]  # nothing left behind
+
+
+def test_a_run_named_twice_is_refused(run, tmp_path, no_scoring, capsys):
+    for again in (f"{run}/", str(run / "snapshots" / "..")):
+        with pytest.raises(SystemExit) as exc:
+            main(["select", str(run), again, "--episodes", "1", "--out", str(tmp_path / "sel")])
+        assert exc.value.code == 2 and "names the same folder as" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())

@@ -544,13 +544,14 @@ def cmd_bag(args: argparse.Namespace) -> int:
 
 
 def _speed_factor(text: str) -> float:
+    from kuka_rl.devtools.bag import BagError, check_rate
+
     try:
-        value = float(text)
+        return check_rate(float(text))
+    except BagError as error:  # (a ValueError: first)
+        raise argparse.ArgumentTypeError(str(error).removeprefix("--rate ")) from None
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive speed factor, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive speed factor, got {text}")
-    return value
+        raise argparse.ArgumentTypeError(f"expected a finite speed factor, got {text!r}") from None
 
 
 def _add_bag_parser(sub) -> None:
@@ -571,7 +572,8 @@ def _add_bag_parser(sub) -> None:
     play = bsub.add_parser("play", help="publish a bag's messages again, with their recorded timing")
     play.add_argument("bag", metavar="DIR", help="bag folder")
     play.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
-    play.add_argument("--rate", type=_speed_factor, default=1.0, help="speed factor (default %(default)s)")
+    play.add_argument("--rate", type=_speed_factor, default=1.0,
+                      help="speed factor, finite and >= 0.001 (default %(default)s)")
     play.add_argument("--wait", type=_positive_float, default=10.0,
                       help="seconds to wait for a subscriber on every played topic (default %(default)s)")
     bag.set_defaults(func=cmd_bag)

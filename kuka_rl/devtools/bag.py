@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import re
 import struct
@@ -368,17 +369,30 @@ def _qos_yaml(profiles: list[dict[str, Any]]) -> str:
 
 
 def parse_topic_argument(text: str) -> tuple[str, str | None]:
-    """``/episodes`` or ``/episodes:std_msgs/msg/Float32MultiArray`` (a topic name holds no ':')."""
-    from kuka_rl.devtools.topic_tools import ToolError, normalize_topic
+    """``/episodes`` or ``/episodes:std_msgs/msg/Float32MultiArray`` (a topic name holds no ':'); the name
+    checked as the topic tools check it, since one ROS refuses would be waited for forever."""
+    from kuka_rl.devtools.topic_tools import TopicNameError, checked_topic
 
     name, _, type_name = text.partition(":")
     try:
-        topic = normalize_topic(name)
-    except ToolError as error:
+        topic = checked_topic(name)
+    except TopicNameError as error:
         raise BagError(str(error)) from None
     if type_name:
         _split_type(type_name)
     return topic, type_name or None
+
+
+def check_record_type(topic: str, type_name: str) -> None:
+    """``BagError`` unless ``type_name`` imports and its .msg definitions are installed: what the recorder
+    needs to subscribe and write the schema, checked before the bag folder exists (else it records nothing)."""
+    from kuka_rl.devtools.topic_tools import ToolError, import_message_type
+
+    try:
+        import_message_type(type_name)
+        message_definition(type_name)
+    except (ToolError, BagError) as error:
+        raise BagError(f"cannot record {topic}: {error}") from None
 
 
 class Recorder:
@@ -492,7 +506,11 @@ def record(directory: str | Path, topics: Sequence[str] = (), all_topics: bool =
     """``kuka_rl bag record``: records until Ctrl-C / SIGTERM (or ``stop`` is set), then closes the bag."""
     if bool(topics) == bool(all_topics):
         raise BagError("name the topics to record, or --all (not both)")
-    wanted = None if all_topics else dict(parse_topic_argument(t) for t in topics)
+    parsed = [parse_topic_argument(t) for t in topics]
+    for topic, type_name in parsed:  # each argument, before the folder exists
+        if type_name is not None:
+            check_record_type(topic, type_name)
+    wanted = None if all_topics else dict(parsed)
     out = out if out is not None else sys.stdout
     stop = stop if stop is not None else threading.Event()
     domain_id()  # a bad ROS_DOMAIN_ID fails here, before the folder is made
@@ -800,6 +818,24 @@ def _scanned_messages(path: Path, wanted: set[str] | None, err: TextIO) -> Itera
 
 
 ACK_WAIT_S = 10.0  # bag play: how long reliable subscribers get to acknowledge the last messages
+MIN_RATE = 0.001  # bag play --rate: at most 1000 times slower than recorded (a typo such as 1e-9 is refused)
+WAIT_SLICE_S = 1.0  # bag play waits for the next message in slices: Event.wait(1e10) raises OverflowError
+
+
+def check_rate(rate: float) -> float:
+    """``rate`` if it is a finite speed factor >= ``MIN_RATE``, else ``BagError`` (exit 2, before the bag is read)."""
+    if not (math.isfinite(rate) and rate >= MIN_RATE):
+        raise BagError(f"--rate must be a finite speed factor >= {MIN_RATE:g}, got {rate:g}")
+    return rate
+
+
+def _wait_until(stop: threading.Event, deadline: float) -> bool:
+    """Waits until the monotonic ``deadline`` or ``stop``, whichever first (True: stopped), in slices of at most
+    ``WAIT_SLICE_S``, so no delay is too long for ``Event.wait`` (an OverflowError past ``threading.TIMEOUT_MAX``)."""
+    while (left := deadline - time.monotonic()) > 0:
+        if stop.wait(min(left, WAIT_SLICE_S)):
+            return True
+    return stop.is_set()
 
 
 def play(directory: str | Path, topics: Sequence[str] | None = None, rate: float = 1.0, wait_s: float = 10.0,
@@ -808,8 +844,7 @@ def play(directory: str | Path, topics: Sequence[str] | None = None, rate: float
     and each topic's recorded QoS, after waiting up to ``wait_s`` for a subscriber on every played topic
     (a volatile topic reaches only those already listening: a learner, for offline training from a bag).
     Returns the messages published per topic."""
-    if not rate > 0:
-        raise BagError(f"--rate must be > 0, got {rate}")
+    check_rate(rate)
     out = out if out is not None else sys.stdout
     stop = stop if stop is not None else threading.Event()
     info = bag_info(directory)
@@ -854,8 +889,7 @@ def _play(directory: str | Path, topics: list[TopicRecord], rate: float, wait_s:
             if stop.is_set():
                 break
             start_log = log_time if start_log is None else start_log
-            delay = start_wall + (log_time - start_log) / 1e9 / rate - time.monotonic()
-            if delay > 0 and stop.wait(delay):
+            if _wait_until(stop, start_wall + (log_time - start_log) / 1e9 / rate):
                 break
             pubs[topic].publish(data)  # rclpy publishes serialized bytes as they are
             published[topic] += 1

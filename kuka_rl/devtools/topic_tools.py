@@ -10,7 +10,8 @@ project needs, for machines where ros2cli is not installable (the Jazzy PyPI whe
 Like ros2cli without its daemon, each command starts a (hidden) node, waits briefly for discovery
 (until the topic appears, or until the graph stops changing, at most ``--wait`` seconds), and
 fails with exit code 1 and a one-line message when the topic is not on the graph (exit 2 before any of
-that for a ROS_DOMAIN_ID that is not an integer 0..232, as ``kuka_rl launch`` refuses it).
+that for a ROS_DOMAIN_ID that is not an integer 0..232, as ``kuka_rl launch`` refuses it, or a topic name
+ROS refuses; an explicit message type that does not import fails at once, exit 1).
 
 The formatting helpers (``format_message``, ``format_endpoint``, ``RateStats``, ...) are plain
 Python and do not need a running ROS context; rclpy is imported only by the code that talks to DDS.
@@ -42,6 +43,10 @@ class ToolError(Exception):
     """A user-facing failure (unknown topic, no message in time, bad type name): exit code 1."""
 
 
+class TopicNameError(ValueError):
+    """A topic name ROS refuses: a usage error, exit 2 (a ValueError, as rclpy's own refusal of it was)."""
+
+
 # ------------------------------------------------------------------------------------------ names
 
 
@@ -53,6 +58,24 @@ def normalize_topic(name: str) -> str:
     if not name.startswith("/"):
         name = "/" + name
     return name.rstrip("/")
+
+
+def checked_topic(name: str) -> str:
+    """``normalize_topic``, then ROS's rules for a fully qualified name (rclpy's ``validate_full_topic_name``:
+    alphanumerics and '_' in tokens none of which starts with a digit, no '//', at most 247 characters), so
+    a name no topic can have is refused at once instead of waited for; ``TopicNameError`` in one line."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    try:
+        topic = normalize_topic(name)
+        validate_full_topic_name(topic)
+    except ToolError as error:
+        raise TopicNameError(str(error)) from None
+    except InvalidTopicNameException as error:  # its text: "Invalid topic name: REASON:", then a caret diagram
+        reason = str(error).splitlines()[0].removeprefix("Invalid topic name: ").rstrip(":")
+        raise TopicNameError(f"invalid topic name {name!r}: {reason}") from None
+    return topic
 
 
 def is_hidden_name(name: str) -> bool:
@@ -449,7 +472,7 @@ def node_list(include_hidden: bool = False, wait: float = LIST_WAIT_S, out: Text
 
 def topic_info(topic: str, verbose: bool = False, wait: float = DEFAULT_WAIT_S, out: TextIO | None = None,
                err: TextIO | None = None) -> int:
-    topic = normalize_topic(topic)
+    topic = checked_topic(topic)
     with GraphClient() as client:
         start = time.monotonic()
         client.wait_for_topic(topic, wait)
@@ -485,13 +508,13 @@ def topic_echo(topic: str, msg_type: str | None = None, once: bool = False, time
     that many seconds after subscribing (with ``once``: the one message)."""
     from rclpy.executors import ExternalShutdownException
 
-    topic = normalize_topic(topic)
+    topic = checked_topic(topic)
+    cls = import_message_type(msg_type) if msg_type is not None else None  # a bad type fails before any wait
     with GraphClient() as client:
-        if msg_type is None:
-            msg_type = _single_type(topic, client.wait_for_topic(topic, wait), err)
+        if cls is None:
+            cls = import_message_type(_single_type(topic, client.wait_for_topic(topic, wait), err))
         else:  # the type is known: still give publishers a moment, to match their QoS
             client.wait_until(lambda: bool(client.node.get_publishers_info_by_topic(topic)), wait)
-        cls = import_message_type(msg_type)
         qos = choose_qos(info.qos_profile for info in client.node.get_publishers_info_by_topic(topic))
         received = [0]
 
@@ -525,7 +548,7 @@ def topic_hz(topic: str, window: int = 10_000, duration: float | None = None, wa
     of subscribing (a publisher can take that long to discover a new subscriber), or if fewer than two came."""
     from rclpy.executors import ExternalShutdownException
 
-    topic = normalize_topic(topic)
+    topic = checked_topic(topic)
     stats = RateStats(window)
     with GraphClient() as client:
         cls = import_message_type(_single_type(topic, client.wait_for_topic(topic, wait), err))

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import re
 import shutil
+import threading
+import time
 
 import pytest
 import yaml
@@ -239,7 +241,10 @@ def test_bad_arguments_fail_with_a_clear_message(tmp_path, capsys):
         (["bag", "info", str(tmp_path / "missing")], "is not a bag folder"),
         (["bag", "info", str(tmp_path)], "is not a bag"),
         (["bag", "play", str(tmp_path / "b"), "--topics", "/nope"], "/nope not in the bag"),
-        (["bag", "play", str(tmp_path / "b"), "--rate", "0"], "--rate: expected a positive speed factor, got 0"),
+        (["bag", "play", str(tmp_path / "b"), "--rate", "0"], "--rate: must be a finite speed factor >= 0.001, got 0"),
+        (["bag", "play", str(tmp_path / "b"), "--rate", "1e-9", "--wait", "0.1"],
+         "--rate must be a finite speed factor >= 0.001, got 1e-09"),
+        (["bag", "play", str(tmp_path / "b"), "--rate", "inf", "--wait", "0.1"], "got inf"),
     ]
     for argv, fragment in cases:
         with pytest.raises(SystemExit) as excinfo:
@@ -247,6 +252,57 @@ def test_bad_arguments_fail_with_a_clear_message(tmp_path, capsys):
         assert excinfo.value.code == 2, argv
         assert fragment in capsys.readouterr().err, argv
     assert not (tmp_path / "new").exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize(("topic", "fragment"), [
+    ("/foo:std_msgs/msg/Nope", "cannot record /foo: no message type 'Nope' in std_msgs.msg"),
+    ("/foo:no_such_msgs/msg/Thing", "cannot record /foo: message package 'no_such_msgs' is not installed"),
+    ("bad topic", "invalid topic name 'bad topic': topic name must not contain characters other than"),
+    ("/9bad:std_msgs/msg/String", "invalid topic name '/9bad': topic name must not have a token that starts with a"),
+    ("/a//b", "invalid topic name '/a//b': topic name must not contain repeated '/'"),
+])
+def test_record_refuses_a_bad_topic_or_type_before_making_the_folder(tmp_path, monkeypatch, capsys, topic, fragment):
+    monkeypatch.setenv("ROS_DOMAIN_ID", "91")
+    monkeypatch.setattr(bag, "_record_into", lambda *a: pytest.fail("recorded despite a bad argument"))
+    out = tmp_path / "x" / "b1"
+    # every argument is checked: not only the first, nor only the last of one name (/foo:TYPE then /foo)
+    with pytest.raises(SystemExit) as excinfo:
+        cli_main(["bag", "record", "-o", str(out), "/episodes:std_msgs/msg/Float32MultiArray", topic, "/foo"])
+    assert excinfo.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("kuka_rl bag: error: ") and fragment in err and err.count("\n") == 1, err
+    assert not (tmp_path / "x").exists()  # the corrected command is not refused for a folder left behind
+
+
+def test_play_waits_any_recorded_gap_at_the_slowest_rate_without_overflowing(tmp_path, monkeypatch, capsys):
+    """Two messages 1e7 s apart at --rate 0.001: a wait of 1e10 s, which one Event.wait raises OverflowError for;
+    the play is stopped (as Ctrl-C stops it) during that wait, after the first message."""
+    from tests.ros.graph import new_domain_id
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(new_domain_id()))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    with bag.BagWriter(tmp_path / "gap") as writer:
+        writer.add_topic("/episodes", EPISODES_TYPE)
+        for k in range(2):
+            writer.write("/episodes", _episode(k), log_time_ns=1_700_000_000_000_000_000 + k * 10**16)
+    stop = threading.Event()
+    timer = threading.Timer(1.0, stop.set)
+    timer.start()
+    try:
+        published = bag.play(tmp_path / "gap", rate=0.001, wait_s=0.1, stop=stop)  # bag.MIN_RATE
+    finally:
+        timer.cancel()
+    assert published == {"/episodes": 1}
+    assert "[bag] played 1 messages (/episodes 1)" in capsys.readouterr().out
+
+
+def test_the_players_wait_is_sliced_and_ends_at_its_deadline_or_stop():
+    stop = threading.Event()
+    start = time.monotonic()
+    assert bag._wait_until(stop, start + 0.2) is False and time.monotonic() - start >= 0.2
+    threading.Timer(0.2, stop.set).start()
+    assert bag._wait_until(stop, time.monotonic() + 1e12) is True  # past threading.TIMEOUT_MAX
+    assert time.monotonic() - start < 0.2 + 0.2 + bag.WAIT_SLICE_S
 
 
 class _FakeSubscription:

@@ -243,7 +243,7 @@ def test_bad_arguments_fail_with_a_clear_message(tmp_path, capsys):
         (["bag", "play", str(tmp_path / "b"), "--topics", "/nope"], "/nope not in the bag"),
         (["bag", "play", str(tmp_path / "b"), "--rate", "0"], "--rate: must be a finite speed factor >= 0.001, got 0"),
         (["bag", "play", str(tmp_path / "b"), "--rate", "1e-9", "--wait", "0.1"],
-         "--rate must be a finite speed factor >= 0.001, got 1e-09"),
+         "--rate: must be a finite speed factor >= 0.001, got 1e-09"),
         (["bag", "play", str(tmp_path / "b"), "--rate", "inf", "--wait", "0.1"], "got inf"),
     ]
     for argv, fragment in cases:

@@ -19,7 +19,6 @@ import numpy as np
 
 from kuka_rl.envs.objects import OBJECT_SETS, VALIDATION_SPLITS
 from kuka_rl.envs.physics import PHYSICS_NAMES
-from kuka_rl.run_folder import run_markers
 from kuka_rl.stop_signals import stop_on_signals
 
 if TYPE_CHECKING:
@@ -161,9 +160,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise ValueError("--config is required (or --resume --out DIR to continue a run)")
         config = load_config(args.config, _config_overrides(args))  # fails here, before any training
         out = Path(args.out) if args.out else Path("runs") / config.learner.method
-        if run_markers(out):
-            raise ValueError(f"{str(out)!r} already holds a run ({', '.join(run_markers(out))}); pass --resume to "
-                             "continue it or choose another --out")
+        if (out / "checkpoint").exists():  # a progress.csv alone is a run that crashed before its first checkpoint
+            raise ValueError(f"{str(out)!r} already holds a run; pass --resume to continue it or choose another --out")
     with stop_on_signals() as stop:  # the trainer checkpoints after the episode in progress and stops
         result = train(config, out, episodes=args.episodes, resume=args.resume, stop=stop,
                        resume_overrides=resume_overrides)

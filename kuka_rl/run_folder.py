@@ -1,5 +1,8 @@
-"""What makes a folder a run: a learner started on one without resuming would restart its counters and its
-progress.csv from zero, so `kuka_rl train`, `kuka_rl launch` and learner_node all refuse it (one rule)."""
+"""What makes a folder a graph's run: a learner_node started on one without resuming would restart its counters
+and its progress.csv from zero, so `kuka_rl launch` and learner_node (``Learner(only_new_runs=True)``) refuse
+it: one rule. The node checkpoints as it starts, so even a progress.csv alone is a run it made. (`kuka_rl train`
+checkpoints later: a progress.csv without a checkpoint is a run that crashed before it could be resumed, and a
+rerun starts it again.)"""
 
 from __future__ import annotations
 
@@ -11,3 +14,11 @@ RUN_MARKERS = ("checkpoint", "progress.csv")  # written by kuka_rl.training.lear
 def run_markers(out_dir: str | Path) -> list[str]:
     """The markers of a run that ``out_dir`` holds ([] for a new or empty folder)."""
     return [name for name in RUN_MARKERS if (Path(out_dir) / name).exists()]
+
+
+def check_fresh(out_dir: str | Path, resume: bool) -> None:
+    """``--out``: ValueError unless it may take a new run or ``resume`` continues it."""
+    holds = run_markers(out_dir)
+    if holds and not resume:
+        raise ValueError(f"--out {str(out_dir)!r} already holds a run ({', '.join(holds)}); pass --resume to "
+                         "continue it, or choose another --out")

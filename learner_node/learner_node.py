@@ -40,7 +40,6 @@ from kuka_rl.ros.node_main import run_node
 from kuka_rl.ros.params import ParameterError, declare_node
 from kuka_rl.ros.streams import EpisodeStreams
 from kuka_rl.ros.weights import WeightsPublisher
-from kuka_rl.run_folder import run_markers
 from kuka_rl.training.learner import Learner, ResumeError
 
 PROGRESS_PERIOD_S = 10.0  # seconds between progress lines in the log
@@ -55,12 +54,9 @@ class LearnerNode(Node):
         self.out, resume = Path(own.out), own.resume
         self.weights_every, metrics_period = own.weights_every, own.metrics_period_s
         self.run_key = node_run_key(own.run_key_file)
-        if not resume and run_markers(self.out):  # a fresh learner would restart its counters and progress.csv
-            raise ParameterError(f"parameter 'out': {str(self.out)!r} already holds a run "
-                                 f"({', '.join(run_markers(self.out))}); set resume:=true to continue it, or choose "
-                                 "another out")
         try:
-            self.learner = Learner(config, self.out, resume=resume, log=self.get_logger().info, episode_log=True)
+            self.learner = Learner(config, self.out, resume=resume, log=self.get_logger().info, episode_log=True,
+                                   only_new_runs=True)  # it checkpoints as it starts: a progress.csv is a run
         except ResumeError as error:
             raise ParameterError(f"parameter 'resume': {error}") from None
         layout = self.learner.layout

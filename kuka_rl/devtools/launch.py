@@ -27,7 +27,7 @@ from kuka_rl.devtools.ros_domain import domain_id
 from kuka_rl.devtools.supervise import Launcher, ProcessSpec
 from kuka_rl.ros import auth  # no ROS import
 from kuka_rl.ros.contract import EXIT_STALLED
-from kuka_rl.run_folder import run_markers
+from kuka_rl.run_folder import check_fresh
 
 DISCOVERY = ("localhost", "subnet")
 MAX_ACTORS = 64  # sim/actor pairs on one host (the learner takes max_streams = 128 streams by default)
@@ -198,10 +198,7 @@ def graph_specs(params_file: str | Path | list[str | Path], actors: int, episode
 def check_resume(out_dir: Path, resume: bool) -> None:
     """A run directory is continued only on purpose: relaunching on it would restart the learner's counters
     and progress.csv from zero."""
-    holds = run_markers(out_dir)
-    if holds and not resume:
-        raise ValueError(f"--out {str(out_dir)!r} already holds a run ({', '.join(holds)}); pass --resume to "
-                         "continue it, or choose another --out")
+    check_fresh(out_dir, resume)
     if resume and not (out_dir / "checkpoint").is_dir():
         raise ValueError(f"--resume: no checkpoint in --out {str(out_dir)!r}")
 

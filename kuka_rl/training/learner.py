@@ -56,6 +56,7 @@ from kuka_rl.checkpoint import (
 )
 from kuka_rl.config import RESUMABLE_KEYS, Config, resumed_config
 from kuka_rl.envs.objects import resolve_object_ids
+from kuka_rl.run_folder import run_markers
 from kuka_rl.training.common import agent_obs
 from kuka_rl.training.episode import Episode
 from kuka_rl.training.episode_log import EpisodeLog
@@ -116,9 +117,13 @@ class Learner:
     appended to ``out/episodes.log``; a resume replays the ones after the checkpoint (``replayed``)."""
 
     def __init__(self, config: Config, out: str | Path, *, resume: bool = False,
-                 log: Callable[[str], None] | None = None, episode_log: bool = False) -> None:
+                 log: Callable[[str], None] | None = None, episode_log: bool = False,
+                 only_new_runs: bool = False) -> None:
         self.config = config
         self.out = Path(out)
+        if only_new_runs and not resume and run_markers(self.out):  # it would restart the run's counters and log
+            raise ResumeError(f"{str(self.out)!r} already holds a run ({', '.join(run_markers(self.out))}); resume "
+                              "it or choose another folder")
         self.log = log or (lambda text: print(text, file=sys.stderr))
         lc = config.learner
         torch.set_num_threads(lc.torch_threads)

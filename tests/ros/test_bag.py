@@ -77,7 +77,9 @@ class Output:
 
 
 def test_launch_record_holds_each_received_episode_once_and_plays_back_to_a_learner(tmp_path):
-    config = write_config(tmp_path, episodes=6, hidden=(16, 16))
+    # 16 episodes: the recorder hears a node only once DDS discovery has matched it (as ros2 bag record), which
+    # took the whole of a 6-episode run for the sim under a loaded suite (2026-12-25: no sim topic in the bag)
+    config = write_config(tmp_path, episodes=16, hidden=(16, 16))
     out = tmp_path / "run"
     env = ros_env(new_domain_id())
     launch = subprocess.run(KUKA_RL + ["launch", str(config), "--out", str(out), "--record"], env=env, cwd=REPO,
@@ -86,7 +88,7 @@ def test_launch_record_holds_each_received_episode_once_and_plays_back_to_a_lear
     assert re.search(r"^\[bag_recorder\] \[bag\] wrote ", launch.stdout, re.M), launch.stdout[-4000:]
     summary = json.loads((out / "summary.json").read_text())
     received = received_keys(summary)
-    assert len(received) == summary["episodes_received"] == 6
+    assert len(received) == summary["episodes_received"] == 16
 
     bag_dir = out / "bag"
     messages = read_bag(bag_dir / "bag_0.mcap")
@@ -98,7 +100,8 @@ def test_launch_record_holds_each_received_episode_once_and_plays_back_to_a_lear
 
     counts = Counter(topic for topic, _, _ in messages)
     arm_topics = ("joint_states", "gripper_pose", "object_pose", "episode_status", "ee_cmd", "actor_status")
-    assert all(counts[f"/arm0/{name}"] > 0 for name in arm_topics), counts
+    recorder_lines = "\n".join(line for line in launch.stdout.splitlines() if "[bag" in line)
+    assert all(counts[f"/arm0/{name}"] > 0 for name in arm_topics), f"{counts}\n{recorder_lines}"
     meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["relative_file_paths"] == ["bag_0.mcap"]
     assert {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]} == {

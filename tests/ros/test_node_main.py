@@ -93,5 +93,5 @@ def test_a_learner_node_refuses_a_folder_that_holds_a_run_unless_resuming(tmp_pa
                            f"config:={REPO / 'config' / 'ddpg.yaml'}", "-p", f"out:={held}"],
                           env=ros_env(new_domain_id()), cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "already holds a run (progress.csv); set resume:=true" in proc.stderr
+    assert "already holds a run (progress.csv); resume it" in proc.stderr
     assert (held / "progress.csv").read_text() == "episode,success\n1,1\n" and not (held / "checkpoint").exists()

@@ -90,6 +90,10 @@ def test_resume_restores_state_and_trims_the_progress_log(tmp_path):
         Learner(_config(tmp_path), tmp_path / "empty", resume=True)
     with pytest.raises(ResumeError, match="input_shift differs"):  # the actors would build another input transform
         Learner(_config(tmp_path, **{"learner_node.normalize_features": True}), tmp_path, resume=True)
+    before = (tmp_path / "progress.csv").read_bytes()
+    with pytest.raises(ResumeError, match=r"already holds a run \(checkpoint, progress.csv\)"):  # learner_node's
+        Learner(_config(tmp_path), tmp_path, only_new_runs=True)
+    assert (tmp_path / "progress.csv").read_bytes() == before  # untouched
 
 
 def test_trainer_and_learner_node_store_and_log_the_same_episodes(tmp_path, monkeypatch):

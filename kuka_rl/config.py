@@ -74,7 +74,8 @@ GER_MODES = ("none", *MODES)
 PER_SCHEME_ALPHA = {"report": 0.4, "schaul": 0.6}
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
-MAX_SEED = 2**31 - 1  # fits every seed consumer (numpy, torch, a ROS integer parameter) with room for offsets
+MAX_SEED = 2**31 - 1  # a node's seed: fits every seed consumer (numpy, torch, a ROS integer parameter)
+MAX_RUN_SEED = MAX_SEED // 100 - 1  # kuka_rl launch gives sim k the seed 100 * learner seed + k (k < 100)
 MAX_BUFFER_CAPACITY = 100_000_000  # transitions: a few GB of features; more is a typo, not a plan, on one machine
 MAX_TORCH_THREADS = 256  # torch crashes (not an error) on absurd thread counts
 BASE_FILE = "base.yaml"
@@ -159,7 +160,7 @@ class LearnerConfig(Section):
     agent_params: dict[str, Any] = Field(
         default_factory=dict, description="agent hyperparameters overriding its defaults (the agent's Config "
         "dataclass in kuka_rl/agents/<agent>.py); validated against that dataclass")
-    seed: int = Field(0, ge=0, le=MAX_SEED, description="run seed: networks, replay sampling and the episodes' env "
+    seed: int = Field(0, ge=0, le=MAX_RUN_SEED, description="run seed: networks, replay sampling and the episodes' env "
                       "seeds")
     episodes: int = Field(50_000, ge=1, description="training episodes (report §4.1, Fig. 1/3)")
     batch_size: int = Field(64, ge=1, description="minibatch size (not in the report; SB3 DDPG and CleanRL use "

@@ -73,7 +73,7 @@ def test_round_trip_through_dict():
         ({"sim_node.include_object_heightmap": "yes please"}, "sim_node.include_object_heightmap"),
         ({"robot_node.x": 1}, "robot_node"),
         ({"learner_node.burn_in_file": "/nonexistent/buffer.safetensors"}, "learner_node.burn_in_file"),
-        ({"learner_node.seed": 2**31}, "learner_node.seed"),
+        ({"learner_node.seed": 2**31 // 100}, "learner_node.seed"),  # launch's sim seeds 100 * seed + k must fit
         ({"learner_node.torch_threads": 100_000}, "learner_node.torch_threads"),
         ({"learner_node.buffer_capacity": 10**11}, "learner_node.buffer_capacity"),
         ({"sim_node.num_objects": 17}, "sim_node.num_objects"),

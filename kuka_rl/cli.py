@@ -19,6 +19,7 @@ import numpy as np
 
 from kuka_rl.envs.objects import OBJECT_SETS, VALIDATION_SPLITS
 from kuka_rl.envs.physics import PHYSICS_NAMES
+from kuka_rl.run_folder import nearest_existing
 from kuka_rl.stop_signals import stop_on_signals
 
 if TYPE_CHECKING:
@@ -197,9 +198,7 @@ def _check_output_file(option: str, path: str | Path) -> None:
     target = Path(path)
     if target.is_dir():
         raise ValueError(f"{option} {str(target)!r} is a directory; give a file path")
-    folder = target.parent
-    while not folder.exists() and folder != folder.parent:  # missing folders are made at the write
-        folder = folder.parent
+    folder = nearest_existing(target.parent)  # missing folders are made at the write
     if not folder.is_dir():
         raise ValueError(f"{option} {str(target)!r}: {str(folder)!r} is not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
@@ -355,9 +354,7 @@ def _check_folder_makable(option: str, target: Path) -> None:
     import os
     import tempfile
 
-    folder = target.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
+    folder = nearest_existing(target.parent)
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".kuka_rl-check-", dir=folder))
     except OSError as error:

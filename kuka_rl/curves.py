@@ -18,6 +18,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from kuka_rl.run_folder import nearest_existing
+
 PROGRESS = "progress.csv"
 ARCHIVED_PROGRESS = "progress.csv.gz"
 COLUMNS = ("episode", "reward", "success", "object_id", "final_rel_x", "final_rel_y", "intrinsic_reward",
@@ -68,9 +70,7 @@ def _archived_progress(run: Path) -> bytes:
 
 def _check_archive_folder(out: Path) -> None:
     """``out`` is a folder or can be made one: the nearest of it and its parents that exists is a folder."""
-    folder = out
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
+    folder = nearest_existing(out)
     if not folder.is_dir():
         raise ValueError(f"cannot archive into {str(out)!r}: {str(folder)!r} is not a folder")
 

@@ -27,7 +27,7 @@ from kuka_rl.devtools.ros_domain import domain_id
 from kuka_rl.devtools.supervise import Launcher, ProcessSpec
 from kuka_rl.ros import auth  # no ROS import
 from kuka_rl.ros.contract import EXIT_STALLED
-from kuka_rl.run_folder import check_fresh
+from kuka_rl.run_folder import check_fresh, nearest_existing
 
 DISCOVERY = ("localhost", "subnet")
 MAX_ACTORS = 64  # sim/actor pairs on one host (the learner takes max_streams = 128 streams by default)
@@ -116,7 +116,7 @@ def prepare_run_key(path: str | Path, dry_run: bool = False) -> tuple[Path, str]
     if path.exists():
         auth.read_run_key(path)
         return path, f"run key {path}: /episodes and /policy_weights are authenticated (HMAC-SHA256)"
-    existing = next(p for p in path.parents if p.exists())
+    existing = nearest_existing(path.parent)
     if not existing.is_dir():
         raise ValueError(f"--run-key {str(path)!r} is under {str(existing)!r}, which is a file")
     if dry_run:
@@ -214,7 +214,7 @@ def check_run_dir(path: str | Path, create: bool = True) -> Path:
     path = Path(path).absolute()
     if path.exists() and not path.is_dir():
         raise ValueError(f"--out {str(path)!r} is a file, not a directory")
-    existing = next(p for p in (path, *path.parents) if p.exists())
+    existing = nearest_existing(path)
     if not existing.is_dir():
         raise ValueError(f"--out {str(path)!r} is under {str(existing)!r}, which is a file")
     if not create:

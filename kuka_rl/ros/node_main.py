@@ -39,7 +39,7 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         except _rclpy.RCLError as error:  # a malformed -p / --params-file / -r: rcl's own message, not a traceback
-            problem = f"invalid --ros-args: {str(error).split(', at /')[0]}"
+            problem = _invalid_ros_args(error)
     if problem is not None:
         print(f"{name}: {problem}", file=sys.stderr)
         return 2
@@ -80,11 +80,16 @@ def command_line_problem(argv: list[str]) -> str | None:
     try:
         extra = remove_ros_args(list(argv))[1:]
     except _rclpy.RCLError as error:
-        return f"invalid --ros-args: {str(error).split(', at /')[0]}"
+        return _invalid_ros_args(error)
     if extra:
         return (f"unexpected argument(s) {' '.join(extra)!r}: node parameters go after --ros-args, e.g. "
                 "--ros-args -p seed:=5 (docs/interfaces.md)")
     return None
+
+
+def _invalid_ros_args(error: Exception) -> str:
+    """rcl's parse error without its C source locations."""
+    return f"invalid --ros-args: {str(error).split(', at /')[0]}"
 
 
 def _arm_teardown_watchdog(name: str, code: int) -> Callable[[], None]:

@@ -27,6 +27,7 @@ a fixed seed per scene), "shipped" (the packaged trained policy, greedy, on its 
 physics, for the issue's "within 3 points of its fast evaluation" check).
 
   python bench/physics_fidelity.py --scenes 200 --policies trained --trained runs/.../selected_policy.json
+  python bench/physics_fidelity.py --scenes 300 --policies shipped --policy-objects test   # on held-out objects
 """
 
 from __future__ import annotations
@@ -129,18 +130,19 @@ def _acting_policy(path: str) -> tuple[Any, Any]:
     return config, agent
 
 
-def _make_env(policy: str, objects: str, physics: Any) -> Any:
-    """A learnt policy plays the env its config describes (its features, its objects); the others `objects`."""
+def _make_env(policy: str, objects: str, physics: Any, policy_objects: str | None = None) -> Any:
+    """A learnt policy plays the env its config describes (its features; its objects unless
+    `policy_objects`, e.g. "test" for the held-out ones); the others `objects`."""
     from kuka_rl.envs import KukaGraspEnv
     from kuka_rl.training.common import make_env
 
     if policy not in _WORKER["agents"]:
         return KukaGraspEnv(objects=objects, physics=physics)
-    return make_env(_WORKER["agents"][policy][0], physics=physics)
+    return make_env(_WORKER["agents"][policy][0], objects=policy_objects, physics=physics)
 
 
 def _init_worker(variants: list[Variant], policies: list[str], objects: str, seed: int,
-                 trained: str | None = None) -> None:
+                 trained: str | None = None, policy_objects: str | None = None) -> None:
     import torch
 
     from kuka_rl.checkpoint import SHIPPED_POLICY
@@ -154,7 +156,7 @@ def _init_worker(variants: list[Variant], policies: list[str], objects: str, see
     if "trained" in policies:
         _WORKER["agents"]["trained"] = _acting_policy(trained)
     _WORKER["variants"] = variants
-    _WORKER["envs"] = {(policy, i): _make_env(policy, objects, variant.profile)
+    _WORKER["envs"] = {(policy, i): _make_env(policy, objects, variant.profile, policy_objects)
                        for policy in policies for i, variant in enumerate(variants)}
 
 
@@ -266,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="also replay each scene in exact physics with the drop moved by this many mm "
                              "along x, the agreement yardstick (0 = off)")
     parser.add_argument("--objects", default="default", help="object set of the scripted and random policies")
+    parser.add_argument("--policy-objects",
+                        help="object set of the learnt policies (default: each policy's own; e.g. test)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (this VM has 2 cores)")
     parser.add_argument("--chunk", type=int, default=10, help="scenes per work unit")
     parser.add_argument("--trained", help="the 'trained' policy: run directory, checkpoint or policy .json")
@@ -287,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         from kuka_rl.envs.objects import resolve_object_ids
 
         resolve_object_ids(args.objects)
+        if args.policy_objects is not None:
+            resolve_object_ids(args.policy_objects)
         candidates = [parse_candidate(spec) for spec in args.candidate or ["fast"]]
     except ValueError as error:
         parser.error(str(error))
@@ -306,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     context = multiprocessing.get_context("spawn")  # fresh pybullet and torch state per worker
     with context.Pool(args.workers, initializer=_init_worker,
-                      initargs=(variants, policies, args.objects, args.seed, args.trained)) as pool:
+                      initargs=(variants, policies, args.objects, args.seed, args.trained,
+                                args.policy_objects)) as pool:
         for done, (policy, scenes, results) in enumerate(pool.imap_unordered(_run_scenes, tasks), 1):
             rows[policy].update(zip(scenes, results, strict=True))
             print(f"  {done}/{len(tasks)} work units, {time.perf_counter() - start:.0f} s", flush=True)
@@ -320,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
             "command": "python bench/physics_fidelity.py " + " ".join(sys.argv[1:] if argv is None else argv),
             "machine": {"processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
                         "python": platform.python_version()},
-            "scenes": args.scenes, "seed": args.seed, "objects": args.objects, "workers": args.workers,
+            "scenes": args.scenes, "seed": args.seed, "objects": args.objects,
+            "policy_objects": args.policy_objects, "workers": args.workers,
             "wall_seconds": time.perf_counter() - start,
             "variants": [{"label": v.label, "drop_shift_m": v.drop_shift, **dataclasses.asdict(v.profile)}
                          for v in variants],

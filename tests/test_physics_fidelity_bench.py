@@ -47,3 +47,35 @@ def test_candidates_take_profile_names_and_scale_ranges():
     for bad, message in (("object_mass_scale=0.5", "must be LOW:HIGH"), ("object_mass_scale=3:0.5", "low <= high")):
         with pytest.raises(ValueError, match=message):
             bench.parse_candidate(bad)
+
+
+def test_policy_objects_moves_a_learnt_policy_to_another_object_set():
+    """`--policy-objects test`: the shipped policy plays the held-out objects with its own features, the
+    scripted policy keeps `--objects`."""
+    bench = _bench_module()
+    from kuka_rl.envs.objects import resolve_object_ids
+    from kuka_rl.envs.physics import PROFILES
+
+    config, agent, _ = load_acting_policy(SHIPPED_POLICY)
+    bench._WORKER["agents"] = {"shipped": (config, agent)}
+    try:
+        envs = {"own": bench._make_env("shipped", "default", PROFILES["fast"]),
+                "held-out": bench._make_env("shipped", "default", PROFILES["fast"], "test"),
+                "scripted": bench._make_env("scripted", "default", PROFILES["fast"], "test")}
+    finally:
+        bench._WORKER.pop("agents")
+    try:
+        assert envs["own"].object_ids == resolve_object_ids(config.sim.objects)
+        assert envs["held-out"].object_ids == resolve_object_ids("test")
+        assert envs["held-out"].include_object_silhouette == config.sim.include_object_silhouette
+        assert envs["scripted"].object_ids == resolve_object_ids("default")
+    finally:
+        for env in envs.values():
+            env.close()
+
+
+def test_a_bad_policy_object_set_is_refused_before_any_scene(capsys):
+    with pytest.raises(SystemExit) as stop:
+        _bench_module().main(["--scenes", "2", "--policies", "shipped", "--policy-objects", "nothing"])
+    assert stop.value.code == 2
+    assert "unknown object set 'nothing'" in capsys.readouterr().err

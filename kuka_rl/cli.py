@@ -710,8 +710,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     tr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a config key, e.g. learner_node.batch_size=32 (repeatable); with --resume only "
-                    "the keys of a fine-tune: learning rates, noise_sigma, batch_size, updates_per_step, cadence, a "
-                    "larger buffer_capacity")
+                    "the keys of a fine-tune: learning rates, noise_sigma, actor_smoothing, batch_size, "
+                    "updates_per_step, cadence, a larger buffer_capacity")
     tr.set_defaults(func=cmd_train)
 
     ex = sub.add_parser("experiment", help="train (method, seed) pairs from an experiment file, then aggregate")

@@ -518,7 +518,7 @@ def config_from_dict(
 #: rate or exploration noise continues a run this way.
 RESUMABLE_KEYS = frozenset({
     *(f"learner_node.agent_params.{key}" for key in ("actor_lr", "critic_lr", "alpha_lr", "learning_rate",
-                                                      "noise_sigma")),
+                                                      "noise_sigma", "actor_smoothing")),
     *(f"learner_node.{key}" for key in ("batch_size", "updates_per_step", "checkpoint_every", "snapshot_every",
                                         "torch_threads", "tensorboard")),
     "learner_node.buffer_capacity",  # larger only, before the buffer is full (ReplayBuffer.load_state_dict)

@@ -4,6 +4,9 @@ Three changes to DDPG against Q overestimation:
 - clipped double Q:        y = r + gamma (1 - d) min_j Q'_j(s', a~)
 - target policy smoothing: a~ = clip(mu'(s') + clip(N(0, 0.2^2), -0.5, 0.5), -1, 1)
 - delayed updates:         the actor and the targets move once every ``policy_delay`` (2) critic updates.
+Optional (ours, off by default): ``actor_smoothing`` sigma > 0 makes the actor ascend E_eps Q_1(s, mu(s) + eps),
+eps ~ N(0, sigma^2): an action whose neighbours fail scores low, so the actor prefers the middle of a success region
+to its knife-edge (a grasp that a millimetre loses).
 Both critics regress onto y (weights w_i from PER scale the loss). The TD error returned for PER is
 max_j |y - Q_j| (Fujimoto, Meger & Precup 2020, LAP).
 """
@@ -44,6 +47,7 @@ class TD3Config(InputConfig):
     target_noise_clip: float = 0.5  # Fujimoto et al. 2018
     noise: str = "gaussian"  # exploration: "gaussian", "ou" or "none"
     noise_sigma: float = 0.1  # Fujimoto et al. 2018 (the report's DDPG used 1.0)
+    actor_smoothing: float = 0.0  # sigma of the actor objective's action noise (ours; 0: Fujimoto et al.'s)
     critic_layer_norm: bool = False  # LayerNorm in the critics (DroQ, Hiraoka et al. 2022); off in Fujimoto et al.
     residual: bool = False  # the actor corrects the scripted controller (networks.ResidualActor; ours)
     # the residual's base is the footprint controller at these columns (footprint_dx, footprint_dy, axis sin2,
@@ -57,6 +61,7 @@ class TD3Config(InputConfig):
         require_at_least("target_noise_clip", self.target_noise_clip, 0.0)
         require_choice("noise", self.noise, NOISE_KINDS)
         require_at_least("noise_sigma", self.noise_sigma, 0.0)
+        require_at_least("actor_smoothing", self.actor_smoothing, 0.0)
 
 
 class TD3(NoisyDeterministicAgent):
@@ -112,7 +117,7 @@ class TD3(NoisyDeterministicAgent):
         names, values = ["critic_loss", "q_mean"], [critic_loss.detach(), q1.detach().mean()]
         if self.num_updates % cfg.policy_delay == 0:
             freeze(self._critic_params, True)
-            actor_loss = -self.critic.q1(b.obs, self.actor(b.obs)).mean()  # Fujimoto et al.: Q_1 only
+            actor_loss = self.actor_loss(b.obs)
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -121,6 +126,15 @@ class TD3(NoisyDeterministicAgent):
             names.append("actor_loss")
             values.append(actor_loss.detach())
         return self._results(names, values, torch.maximum(td1.detach().abs(), td2.detach().abs()))
+
+    def actor_loss(self, obs: torch.Tensor) -> torch.Tensor:
+        """-Q_1(s, mu(s)) (Fujimoto et al.: Q_1 only), at a noisy mu(s) when ``actor_smoothing`` > 0."""
+        action = self.actor(obs)
+        sigma = self.config.actor_smoothing
+        if sigma > 0:
+            eps = torch.randn(action.shape, generator=self.torch_rng, device=self.device)
+            action = (action + sigma * eps).clamp(-1.0, 1.0)
+        return -self.critic.q1(obs, action).mean()
 
     def _saved_modules(self) -> dict[str, torch.nn.Module]:
         return {

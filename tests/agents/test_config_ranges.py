@@ -11,6 +11,7 @@ from kuka_rl.agents import make_config
     ("td3", {"target_noise": -0.1}, "target_noise must be >= 0"),
     ("td3", {"target_noise_clip": -1.0}, "target_noise_clip must be >= 0"),
     ("td3", {"noise": "bogus"}, "unknown noise 'bogus'"),
+    ("td3", {"actor_smoothing": -0.1}, "actor_smoothing must be >= 0"),
     ("td3", {"tau": 1.5}, r"tau must lie in \[0, 1\]"),
     ("ddpg", {"noise_sigma": -1.0}, "noise_sigma must be >= 0"),
     ("ddpg", {"final_init": 0.0}, "final_init must be > 0"),

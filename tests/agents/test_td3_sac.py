@@ -217,3 +217,37 @@ def test_td3_residual_acts_as_the_scripted_controller_plus_its_small_initial_cor
     batch = Batch(np.tile(obs, (8, 1)), np.zeros((8, 3), np.float32), np.ones(8, np.float32), np.tile(obs, (8, 1)),
                   np.ones(8, np.float32))
     assert np.isfinite(agent.update(batch)["critic_loss"])
+
+
+class CliffQ(torch.nn.Module):
+    """Q(s, a) = a up to a = 0.5, then falling 20 times as steeply: the best action is on a knife-edge."""
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        a = action[:, 0]
+        return torch.where(a <= 0.5, a, 0.5 - 20.0 * (a - 0.5))
+
+
+def _actor_after_ascent(actor_smoothing: float) -> float:
+    agent = TD3(1, 1, TD3Config(hidden_sizes=(), actor_lr=1e-2, actor_smoothing=actor_smoothing), seed=3)
+    agent.critic.q1 = CliffQ()
+    obs = torch.ones(256, 1)
+    for _ in range(1500):
+        loss = agent.actor_loss(obs)
+        agent.actor_opt.zero_grad()
+        loss.backward()
+        agent.actor_opt.step()
+    return float(agent.actor(obs[:1]).detach()[0, 0])
+
+
+def test_td3_actor_smoothing_moves_the_action_off_the_knife_edge():
+    """Plain TD3 climbs to the edge (0.5); with sigma = 0.1 the actor ascends E Q(a + eps), whose maximum is where
+    P(eps > 0.5 - a) = 1/21, a = 0.5 - 1.67 sigma = 0.33."""
+    assert abs(_actor_after_ascent(0.0) - 0.5) < 0.03
+    assert abs(_actor_after_ascent(0.1) - (0.5 - 1.668 * 0.1)) < 0.04
+
+
+def test_td3_actor_smoothing_off_is_the_plain_objective():
+    agent = TD3(3, 2, TD3Config(hidden_sizes=(8,)), seed=1)
+    obs = torch.randn(16, 3)
+    expected = -agent.critic.q1(obs, agent.actor(obs)).mean()
+    assert torch.equal(agent.actor_loss(obs), expected)

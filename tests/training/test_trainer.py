@@ -88,12 +88,14 @@ def test_a_resume_may_lower_the_learning_rates_and_noise_and_nothing_else(tmp_pa
     train(tiny("td3"), tmp_path, episodes=2, progress=False)
     saved = load_checkpoint(tmp_path)
     lower = {"learner_node.agent_params.actor_lr": 1e-4, "learner_node.agent_params.critic_lr": 2e-4,
-             "learner_node.agent_params.noise_sigma": 0.05, "learner_node.agent_params.hidden_sizes": [8]}
+             "learner_node.agent_params.noise_sigma": 0.05, "learner_node.agent_params.actor_smoothing": 0.03,
+             "learner_node.agent_params.hidden_sizes": [8]}
     trainer = Trainer(tiny("td3"), tmp_path, resume=True, progress=False, resume_overrides=lower)
     try:
         agent = trainer.learner.agent
         assert [g["lr"] for g in agent.actor_opt.param_groups] == [1e-4]
         assert [g["lr"] for g in agent.critic_opt.param_groups] == [2e-4] and agent.config.noise_sigma == 0.05
+        assert agent.config.actor_smoothing == 0.03
         state = agent.state_dict()  # the checkpoint's networks, Adam moments, counters and RNGs, untouched
         assert state.keys() == saved.agent_state.keys()
         assert all(torch.equal(state[k], saved.agent_state[k]) for k in state)

@@ -45,7 +45,8 @@ def evaluated(path: Path, split: str, episodes: int, seed: int, workers: int, ou
     target = record_path(out, split, episode, seed)
     if target.exists():
         record = json.loads(target.read_text())
-        if (record.get("split"), record.get("seed"), record.get("episodes")) == (split, seed, episodes):
+        if (record.get("checkpoint"), record.get("split"), record.get("seed"), record.get("episodes")) == (
+                str(path), split, seed, episodes):  # this snapshot's, on these scenes: else evaluate again
             return int(record["successes"])
     from kuka_rl.checkpoint import atomic_write_bytes
     from kuka_rl.training.evaluate import evaluate

@@ -42,6 +42,12 @@ def test_a_run_s_last_snapshots_are_evaluated_once_and_their_records_reused(tmp_
     records[0].write_text(json.dumps(first))
     assert bench.main(argv) == 0
     assert "snapshot 2: 2/2" in capsys.readouterr().out
+    # another snapshot's record under this name is not reused: it is evaluated again and overwritten
+    first["checkpoint"] = "elsewhere/policy-0000002.json"
+    records[0].write_text(json.dumps(first))
+    assert bench.main(argv) == 0
+    capsys.readouterr()
+    assert json.loads(records[0].read_text())["checkpoint"].endswith("snapshots/policy-0000002.json")
 
 
 def test_a_run_without_snapshots_is_refused(tmp_path):

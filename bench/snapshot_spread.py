@@ -17,20 +17,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import statistics
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-SNAPSHOT = re.compile(r"policy-(\d+)\.json$")
-
-
 def snapshots(run: Path, last: int) -> list[tuple[int, Path]]:
     """(episode, sidecar path) of the run's last ``last`` snapshots, oldest first."""
-    found = sorted((int(m.group(1)), path) for path in (run / "snapshots").glob("policy-*.json")
-                   if (m := SNAPSHOT.search(path.name)))
+    from kuka_rl.training.selection import snapshots as run_snapshots
+
+    try:
+        found = [(c.episode, c.path) for c in run_snapshots(run)]
+    except ValueError as error:
+        raise SystemExit(str(error)) from None
     if not found:
         raise SystemExit(f"{run}: no snapshots in {run / 'snapshots'} (was learner_node.snapshot_every set?)")
     return found[-last:]
@@ -48,12 +48,10 @@ def evaluated(path: Path, split: str, episodes: int, seed: int, workers: int, ou
         if (record.get("checkpoint"), record.get("split"), record.get("seed"), record.get("episodes")) == (
                 str(path), split, seed, episodes):  # this snapshot's, on these scenes: else evaluate again
             return int(record["successes"])
-    from kuka_rl.checkpoint import atomic_write_bytes
-    from kuka_rl.training.evaluate import evaluate
+    from kuka_rl.training.evaluate import evaluate, write_eval_record
 
     result = evaluate(path, split=split, episodes=episodes, seed=seed, workers=workers)
-    record = {"checkpoint": str(path), "split": split, "seed": seed, **result.to_dict()}
-    atomic_write_bytes(target, (json.dumps(record, indent=1) + "\n").encode())
+    write_eval_record(target, path, split, seed, result)
     return int(result.successes)
 
 
@@ -75,10 +73,10 @@ def spread(counts: list[int], episodes: int) -> dict[str, float]:
 
 
 def correlation(xs: list[float], ys: list[float]) -> float:
-    mx, my = statistics.mean(xs), statistics.mean(ys)
-    sxy = sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True))
-    norm = math.sqrt(sum((x - mx) ** 2 for x in xs) * sum((y - my) ** 2 for y in ys))
-    return sxy / norm if norm > 0 else math.nan
+    try:
+        return statistics.correlation(xs, ys)
+    except statistics.StatisticsError:  # a constant series: no correlation to speak of
+        return math.nan
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -207,8 +207,8 @@ def _check_output_file(option: str, path: str | Path) -> None:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Greedy evaluation of a checkpoint: success rate, Wilson 95 % interval, per-object success."""
-    from kuka_rl.checkpoint import atomic_write_bytes
     from kuka_rl.training import evaluate
+    from kuka_rl.training.evaluate import write_eval_record
 
     if args.json:
         _check_output_file("--json", args.json)
@@ -218,8 +218,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                       workers=args.workers)
     print(result.report())
     if args.json:
-        record = {"checkpoint": str(checkpoint), "split": args.split, "seed": args.seed, **result.to_dict()}
-        atomic_write_bytes(args.json, (json.dumps(record, indent=1) + "\n").encode())
+        write_eval_record(args.json, checkpoint, args.split, args.seed, result)
         print(f"wrote {args.json}")
     _save_video(recorder)
     return 0

@@ -91,6 +91,16 @@ def acting_config(saved: dict[str, Any], source: str) -> Config:
     return config_from_dict(saved, source=source)
 
 
+def write_eval_record(path: str | Path, checkpoint: str | Path, split: str, seed: int, result: EvalResult) -> None:
+    """An evaluation as `kuka_rl evaluate --json` writes it (what the runner, plot and the benches read)."""
+    import json
+
+    from kuka_rl.checkpoint import atomic_write_bytes
+
+    record = {"checkpoint": str(checkpoint), "split": split, "seed": seed, **result.to_dict()}
+    atomic_write_bytes(path, (json.dumps(record, indent=1) + "\n").encode())
+
+
 def load_acting_policy(checkpoint_path: str | Path) -> tuple[Any, Any, int | None]:
     """(config, agent, training episodes) from a checkpoint, a run directory or an exported policy."""
     if is_policy_file(checkpoint_path):
